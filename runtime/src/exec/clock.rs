@@ -1,0 +1,215 @@
+//! The two clocks the executor runs on.
+//!
+//! - [`RealClock`]: work and time are real. E-jobs go to opened compute units, T-jobs to
+//!   opened channel units; completions arrive on an event channel.
+//! - [`VirtualClock`]: the work is still real (each kernel runs on this machine when its
+//!   E-job starts), but durations come from the ground truth ([`Truth`]), and time advances
+//!   from event to event. Planning time measured on the wall clock is charged to it.
+
+use super::truth::{Fluid, Truth};
+use crate::backend::{ChannelUnit, ComputeUnit, Event, TransferWork, Work};
+use crate::data::Payload;
+use crate::dcg::{ChanId, Dcg, DevId};
+use crate::job::JobCtx;
+use crate::units::{Bytes, Seconds};
+use crossbeam::channel::Receiver;
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+use std::time::{Duration, Instant};
+
+/// A finished task, as the executor consumes it.
+#[derive(Debug)]
+pub enum Done {
+    Exec { exec: u32, ctx: JobCtx, result: Result<(), String>, started: Seconds, ended: Seconds },
+    Transfer { transfer: u32, payload: Result<Payload, String>, started: Seconds, ended: Seconds },
+    /// Nothing finished; the clock reached a wake-up time the executor asked for.
+    Wake,
+}
+
+pub trait Clock {
+    fn now(&self) -> Seconds;
+    /// Starts an E-job on device `d`. `sizes` are its input sizes (for the truth model).
+    fn start_exec(&mut self, d: DevId, work: Work, sizes: &[Bytes]);
+    /// Starts a T-job on channel `c`.
+    fn start_transfer(&mut self, c: ChanId, work: TransferWork);
+    /// Waits for the next completions (at least one, or a `Wake` at `wake`).
+    fn wait(&mut self, wake: Option<Seconds>) -> Result<Vec<Done>, String>;
+    /// Charges planning that took `wall` on this machine; returns the time work planned in
+    /// it may start.
+    fn charge(&mut self, wall: Duration) -> Seconds;
+    fn name(&self) -> &'static str;
+    /// Applies a fault to the ground truth. Only the virtual clock can.
+    fn inject(&mut self, _dcg: &Dcg, _fault: &crate::runtime::Fault) {}
+}
+
+pub struct RealClock {
+    epoch: Instant,
+    units: Vec<Box<dyn ComputeUnit>>,
+    channels: Vec<Box<dyn ChannelUnit>>,
+    events: Receiver<Event>,
+    running: (Vec<Option<Instant>>, Vec<Option<Instant>>),
+}
+
+impl std::fmt::Debug for RealClock {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RealClock").field("units", &self.units.len()).field("channels", &self.channels.len()).finish()
+    }
+}
+
+impl RealClock {
+    pub fn new(epoch: Instant, units: Vec<Box<dyn ComputeUnit>>, channels: Vec<Box<dyn ChannelUnit>>, events: Receiver<Event>) -> RealClock {
+        let (nu, nc) = (units.len(), channels.len());
+        RealClock { epoch, units, channels, events, running: (vec![None; nu], vec![None; nc]) }
+    }
+    fn secs(&self, t: Instant) -> Seconds {
+        Seconds(t.saturating_duration_since(self.epoch).as_secs_f64())
+    }
+    fn convert(&self, e: Event) -> Done {
+        match e {
+            Event::Exec { exec, ctx, result, started, ended } => Done::Exec { exec, ctx, result, started: self.secs(started), ended: self.secs(ended) },
+            Event::Transfer { transfer, payload, started, ended } => Done::Transfer { transfer, payload, started: self.secs(started), ended: self.secs(ended) },
+        }
+    }
+}
+
+impl Clock for RealClock {
+    fn now(&self) -> Seconds {
+        self.secs(Instant::now())
+    }
+    fn start_exec(&mut self, d: DevId, work: Work, _sizes: &[Bytes]) {
+        self.running.0[d.index()] = Some(Instant::now());
+        self.units[d.index()].submit(work);
+    }
+    fn start_transfer(&mut self, c: ChanId, work: TransferWork) {
+        self.running.1[c.index()] = Some(Instant::now());
+        self.channels[c.index()].submit(work);
+    }
+    fn wait(&mut self, wake: Option<Seconds>) -> Result<Vec<Done>, String> {
+        let first = match wake {
+            Some(t) => {
+                let dt = (t - self.now()).0.max(0.0);
+                match self.events.recv_timeout(Duration::from_secs_f64(dt)) {
+                    Ok(e) => e,
+                    Err(crossbeam::channel::RecvTimeoutError::Timeout) => return Ok(vec![Done::Wake]),
+                    Err(e) => return Err(format!("backend event channel closed: {e}")),
+                }
+            }
+            None => self.events.recv().map_err(|e| format!("backend event channel closed: {e}"))?,
+        };
+        let mut out = vec![self.convert(first)];
+        while let Ok(e) = self.events.try_recv() {
+            out.push(self.convert(e));
+        }
+        Ok(out)
+    }
+    fn charge(&mut self, _wall: Duration) -> Seconds {
+        self.now()
+    }
+    fn name(&self) -> &'static str {
+        "real"
+    }
+}
+
+/// Discrete-event time over the ground truth.
+#[derive(Debug)]
+pub struct VirtualClock {
+    now: Seconds,
+    dcg: Dcg,
+    pub truth: Truth,
+    /// Finished-but-not-yet-reported E-jobs, by their end time.
+    pending: BinaryHeap<Reverse<(Seconds, u64, u32)>>,
+    results: std::collections::HashMap<u32, (JobCtx, Result<(), String>, Seconds)>,
+    fluid: Fluid,
+    transfers: std::collections::HashMap<u32, (Payload, Seconds)>,
+    seq: u64,
+    wall_scale: f64,
+}
+
+impl VirtualClock {
+    /// `wall_scale` multiplies measured planning time before it is charged (1 = as measured).
+    pub fn new(dcg: Dcg, truth: Truth, wall_scale: f64) -> VirtualClock {
+        VirtualClock {
+            now: Seconds::ZERO,
+            dcg,
+            truth,
+            pending: BinaryHeap::new(),
+            results: Default::default(),
+            fluid: Fluid::default(),
+            transfers: Default::default(),
+            seq: 0,
+            wall_scale,
+        }
+    }
+}
+
+impl Clock for VirtualClock {
+    fn now(&self) -> Seconds {
+        self.now
+    }
+    fn start_exec(&mut self, d: DevId, mut work: Work, sizes: &[Bytes]) {
+        let result = (work.kernel)(&mut work.ctx);
+        let dur = self.truth.exec_time(&self.dcg, d, work.ctx.kind, sizes, work.exec as u64);
+        let end = self.now + dur;
+        self.seq += 1;
+        self.pending.push(Reverse((end, self.seq, work.exec)));
+        self.results.insert(work.exec, (work.ctx, result, self.now));
+    }
+    fn start_transfer(&mut self, c: ChanId, work: TransferWork) {
+        let (lat, rate) = self.truth.channel(&self.dcg, c, work.transfer as u64);
+        self.fluid.start(work.transfer, c, self.now, lat, rate, work.size);
+        self.transfers.insert(work.transfer, (work.payload, self.now));
+    }
+    fn wait(&mut self, wake: Option<Seconds>) -> Result<Vec<Done>, String> {
+        loop {
+            let next_exec = self.pending.peek().map(|r| r.0 .0);
+            let next_flow = self.fluid.next_event(&self.dcg, self.now);
+            let t = [next_exec, next_flow, wake].into_iter().flatten().min();
+            let Some(t) = t else {
+                return Err("the virtual clock has nothing to wait for".into());
+            };
+            let t = t.max(self.now);
+            let finished = self.fluid.advance(&self.dcg, self.now, t);
+            self.now = t;
+            let mut out = Vec::new();
+            for x in finished {
+                let (payload, started) = self.transfers.remove(&x).expect("transfer in flight");
+                out.push(Done::Transfer { transfer: x, payload: Ok(payload), started, ended: t });
+            }
+            while let Some(&Reverse((end, _, e))) = self.pending.peek() {
+                if end > t {
+                    break;
+                }
+                self.pending.pop();
+                let (ctx, result, started) = self.results.remove(&e).expect("exec in flight");
+                out.push(Done::Exec { exec: e, ctx, result, started, ended: end });
+            }
+            if !out.is_empty() {
+                return Ok(out);
+            }
+            if wake.is_some_and(|w| t >= w) {
+                return Ok(vec![Done::Wake]);
+            }
+        }
+    }
+    fn charge(&mut self, wall: Duration) -> Seconds {
+        self.now + Seconds(wall.as_secs_f64() * self.wall_scale)
+    }
+    fn name(&self) -> &'static str {
+        "virtual"
+    }
+    fn inject(&mut self, dcg: &Dcg, fault: &crate::runtime::Fault) {
+        use crate::runtime::Fault;
+        match fault {
+            Fault::SlowDevice { prefix, factor } => {
+                for d in dcg.dev_ids().filter(|&d| dcg.compute(d).name.starts_with(prefix.as_str())) {
+                    self.truth.scale_device(d, *factor);
+                }
+            }
+            Fault::SlowChannel { prefix, factor } => {
+                for c in dcg.chan_ids().filter(|&c| dcg.channel(c).name.starts_with(prefix.as_str())) {
+                    self.truth.scale_channel(c, *factor);
+                }
+            }
+        }
+    }
+}

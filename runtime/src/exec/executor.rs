@@ -1,0 +1,667 @@
+//! The executor: follows every timeline in order, starts a task once its dependencies have
+//! finished (and, for a T-job, once its target memory really has room), feeds measured
+//! times to the model, places what jobs create, merges mergeable blocks, checks predictions
+//! and asks the scheduler for more when a device runs out of planned work.
+
+use super::clock::{Clock, Done};
+use crate::backend::{MemoryStore, TransferWork, Work};
+use crate::data::{DataId, DataTable, Payload, Semantics};
+use crate::dcg::{Dcg, DevId, MemId};
+use crate::job::{DataRef, Job, JobCtx, JobId, JobKind, JobSpec, JobState, JobTable, KindId};
+use crate::predict::Predictor;
+use crate::report::{ChannelReport, DeviceReport, LinkReport, MemoryReport, PredictionReport, Report};
+use crate::runtime::RunError;
+use crate::sched::{Finished, PlanCtx, Scheduler};
+use crate::schedule::{Schedule, TaskState};
+use crate::timeline::{Interval, Task};
+use crate::timing::TimingModel;
+use crate::units::{Bytes, Seconds};
+use std::collections::{HashMap, HashSet};
+use std::time::Instant;
+
+/// Queued jobs that a new mergeable block may join: same kind, same other inputs, the
+/// mergeable input of the same class and key in the same memory.
+type MergeKey = (KindId, Vec<DataId>, usize, u16, u64, MemId);
+
+pub(crate) struct Executor<'a> {
+    pub dcg: &'a Dcg,
+    pub kinds: &'a [JobKind],
+    pub data: DataTable,
+    pub jobs: JobTable,
+    pub sched: Schedule,
+    pub model: TimingModel,
+    pub stores: Vec<Box<dyn MemoryStore>>,
+    pub clock: Box<dyn Clock + 'a>,
+    pub scheduler: Box<dyn Scheduler>,
+    pub predictor: Option<Box<dyn Predictor>>,
+    pub predict_depth: usize,
+    pub runnable: Vec<Vec<bool>>,
+    pub validate: bool,
+    pub faults: Vec<(Seconds, crate::runtime::Fault)>,
+    running_dev: Vec<Option<u32>>,
+    running_chan: Vec<Option<u32>>,
+    not_before: HashMap<Task, Seconds>,
+    used: Vec<u64>,
+    peak: Vec<u64>,
+    devs: Vec<DeviceReport>,
+    chans: Vec<ChannelReport>,
+    link_bytes: Vec<u64>,
+    last_t: Seconds,
+    sched_s: f64,
+    rounds: u64,
+    merged: u64,
+    merge_index: HashMap<MergeKey, JobId>,
+    predicted_for: HashSet<JobId>,
+    predictions: (u64, u64),
+    dirty: bool,
+}
+
+impl<'a> Executor<'a> {
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        dcg: &'a Dcg,
+        kinds: &'a [JobKind],
+        data: DataTable,
+        jobs: JobTable,
+        sched: Schedule,
+        model: TimingModel,
+        stores: Vec<Box<dyn MemoryStore>>,
+        clock: Box<dyn Clock + 'a>,
+        scheduler: Box<dyn Scheduler>,
+    ) -> Executor<'a> {
+        let runnable = kinds
+            .iter()
+            .map(|k| dcg.computes().iter().map(|d| k.backends.iter().any(|b| *b == d.backend)).collect())
+            .collect();
+        let used: Vec<u64> = stores.iter().map(|s| s.bytes().0).collect();
+        Executor {
+            dcg,
+            kinds,
+            data,
+            jobs,
+            sched,
+            model,
+            stores,
+            clock,
+            scheduler,
+            predictor: None,
+            predict_depth: 0,
+            runnable,
+            validate: cfg!(debug_assertions),
+            faults: Vec::new(),
+            running_dev: vec![None; dcg.computes().len()],
+            running_chan: vec![None; dcg.channels().len()],
+            not_before: HashMap::new(),
+            peak: used.clone(),
+            used,
+            devs: dcg
+                .computes()
+                .iter()
+                .map(|d| DeviceReport { name: d.name.clone(), class: dcg.class_name(d.class).into(), backend: d.backend.clone(), ..Default::default() })
+                .collect(),
+            chans: dcg.channels().iter().map(|c| ChannelReport { name: c.name.clone(), kind: c.kind.clone(), ..Default::default() }).collect(),
+            link_bytes: vec![0; dcg.links().len()],
+            last_t: Seconds::ZERO,
+            sched_s: 0.0,
+            rounds: 0,
+            merged: 0,
+            merge_index: HashMap::new(),
+            predicted_for: HashSet::new(),
+            predictions: (0, 0),
+            dirty: true,
+        }
+    }
+
+    fn kernels_ok(&self) -> impl Fn(KindId, &str) -> bool + '_ {
+        move |k: KindId, backend: &str| self.kinds[k.index()].backends.iter().any(|b| b == backend)
+    }
+
+    /// Runs until no work is left. Returns the report.
+    pub fn run(&mut self) -> Result<Report, RunError> {
+        for j in self.jobs.queue().iter().copied().collect::<Vec<_>>() {
+            self.index_for_merge(j);
+        }
+        self.faults.sort_by(|a, b| a.0.cmp(&b.0));
+        loop {
+            self.apply_faults();
+            if self.dirty && self.wants_plan() {
+                self.plan_round()?;
+            }
+            self.start_ready()?;
+            if self.finished() {
+                break;
+            }
+            let busy = self.running_dev.iter().any(|r| r.is_some()) || self.running_chan.iter().any(|r| r.is_some());
+            let wake = self.next_wake();
+            if !busy && wake.is_none() {
+                // Nothing runs and nothing can start: plan, or report why not.
+                self.plan_round()?;
+                self.start_ready()?;
+                let busy = self.running_dev.iter().any(|r| r.is_some()) || self.running_chan.iter().any(|r| r.is_some());
+                if !busy && self.next_wake().is_none() {
+                    return Err(self.stalled());
+                }
+                continue;
+            }
+            let done = self.clock.wait(wake).map_err(|m| RunError::Backend { message: m })?;
+            self.account(self.clock.now());
+            for d in done {
+                match d {
+                    Done::Exec { exec, ctx, result, started, ended } => self.exec_done(exec, ctx, result, started, ended)?,
+                    Done::Transfer { transfer, payload, started, ended } => self.transfer_done(transfer, payload, started, ended)?,
+                    Done::Wake => {}
+                }
+            }
+        }
+        if self.validate {
+            self.sched.validate(self.dcg, &self.kernels_ok()).map_err(RunError::Invalid)?;
+        }
+        Ok(self.report())
+    }
+
+    fn apply_faults(&mut self) {
+        let now = self.clock.now();
+        while self.faults.first().is_some_and(|f| f.0 <= now) {
+            let (_, f) = self.faults.remove(0);
+            tracing::info!(?f, "fault injected");
+            self.clock.inject(self.dcg, &f);
+        }
+    }
+
+    fn wants_plan(&self) -> bool {
+        !self.jobs.queue().is_empty() && self.sched.devices.iter().enumerate().any(|(i, tl)| tl.idle() && self.running_dev[i].is_none())
+    }
+
+    fn finished(&self) -> bool {
+        self.jobs.queue().iter().all(|&j| self.jobs.get(j).predicted)
+            && self.jobs.blocked() == 0
+            && self.running_dev.iter().all(|r| r.is_none())
+            && self.running_chan.iter().all(|r| r.is_none())
+            && self.sched.devices.iter().all(|t| t.pending().iter().all(|e| self.is_predicted(e.1)))
+            && self.sched.channels.iter().all(|t| t.idle())
+    }
+
+    fn is_predicted(&self, t: Task) -> bool {
+        matches!(t, Task::Exec(e) if self.sched.execs[e as usize].predicted)
+    }
+
+    fn next_wake(&self) -> Option<Seconds> {
+        let now = self.clock.now();
+        let fault = self.faults.first().map(|f| f.0).filter(|&t| t > now);
+        self.not_before.values().copied().filter(|&t| t > now).chain(fault).min()
+    }
+
+    fn plan_round(&mut self) -> Result<(), RunError> {
+        self.dirty = false;
+        self.predict();
+        let now = self.clock.now();
+        let t0 = Instant::now();
+        let before = self.sched.execs.len();
+        let before_x = self.sched.transfers.len();
+        let placed = {
+            let mut ctx = PlanCtx::new(now, self.dcg, &self.model, self.kinds, &self.data, &mut self.jobs, &mut self.sched, &self.runnable);
+            self.scheduler.plan(&mut ctx).map_err(RunError::Place)?;
+            ctx.placed.len()
+        };
+        let wall = t0.elapsed();
+        self.sched_s += wall.as_secs_f64();
+        self.rounds += 1;
+        let ready_at = self.clock.charge(wall);
+        if ready_at > now {
+            for e in before..self.sched.execs.len() {
+                self.not_before.insert(Task::Exec(e as u32), ready_at);
+            }
+            for x in before_x..self.sched.transfers.len() {
+                self.not_before.insert(Task::Transfer(x as u32), ready_at);
+            }
+        }
+        self.drain_evictions();
+        if self.validate {
+            self.sched.validate(self.dcg, &self.kernels_ok()).map_err(RunError::Invalid)?;
+        }
+        tracing::debug!(placed, rounds = self.rounds, "planning round");
+        Ok(())
+    }
+
+    fn predict(&mut self) {
+        let Some(p) = self.predictor.as_mut() else { return };
+        if self.predict_depth == 0 {
+            return;
+        }
+        let now = self.clock.now();
+        // Real jobs not yet run, and predictions shallower than the depth limit.
+        let mut frontier: Vec<JobId> = self
+            .jobs
+            .iter()
+            .filter(|j| matches!(j.state, JobState::Queued | JobState::Planned) && !self.predicted_for.contains(&j.id))
+            .map(|j| j.id)
+            .collect();
+        while let Some(j) = frontier.pop() {
+            let depth = {
+                let mut d = 0;
+                let mut cur = self.jobs.get(j);
+                while cur.predicted {
+                    d += 1;
+                    match cur.parent {
+                        Some(p) => cur = self.jobs.get(p),
+                        None => break,
+                    }
+                }
+                d
+            };
+            self.predicted_for.insert(j);
+            if depth >= self.predict_depth {
+                continue;
+            }
+            let job = self.jobs.get(j).clone();
+            for pr in p.predict(&job, &self.data) {
+                let spec = JobSpec { kind: pr.kind, inputs: pr.inputs, after: vec![j], output_estimate: Bytes::ZERO, size_hint: Some(pr.sizes) };
+                let id = self.jobs.submit(spec, Some(j), true, now);
+                self.predictions.0 += 1;
+                frontier.push(id);
+            }
+        }
+    }
+
+    fn start_ready(&mut self) -> Result<(), RunError> {
+        let now = self.clock.now();
+        for d in 0..self.dcg.computes().len() {
+            if self.running_dev[d].is_some() {
+                continue;
+            }
+            let Some(Task::Exec(e)) = self.sched.devices[d].next() else { continue };
+            let ex = &self.sched.execs[e as usize];
+            if ex.predicted || !self.deps_done(&ex.deps) || self.not_before.get(&Task::Exec(e)).is_some_and(|&t| t > now) {
+                continue;
+            }
+            let m = self.dcg.compute(DevId(d as u32)).memory;
+            if self.used[m.index()] + ex.reserve.0 > self.dcg.memory(m).capacity.0 {
+                continue;
+            }
+            let ex = ex.clone();
+            let mut inputs = Vec::with_capacity(ex.inputs.len());
+            for &x in &ex.inputs {
+                let Some(p) = self.stores[m.index()].get(x) else {
+                    return Err(RunError::Internal(format!("E-job {e} on {} started without input {x:?} in {}", self.dcg.computes()[d].name, self.dcg.memory(m).name)));
+                };
+                inputs.push(p);
+            }
+            self.add_used(m, ex.reserve.0 as i64);
+            let job = ex.jobs[0];
+            for &j in &ex.jobs {
+                self.jobs.set_state(j, JobState::Running);
+            }
+            self.sched.execs[e as usize].state = TaskState::Running;
+            self.running_dev[d] = Some(e);
+            let ctx = JobCtx::new(job, ex.kind, self.dcg.computes()[d].name.clone(), ex.inputs.clone(), inputs);
+            let kernel = self.kinds[ex.kind.index()].host.clone();
+            self.clock.start_exec(DevId(d as u32), Work { exec: e, ctx, kernel }, &ex.sizes);
+        }
+        for c in 0..self.dcg.channels().len() {
+            if self.running_chan[c].is_some() {
+                continue;
+            }
+            let Some(Task::Transfer(x)) = self.sched.channels[c].next() else { continue };
+            let t = &self.sched.transfers[x as usize];
+            if !self.deps_done(&t.deps) || self.not_before.get(&Task::Transfer(x)).is_some_and(|&w| w > now) {
+                continue;
+            }
+            let ch = self.dcg.channel(t.chan);
+            // Room must really be there: victims leave when their last reader finishes.
+            if self.used[ch.to.index()] + t.size.0 > self.dcg.memory(ch.to).capacity.0 {
+                continue;
+            }
+            let Some(payload) = self.stores[ch.from.index()].get(t.data) else {
+                return Err(RunError::Internal(format!("T-job {x} on {} started without {:?} at its source", ch.name, t.data)));
+            };
+            let (to, size, data) = (ch.to, t.size, t.data);
+            self.add_used(to, size.0 as i64);
+            self.sched.transfers[x as usize].state = TaskState::Running;
+            self.running_chan[c] = Some(x);
+            self.clock.start_transfer(crate::dcg::ChanId(c as u32), TransferWork { transfer: x, data, size, payload });
+        }
+        Ok(())
+    }
+
+    fn deps_done(&self, deps: &[Task]) -> bool {
+        deps.iter().all(|&t| self.sched.task_state(t) == TaskState::Done)
+    }
+
+    fn add_used(&mut self, m: MemId, delta: i64) {
+        let u = &mut self.used[m.index()];
+        *u = (*u as i64 + delta).max(0) as u64;
+        self.peak[m.index()] = self.peak[m.index()].max(*u);
+    }
+
+    /// Device time since the last event: busy, waiting for inputs, or idle.
+    fn account(&mut self, now: Seconds) {
+        let dt = (now - self.last_t).0;
+        if dt <= 0.0 {
+            return;
+        }
+        for d in 0..self.devs.len() {
+            if self.running_dev[d].is_some() {
+                continue;
+            }
+            if self.sched.devices[d].pending().iter().any(|e| !self.is_predicted(e.1)) {
+                self.devs[d].fetch_s += dt;
+            } else {
+                self.devs[d].idle_s += dt;
+            }
+        }
+        self.last_t = now;
+    }
+
+    fn drop_payload(&mut self, m: MemId, d: DataId) {
+        if let Some(_p) = self.stores[m.index()].remove(d) {
+            let size = self.data.size(d).0 as i64;
+            self.add_used(m, -size);
+        }
+    }
+
+    fn drain_evictions(&mut self) {
+        let ev = std::mem::take(&mut self.sched.evictions);
+        for (m, d) in ev {
+            self.drop_payload(m, d);
+        }
+    }
+
+    fn exec_done(&mut self, e: u32, mut ctx: JobCtx, result: Result<(), String>, started: Seconds, ended: Seconds) -> Result<(), RunError> {
+        let ex = self.sched.execs[e as usize].clone();
+        let d = ex.device;
+        let dev = self.dcg.compute(d);
+        let m = dev.memory;
+        if let Err(message) = result {
+            return Err(RunError::Kernel { job: ex.jobs[0], kind: self.kinds[ex.kind.index()].name.clone(), device: dev.name.clone(), message });
+        }
+        self.running_dev[d.index()] = None;
+        self.sched.execs[e as usize].state = TaskState::Done;
+        self.sched.execs[e as usize].actual = Some(Interval::new(started, ended));
+        self.sched.devices[d.index()].finish_next(Task::Exec(e), ended);
+        let dur = ended - started;
+        let setup = self.model.exec_params(dev.class, ex.kind).setup;
+        self.devs[d.index()].busy_s += dur.0;
+        self.devs[d.index()].setup_s += setup.0.min(dur.0);
+        self.devs[d.index()].jobs += 1;
+        self.model.observe_exec(dev.class, ex.kind, &ex.sizes, dur);
+
+        if ex.reserve > Bytes::ZERO {
+            self.sched.residency[m.index()].unreserve(ex.reserve);
+            self.add_used(m, -(ex.reserve.0 as i64));
+        }
+        for &x in &ex.inputs {
+            if self.sched.residency[m.index()].unpin(x) {
+                self.drop_payload(m, x);
+            }
+        }
+        for &i in &ctx.consumed {
+            let x = ex.inputs[i];
+            if self.data.semantics(x) == Semantics::Replicable {
+                return Err(RunError::Internal(format!("job kind `{}` consumed replicable input {x:?}", self.kinds[ex.kind.index()].name)));
+            }
+            self.sched.residency[m.index()].remove(x);
+            self.sched.note_release(m, self.data.size(x), ended);
+            self.drop_payload(m, x);
+            self.data.retire(x);
+        }
+
+        // Created blocks: merge into a queued job's block where one waits here, else place.
+        let created = std::mem::take(&mut ctx.created);
+        let spawned = std::mem::take(&mut ctx.spawned);
+        let mut ids: Vec<Option<DataId>> = vec![None; created.len()];
+        let mut absorbed: Vec<bool> = vec![false; spawned.len()];
+        let mut payloads: Vec<Option<Payload>> = created.iter().map(|c| Some(c.1.clone())).collect();
+        for (si, req) in spawned.iter().enumerate() {
+            if let Some(target) = self.try_merge(req, &created, &mut payloads, m, ended) {
+                absorbed[si] = true;
+                tracing::trace!(?target, "merged into queued job");
+            }
+        }
+        for (ci, (info, _)) in created.iter().enumerate() {
+            let Some(p) = payloads[ci].take() else { continue };
+            let id = self.data.add(info.clone());
+            let evictable = false;
+            self.sched.place_initial(m, id, info.size, evictable, ended).map_err(|over| RunError::Capacity {
+                memory: self.dcg.memory(m).name.clone(),
+                over,
+                what: format!("job kind `{}` created {} more than fits", self.kinds[ex.kind.index()].name, info.size),
+            })?;
+            self.drain_evictions();
+            self.stores[m.index()].put(id, p, info.size).map_err(|e| RunError::Backend { message: e.to_string() })?;
+            self.add_used(m, info.size.0 as i64);
+            if self.used[m.index()] > self.dcg.memory(m).capacity.0 {
+                return Err(RunError::Capacity { memory: self.dcg.memory(m).name.clone(), over: Bytes(self.used[m.index()] - self.dcg.memory(m).capacity.0), what: "blocks created by jobs".into() });
+            }
+            ids[ci] = Some(id);
+        }
+        let parent = ex.jobs[0];
+        let mut spawned_jobs = Vec::new();
+        for (si, req) in spawned.into_iter().enumerate() {
+            if absorbed[si] {
+                self.merged += 1;
+                continue;
+            }
+            let inputs = req
+                .inputs
+                .iter()
+                .map(|r| match *r {
+                    DataRef::Existing(x) => Ok(x),
+                    DataRef::Created(i) => ids.get(i).copied().flatten().ok_or_else(|| RunError::Internal(format!("spawn refers to created block {i}, which was not created"))),
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            let spec = JobSpec { kind: req.kind, inputs, after: req.after, output_estimate: req.output_estimate, size_hint: None };
+            let id = self.jobs.submit(spec, Some(parent), false, ended);
+            self.index_for_merge(id);
+            spawned_jobs.push(id);
+        }
+        for &j in &ex.jobs {
+            self.jobs.set_state(j, JobState::Done);
+        }
+        self.check_predictions(parent, &spawned_jobs);
+        self.scheduler.on_finish(&Finished { device: d, jobs: &ex.jobs, started, ended });
+        self.dirty = true;
+        Ok(())
+    }
+
+    /// Where a spawn's mergeable input, just created here, can join the same block of a
+    /// queued job, merges the payloads and returns that job.
+    fn try_merge(&mut self, req: &crate::job::SpawnReq, created: &[(crate::data::DataInfo, Payload)], payloads: &mut [Option<Payload>], m: MemId, now: Seconds) -> Option<JobId> {
+        let (pos, ci) = req.inputs.iter().enumerate().find_map(|(p, r)| match *r {
+            DataRef::Created(i) if self.data.class(created[i].0.class).semantics == Semantics::Mergeable => Some((p, i)),
+            _ => None,
+        })?;
+        let others: Option<Vec<DataId>> = req.inputs.iter().enumerate().filter(|(p, _)| *p != pos).map(|(_, r)| if let DataRef::Existing(x) = *r { Some(x) } else { None }).collect();
+        let info = &created[ci].0;
+        let key: MergeKey = (req.kind, others?, pos, info.class.0, info.merge_key, m);
+        let target = *self.merge_index.get(&key)?;
+        let tj = self.jobs.get(target);
+        if tj.state != JobState::Queued || tj.predicted {
+            self.merge_index.remove(&key);
+            return None;
+        }
+        let into = tj.inputs[pos];
+        if !self.sched.residency[m.index()].contains(into) {
+            self.merge_index.remove(&key);
+            return None;
+        }
+        let old = self.stores[m.index()].get(into)?;
+        let add = payloads[ci].clone()?;
+        let new_size = self.data.size(into) + info.size;
+        if !self.sched.resize(m, into, new_size, now) {
+            return None;
+        }
+        let merge = self.data.class(info.class).merge.clone().expect("mergeable class has a merge function");
+        let merged = merge(vec![old, add]);
+        self.stores[m.index()].put(into, merged, new_size).ok()?;
+        self.add_used(m, info.size.0 as i64);
+        self.data.set_size(into, new_size);
+        payloads[ci] = None;
+        Some(target)
+    }
+
+    fn index_for_merge(&mut self, j: JobId) {
+        let job = self.jobs.get(j);
+        if job.predicted {
+            return;
+        }
+        let Some(pos) = job.inputs.iter().position(|&x| self.data.semantics(x) == Semantics::Mergeable) else { return };
+        let x = job.inputs[pos];
+        let Some((m, _)) = self.sched.sources(x).first().copied() else { return };
+        let others: Vec<DataId> = job.inputs.iter().enumerate().filter(|(p, _)| *p != pos).map(|(_, &d)| d).collect();
+        let info = self.data.info(x);
+        self.merge_index.insert((job.kind, others, pos, info.class.0, info.merge_key, m), j);
+    }
+
+    /// The parent finished: confirm or drop each of its predicted children.
+    fn check_predictions(&mut self, parent: JobId, spawned: &[JobId]) {
+        let children: Vec<JobId> = self.jobs.iter().filter(|j| j.predicted && j.parent == Some(parent) && j.state != JobState::Discarded).map(|j| j.id).collect();
+        if children.is_empty() && self.predictor.is_none() {
+            return;
+        }
+        let real: Vec<Job> = spawned.iter().map(|&s| self.jobs.get(s).clone()).collect();
+        if let Some(p) = self.predictor.as_mut() {
+            let pj = self.jobs.get(parent).clone();
+            p.observe(&pj, &real, &self.data);
+        }
+        for c in children {
+            let pc = self.jobs.get(c).clone();
+            let confirmed = real.iter().any(|r| r.kind == pc.kind && pc.inputs.iter().all(|x| r.inputs.contains(x)));
+            if confirmed {
+                self.predictions.1 += 1;
+            }
+            self.drop_prediction(c);
+        }
+    }
+
+    fn drop_prediction(&mut self, j: JobId) {
+        let grandchildren: Vec<JobId> = self.jobs.iter().filter(|x| x.predicted && x.parent == Some(j) && x.state != JobState::Discarded).map(|x| x.id).collect();
+        match self.jobs.get(j).state {
+            JobState::Queued => self.jobs.discard_queued(j),
+            JobState::Planned => {
+                if let Some(e) = self.jobs.exec_of(j) {
+                    self.cancel_exec(e);
+                }
+                self.jobs.set_state(j, JobState::Discarded);
+            }
+            _ => {}
+        }
+        for g in grandchildren {
+            self.drop_prediction(g);
+        }
+    }
+
+    fn cancel_exec(&mut self, e: u32) {
+        let ex = self.sched.execs[e as usize].clone();
+        if ex.state != TaskState::Planned {
+            return;
+        }
+        self.sched.devices[ex.device.index()].remove(Task::Exec(e));
+        self.sched.execs[e as usize].state = TaskState::Cancelled;
+        let m = self.dcg.compute(ex.device).memory;
+        for &x in &ex.inputs {
+            if self.sched.residency[m.index()].unpin(x) {
+                self.drop_payload(m, x);
+            }
+        }
+        if ex.reserve > Bytes::ZERO {
+            self.sched.residency[m.index()].unreserve(ex.reserve);
+        }
+        self.not_before.remove(&Task::Exec(e));
+    }
+
+    fn transfer_done(&mut self, x: u32, payload: Result<Payload, String>, started: Seconds, ended: Seconds) -> Result<(), RunError> {
+        let t = self.sched.transfers[x as usize].clone();
+        let ch = self.dcg.channel(t.chan);
+        let payload = payload.map_err(|m| RunError::Backend { message: format!("{}: {m}", ch.name) })?;
+        self.running_chan[t.chan.index()] = None;
+        self.sched.transfers[x as usize].state = TaskState::Done;
+        self.sched.transfers[x as usize].actual = Some(Interval::new(started, ended));
+        self.sched.channels[t.chan.index()].finish_next(Task::Transfer(x), ended);
+        for l in &ch.links {
+            self.sched.links[l.index()].finish(Task::Transfer(x), ended);
+            self.link_bytes[l.index()] += t.size.0;
+        }
+        self.model.observe_transfer(t.chan, t.size, ended - started);
+        let cs = &mut self.chans[t.chan.index()];
+        cs.transfers += 1;
+        cs.bytes += t.size.0;
+        cs.busy_s += (ended - started).0;
+        self.stores[ch.to.index()].put(t.data, payload, t.size).map_err(|e| RunError::Backend { message: e.to_string() })?;
+        if let Some(c) = self.sched.residency[ch.to.index()].get_mut(t.data) {
+            c.ready = c.ready.min(ended);
+        }
+        let released = self.sched.residency[ch.from.index()].unpin(t.data);
+        if t.moves || released {
+            self.drop_payload(ch.from, t.data);
+        }
+        self.not_before.remove(&Task::Transfer(x));
+        self.dirty = true;
+        Ok(())
+    }
+
+    fn stalled(&self) -> RunError {
+        let mut why = Vec::new();
+        for (d, tl) in self.sched.devices.iter().enumerate() {
+            if let Some(Task::Exec(e)) = tl.next() {
+                let ex = &self.sched.execs[e as usize];
+                let waiting: Vec<String> = ex.deps.iter().filter(|&&t| self.sched.task_state(t) != TaskState::Done).map(|t| format!("{t:?}")).collect();
+                why.push(format!("{} waits for {}", self.dcg.computes()[d].name, waiting.join(", ")));
+            }
+        }
+        let queued = self.jobs.queue().len();
+        if queued > 0 {
+            why.push(format!("{queued} queued jobs the scheduler `{}` placed nowhere", self.scheduler.name()));
+        }
+        if self.jobs.blocked() > 0 {
+            why.push(format!("{} jobs wait for jobs that were never planned", self.jobs.blocked()));
+        }
+        RunError::Stalled { detail: why.join("; ") }
+    }
+
+    fn report(&self) -> Report {
+        let makespan = self.clock.now().0;
+        let mut chans = self.chans.clone();
+        for (i, c) in chans.iter_mut().enumerate() {
+            let cap = self.dcg.channels()[i].params.bandwidth.0 * makespan;
+            c.utilization = if cap > 0.0 { c.bytes as f64 / cap } else { 0.0 };
+        }
+        let links = self
+            .dcg
+            .links()
+            .iter()
+            .enumerate()
+            .map(|(i, l)| {
+                let cap = l.bandwidth.0 * makespan;
+                LinkReport { name: l.name.clone(), bytes: self.link_bytes[i], utilization: if cap > 0.0 { self.link_bytes[i] as f64 / cap } else { 0.0 } }
+            })
+            .collect();
+        let memories = self
+            .dcg
+            .memories()
+            .iter()
+            .enumerate()
+            .map(|(i, m)| MemoryReport { name: m.name.clone(), kind: m.kind.clone(), capacity_bytes: m.capacity.0, peak_bytes: self.peak[i] })
+            .collect();
+        let (predicted, confirmed) = self.predictions;
+        Report {
+            clock: self.clock.name().into(),
+            scheduler: self.scheduler.name().into(),
+            cluster: String::new(),
+            makespan_s: makespan,
+            jobs_run: self.devs.iter().map(|d| d.jobs).sum(),
+            jobs_merged: self.merged,
+            transfers: chans.iter().map(|c| c.transfers).sum(),
+            bytes_moved: chans.iter().map(|c| c.bytes).sum(),
+            scheduler_s: self.sched_s,
+            planning_rounds: self.rounds,
+            devices: self.devs.clone(),
+            channels: chans,
+            links,
+            memories,
+            prediction: PredictionReport { predicted, confirmed, accuracy: if predicted > 0 { confirmed as f64 / predicted as f64 } else { 0.0 } },
+            model: self.model.error(),
+            peak_rss_bytes: crate::report::peak_rss_bytes(),
+            app: Default::default(),
+        }
+    }
+}

@@ -1,0 +1,6 @@
+//! Executing a schedule on the real or the virtual clock.
+
+pub mod clock;
+pub(crate) mod executor;
+pub mod store;
+pub mod truth;

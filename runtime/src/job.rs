@@ -1,0 +1,264 @@
+//! E-jobs: kinds registered by the app, jobs with explicit dependencies, and the context a
+//! kernel runs in.
+
+use crate::data::{DataId, DataInfo, Payload};
+use crate::dcg::id;
+use crate::timing::ExecParams;
+use crate::units::{Bytes, Seconds};
+use std::any::Any;
+use std::sync::Arc;
+
+id!(
+    /// A job kind registered by the app.
+    KindId, u16
+);
+id!(
+    /// A job. Ids are never reused.
+    JobId, u64
+);
+
+/// The host implementation of a job kind: what the CPU backend and the virtual clock run.
+/// An `Err` fails the run with the job named.
+pub type HostKernel = Arc<dyn Fn(&mut JobCtx) -> Result<(), String> + Send + Sync>;
+
+#[derive(Clone)]
+pub struct JobKind {
+    pub name: String,
+    /// Backends with a kernel for this kind. A scheduler never places a job on a device
+    /// whose backend is not listed.
+    pub backends: Vec<String>,
+    pub host: HostKernel,
+    /// Planning constants where the spec gives none for a device class.
+    pub cost: ExecParams,
+}
+
+impl std::fmt::Debug for JobKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("JobKind").field("name", &self.name).field("backends", &self.backends).finish()
+    }
+}
+
+/// A job as the app submits it.
+#[derive(Clone, Debug, Default)]
+pub struct JobSpec {
+    pub kind: KindId,
+    pub inputs: Vec<DataId>,
+    /// Jobs that must finish first (ordering without data).
+    pub after: Vec<JobId>,
+    /// Bytes of new data the job will create, reserved in its memory while it runs.
+    pub output_estimate: Bytes,
+    /// Input sizes for the timing model when they differ from the inputs' (predictions).
+    pub size_hint: Option<Vec<Bytes>>,
+}
+
+#[derive(Clone, Debug, PartialEq, Eq, Copy)]
+pub enum JobState {
+    /// In the global queue.
+    Queued,
+    /// On a device's timeline.
+    Planned,
+    Running,
+    Done,
+    /// A predicted job that did not happen, or a member merged into another job.
+    Discarded,
+}
+
+#[derive(Clone, Debug)]
+pub struct Job {
+    pub id: JobId,
+    pub kind: KindId,
+    pub inputs: Vec<DataId>,
+    pub after: Vec<JobId>,
+    pub output_estimate: Bytes,
+    pub size_hint: Option<Vec<Bytes>>,
+    /// The job whose run created this one (or, for a prediction, will create it).
+    pub parent: Option<JobId>,
+    pub predicted: bool,
+    pub enqueued: Seconds,
+    pub state: JobState,
+}
+
+/// A reference to data in a kernel's spawn list: a block that exists, or one this kernel
+/// has just created.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DataRef {
+    Existing(DataId),
+    Created(usize),
+}
+
+#[derive(Clone, Debug)]
+pub struct SpawnReq {
+    pub kind: KindId,
+    pub inputs: Vec<DataRef>,
+    pub after: Vec<JobId>,
+    pub output_estimate: Bytes,
+}
+
+/// What a kernel sees and what it leaves behind. Owned, so a backend can move it to a
+/// worker thread and back.
+pub struct JobCtx {
+    pub job: JobId,
+    pub kind: KindId,
+    /// The compute device's name.
+    pub device: String,
+    pub input_ids: Vec<DataId>,
+    pub inputs: Vec<Payload>,
+    pub(crate) created: Vec<(DataInfo, Payload)>,
+    pub(crate) spawned: Vec<SpawnReq>,
+    pub(crate) consumed: Vec<usize>,
+}
+
+impl std::fmt::Debug for JobCtx {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("JobCtx").field("job", &self.job).field("device", &self.device).field("inputs", &self.input_ids).finish()
+    }
+}
+
+impl JobCtx {
+    pub(crate) fn new(job: JobId, kind: KindId, device: String, input_ids: Vec<DataId>, inputs: Vec<Payload>) -> JobCtx {
+        JobCtx { job, kind, device, input_ids, inputs, created: Vec::new(), spawned: Vec::new(), consumed: Vec::new() }
+    }
+
+    /// Input `i` as its concrete type. A wrong type is a bug in the app: it panics.
+    pub fn input<T: Any>(&self, i: usize) -> &T {
+        self.inputs[i].downcast_ref::<T>().unwrap_or_else(|| {
+            panic!("input {i} of job {:?} is not a {}", self.job, std::any::type_name::<T>())
+        })
+    }
+
+    /// Creates a block in this device's memory; `info.size` must be its real size.
+    pub fn create(&mut self, info: DataInfo, payload: Payload) -> DataRef {
+        self.created.push((info, payload));
+        DataRef::Created(self.created.len() - 1)
+    }
+
+    pub fn spawn(&mut self, req: SpawnReq) {
+        self.spawned.push(req);
+    }
+
+    /// Marks input `i` used up: the runtime drops the block when the job has finished (a
+    /// ray queue whose rays were traced). Only movable or mergeable inputs may be consumed.
+    pub fn consume(&mut self, i: usize) {
+        if !self.consumed.contains(&i) {
+            self.consumed.push(i);
+        }
+    }
+
+    /// Bytes created so far.
+    pub fn created_bytes(&self) -> Bytes {
+        self.created.iter().map(|(i, _)| i.size).sum()
+    }
+}
+
+/// All jobs of a run, the global queue of ready jobs, and who waits for whom.
+///
+/// A job is *ready* (in the queue) once every job in its `after` list is planned; inputs
+/// either exist somewhere or are declared outputs of a planned E-job.
+#[derive(Debug, Default, Clone)]
+pub struct JobTable {
+    jobs: Vec<Job>,
+    queue: std::collections::BTreeSet<JobId>,
+    unplanned_deps: std::collections::HashMap<JobId, usize>,
+    dependents: std::collections::HashMap<JobId, Vec<JobId>>,
+    exec_of: std::collections::HashMap<JobId, u32>,
+}
+
+impl JobTable {
+    pub fn get(&self, j: JobId) -> &Job {
+        &self.jobs[j.index()]
+    }
+    pub fn get_mut(&mut self, j: JobId) -> &mut Job {
+        &mut self.jobs[j.index()]
+    }
+    pub fn len(&self) -> usize {
+        self.jobs.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.jobs.is_empty()
+    }
+    pub fn iter(&self) -> impl Iterator<Item = &Job> {
+        self.jobs.iter()
+    }
+    /// The ready jobs, oldest first.
+    pub fn queue(&self) -> &std::collections::BTreeSet<JobId> {
+        &self.queue
+    }
+    /// Jobs submitted but not yet ready.
+    pub fn blocked(&self) -> usize {
+        self.unplanned_deps.len()
+    }
+    /// The E-job a planned job runs in.
+    pub fn exec_of(&self, j: JobId) -> Option<u32> {
+        self.exec_of.get(&j).copied()
+    }
+
+    /// Adds a job; it enters the queue at once unless it waits for unplanned jobs.
+    pub fn submit(&mut self, spec: JobSpec, parent: Option<JobId>, predicted: bool, now: Seconds) -> JobId {
+        let id = JobId(self.jobs.len() as u64);
+        let waiting: Vec<JobId> = spec
+            .after
+            .iter()
+            .copied()
+            .filter(|d| matches!(self.jobs[d.index()].state, JobState::Queued) || self.unplanned_deps.contains_key(d))
+            .collect();
+        for d in &waiting {
+            self.dependents.entry(*d).or_default().push(id);
+        }
+        self.jobs.push(Job {
+            id,
+            kind: spec.kind,
+            inputs: spec.inputs,
+            after: spec.after,
+            output_estimate: spec.output_estimate,
+            size_hint: spec.size_hint,
+            parent,
+            predicted,
+            enqueued: now,
+            state: JobState::Queued,
+        });
+        if waiting.is_empty() {
+            self.queue.insert(id);
+        } else {
+            self.unplanned_deps.insert(id, waiting.len());
+        }
+        id
+    }
+
+    /// A queued job was placed in E-job `exec`; jobs waiting only for it become ready and
+    /// are returned.
+    pub fn mark_planned(&mut self, j: JobId, exec: u32) -> Vec<JobId> {
+        let mut ready = Vec::new();
+        assert!(self.queue.remove(&j), "placing job {j:?}, which is not queued");
+        self.jobs[j.index()].state = JobState::Planned;
+        self.exec_of.insert(j, exec);
+        if let Some(ds) = self.dependents.remove(&j) {
+            for d in ds {
+                let n = self.unplanned_deps.get_mut(&d).expect("dependent is blocked");
+                *n -= 1;
+                if *n == 0 {
+                    self.unplanned_deps.remove(&d);
+                    self.queue.insert(d);
+                    ready.push(d);
+                }
+            }
+        }
+        ready
+    }
+
+    /// A queued job leaves without running (absorbed by a merge, or a prediction dropped).
+    pub fn discard_queued(&mut self, j: JobId) {
+        self.queue.remove(&j);
+        self.jobs[j.index()].state = JobState::Discarded;
+    }
+
+    /// A planned job is taken back to the queue (its E-job was cancelled).
+    pub fn requeue(&mut self, j: JobId) {
+        self.exec_of.remove(&j);
+        self.jobs[j.index()].state = JobState::Queued;
+        self.queue.insert(j);
+    }
+
+    pub fn set_state(&mut self, j: JobId, s: JobState) {
+        self.jobs[j.index()].state = s;
+    }
+}

@@ -1,0 +1,31 @@
+//! Job prediction (Sec. 5.2): the app guesses which jobs a job will spawn, so the scheduler
+//! can plan their fetches before they exist.
+//!
+//! A predicted job is submitted like a real one, waits for its parent, and is planned like
+//! any other job. When the parent finishes, each prediction is checked against what the
+//! parent really spawned: a real job of the same kind that reads every block the
+//! prediction named confirms it. Either way the predicted E-job is dropped (the real job is
+//! planned in its place, and finds the prefetched blocks where the prediction put them);
+//! predictions made from a dropped prediction are dropped with it. T-jobs already planned
+//! for a dropped prediction still run: they only warm a cache.
+
+use crate::data::{DataId, DataTable};
+use crate::job::{Job, KindId};
+use crate::units::Bytes;
+
+/// One predicted job.
+#[derive(Debug, Clone)]
+pub struct Prediction {
+    pub kind: KindId,
+    /// Blocks that exist now and the job will read (what is worth prefetching).
+    pub inputs: Vec<DataId>,
+    /// Predicted sizes of all inputs of the real job, for the timing model.
+    pub sizes: Vec<Bytes>,
+}
+
+pub trait Predictor: Send {
+    /// Jobs `job` is expected to spawn when it runs.
+    fn predict(&mut self, job: &Job, data: &DataTable) -> Vec<Prediction>;
+    /// What `job` really spawned, to learn from.
+    fn observe(&mut self, job: &Job, spawned: &[Job], data: &DataTable);
+}

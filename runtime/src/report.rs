@@ -1,0 +1,92 @@
+//! The JSON report every run writes. Fields are added, never renamed (the README documents
+//! the schema).
+
+use crate::timing::ModelError;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct DeviceReport {
+    pub name: String,
+    pub class: String,
+    pub backend: String,
+    pub jobs: u64,
+    /// Running E-jobs.
+    pub busy_s: f64,
+    /// Waiting with planned work whose inputs had not arrived.
+    pub fetch_s: f64,
+    /// The planning model's setup share of `busy_s`.
+    pub setup_s: f64,
+    /// No planned work at all.
+    pub idle_s: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct ChannelReport {
+    pub name: String,
+    pub kind: String,
+    pub transfers: u64,
+    pub bytes: u64,
+    pub busy_s: f64,
+    /// Bytes carried over what the channel's nominal bandwidth could carry in the makespan.
+    pub utilization: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct LinkReport {
+    pub name: String,
+    pub bytes: u64,
+    pub utilization: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct MemoryReport {
+    pub name: String,
+    pub kind: String,
+    pub capacity_bytes: u64,
+    pub peak_bytes: u64,
+}
+
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct PredictionReport {
+    pub predicted: u64,
+    pub confirmed: u64,
+    /// confirmed / predicted (0 when nothing was predicted).
+    pub accuracy: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct Report {
+    pub clock: String,
+    pub scheduler: String,
+    pub cluster: String,
+    pub makespan_s: f64,
+    pub jobs_run: u64,
+    /// Jobs absorbed into another queued job when their mergeable inputs merged.
+    pub jobs_merged: u64,
+    pub transfers: u64,
+    pub bytes_moved: u64,
+    /// Time spent inside the scheduler (measured on the wall clock).
+    pub scheduler_s: f64,
+    pub planning_rounds: u64,
+    pub devices: Vec<DeviceReport>,
+    pub channels: Vec<ChannelReport>,
+    pub links: Vec<LinkReport>,
+    pub memories: Vec<MemoryReport>,
+    pub prediction: PredictionReport,
+    pub model: ModelError,
+    pub peak_rss_bytes: u64,
+    /// Fields the app adds (rays, samples, ...), flattened into the top level.
+    #[serde(flatten)]
+    pub app: BTreeMap<String, serde_json::Value>,
+}
+
+/// The process's peak resident set (VmHWM), where the OS reports it.
+pub fn peak_rss_bytes() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| l.split_whitespace().nth(1).and_then(|k| k.parse::<u64>().ok()))
+        })
+        .map_or(0, |kib| kib * 1024)
+}

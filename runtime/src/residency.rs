@@ -1,0 +1,164 @@
+//! Residency in the plan: per memory device, which blocks are there (or will be), from when,
+//! who still needs them, and how many bytes that takes.
+//!
+//! ## Eviction policy
+//! When a block must come in and the memory is full, replicable copies are chosen as victims
+//! in order of their release time (the planned end of their last planned reader; least
+//! recently needed first). A victim leaves the plan at once — nothing new is planned to read
+//! it here — and leaves the memory when its last planned reader has finished. The block that
+//! is coming in waits for that moment. Never evicted: a home copy (where a data set starts,
+//! or where a job created the block), movable or mergeable data (it would be lost), and the
+//! block being brought in.
+//!
+//! ## Invariant
+//! `used` = bytes of live copies + bytes of victims not yet released + reservations,
+//! and `used ≤ capacity` at every planned instant (checked by `Schedule::validate`).
+
+use crate::data::DataId;
+use crate::units::{Bytes, Seconds};
+use std::collections::HashMap;
+
+#[derive(Clone, Debug)]
+pub struct Copy {
+    pub size: Bytes,
+    /// When the copy can be read or sent from here.
+    pub ready: Seconds,
+    /// Planned tasks that still read this copy.
+    pub pins: u32,
+    /// Planned end of the last of them.
+    pub release: Seconds,
+    /// Whether the copy may be evicted (replicable and not a home copy).
+    pub evictable: bool,
+}
+
+#[derive(Clone, Debug)]
+pub struct Residency {
+    pub capacity: Bytes,
+    copies: HashMap<DataId, Copy>,
+    /// Victims still pinned by planned readers.
+    doomed: HashMap<DataId, Copy>,
+    used: Bytes,
+    reserved: Bytes,
+}
+
+impl Residency {
+    pub fn new(capacity: Bytes) -> Residency {
+        Residency { capacity, copies: HashMap::new(), doomed: HashMap::new(), used: Bytes::ZERO, reserved: Bytes::ZERO }
+    }
+
+    pub fn get(&self, d: DataId) -> Option<&Copy> {
+        self.copies.get(&d)
+    }
+    pub fn get_mut(&mut self, d: DataId) -> Option<&mut Copy> {
+        self.copies.get_mut(&d)
+    }
+    pub fn contains(&self, d: DataId) -> bool {
+        self.copies.contains_key(&d)
+    }
+    pub fn used(&self) -> Bytes {
+        self.used
+    }
+    pub fn copies(&self) -> impl Iterator<Item = (&DataId, &Copy)> {
+        self.copies.iter()
+    }
+
+    /// Adds a copy; the caller made room first ([`make_room`](Self::make_room)).
+    pub fn insert(&mut self, d: DataId, copy: Copy) {
+        let size = copy.size;
+        if let Some(old) = self.copies.insert(d, copy) {
+            self.used -= old.size;
+        }
+        self.used += size;
+    }
+
+    /// Removes a copy now (moved away, merged, retired). Returns it.
+    pub fn remove(&mut self, d: DataId) -> Option<Copy> {
+        let c = self.copies.remove(&d)?;
+        if c.pins == 0 {
+            self.used -= c.size;
+        } else {
+            self.doomed.insert(d, c.clone());
+        }
+        Some(c)
+    }
+
+    /// A planned reader of `d` here, ending at `end`.
+    pub fn pin(&mut self, d: DataId, end: Seconds) {
+        let c = self.copies.get_mut(&d).expect("pinning a block that is not planned here");
+        c.pins += 1;
+        c.release = c.release.max(end);
+    }
+
+    /// A planned reader finished (or was cancelled). Returns true when a doomed copy is now
+    /// free to leave: the executor drops its payload.
+    pub fn unpin(&mut self, d: DataId) -> bool {
+        if let Some(c) = self.copies.get_mut(&d) {
+            c.pins = c.pins.saturating_sub(1);
+            return false;
+        }
+        if let Some(c) = self.doomed.get_mut(&d) {
+            c.pins = c.pins.saturating_sub(1);
+            if c.pins == 0 {
+                let c = self.doomed.remove(&d).expect("present");
+                self.used -= c.size;
+                return true;
+            }
+        }
+        false
+    }
+
+    /// Whether `d` is leaving (doomed, still pinned).
+    pub fn is_doomed(&self, d: DataId) -> bool {
+        self.doomed.contains_key(&d)
+    }
+
+    pub fn reserve(&mut self, b: Bytes) {
+        self.reserved += b;
+        self.used += b;
+    }
+    pub fn unreserve(&mut self, b: Bytes) {
+        self.reserved -= b;
+        self.used -= b;
+    }
+
+    /// Victims that make room for `size` more bytes (never `keep`), and from when the room
+    /// is there; `None` if evicting every evictable copy is not enough.
+    pub fn plan_room(&self, size: Bytes, keep: Option<DataId>) -> Option<(Seconds, Vec<DataId>)> {
+        if self.used + size <= self.capacity {
+            return Some((Seconds::ZERO, Vec::new()));
+        }
+        if size > self.capacity {
+            return None;
+        }
+        let mut need = (self.used + size) - self.capacity;
+        // A release time that is not finite belongs to a reader still being planned.
+        let mut cands: Vec<(&DataId, &Copy)> = self.copies.iter().filter(|(d, c)| c.evictable && c.release.0 < f64::MAX && Some(**d) != keep).collect();
+        cands.sort_by(|a, b| a.1.release.cmp(&b.1.release).then(a.0.cmp(b.0)));
+        let mut t = Seconds::ZERO;
+        let mut victims = Vec::new();
+        for (d, c) in cands {
+            victims.push(*d);
+            t = t.max(c.release);
+            if c.size >= need {
+                return Some((t, victims));
+            }
+            need -= c.size;
+        }
+        None
+    }
+
+    /// From when `size` more bytes fit, without changing anything.
+    pub fn space_from(&self, size: Bytes, keep: Option<DataId>) -> Option<Seconds> {
+        self.plan_room(size, keep).map(|(t, _)| t)
+    }
+
+    /// Evicts victims as [`plan_room`](Self::plan_room) chose them. Returns them and the
+    /// time the room is there.
+    pub fn make_room(&mut self, size: Bytes, keep: Option<DataId>) -> Option<(Seconds, Vec<DataId>)> {
+        let (t, victims) = self.plan_room(size, keep)?;
+        for &v in &victims {
+            self.remove(v);
+        }
+        Some((t, victims))
+    }
+}

@@ -1,0 +1,376 @@
+//! What a scheduler may look at and do during one planning round.
+
+use crate::data::{DataId, DataTable};
+use crate::dcg::{ChanId, Dcg, DevId, LinkId, MemId};
+use crate::job::{JobId, JobKind, JobTable, KindId};
+use crate::route::{sdc, RoutePolicy, Route};
+use crate::schedule::{PlannedExec, Schedule, TaskState};
+use crate::timeline::{Interval, Task};
+use crate::timing::TimingModel;
+use crate::units::{Bytes, Seconds};
+use std::collections::{HashMap, HashSet};
+
+/// Why a job cannot be placed on a device.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum PlaceError {
+    #[error("no kernel for job kind `{kind}` on {device} (backend `{backend}`)")]
+    NoKernel { kind: String, device: String, backend: String },
+    /// The job's inputs and output reservation exceed the device memory: it can never run
+    /// there (StarPU issue 38 livelocks here; kairos refuses).
+    #[error("job {job:?} ({kind}) needs {need:?} in {memory} at once, more than its capacity {capacity:?}")]
+    TooBig { job: JobId, kind: String, need: Bytes, memory: String, capacity: Bytes },
+    /// An input has no path (now) into the device's memory, or no room there yet.
+    #[error("input {data:?} of job {job:?} cannot reach {memory} now")]
+    Unreachable { job: JobId, data: DataId, memory: String },
+    /// A job no device of the cluster can ever run.
+    #[error("job {job:?} ({kind}) can run on no device: {why}")]
+    Unplaceable { job: JobId, kind: String, why: String },
+}
+
+/// A scheduler's forecast of placing a job on a device.
+#[derive(Debug, Clone)]
+pub struct Estimate {
+    pub start: Seconds,
+    pub end: Seconds,
+    /// The device is free from `free`; the job is fetch-free when it can start then.
+    pub free: Seconds,
+    pub fetch_free: bool,
+    /// `T_setup / T_exec`: smaller means coarser work (the GMB tie-breaker).
+    pub setup_ratio: f64,
+}
+
+#[derive(Debug, Clone)]
+struct Cached {
+    route: Option<Route>,
+    chans: Vec<ChanId>,
+    links: Vec<LinkId>,
+    mems: Vec<MemId>,
+}
+
+/// The schedule, the queue and the model, for one planning round at time `now`.
+#[derive(Debug)]
+pub struct PlanCtx<'a> {
+    pub now: Seconds,
+    pub dcg: &'a Dcg,
+    pub model: &'a TimingModel,
+    pub kinds: &'a [JobKind],
+    pub data: &'a DataTable,
+    pub jobs: &'a mut JobTable,
+    pub sched: &'a mut Schedule,
+    /// Kernel availability, `[kind][device]`.
+    runnable: &'a [Vec<bool>],
+    cache: HashMap<(DataId, MemId, Bytes, bool), Cached>,
+    /// E-jobs placed in this round.
+    pub placed: Vec<u32>,
+    /// What the last [`place`](Self::place) changed, for schedulers that cache estimates.
+    pub changed: Change,
+}
+
+/// Channels, links and blocks whose state a placement changed.
+#[derive(Debug, Clone, Default)]
+pub struct Change {
+    pub chans: Vec<ChanId>,
+    pub links: Vec<LinkId>,
+    pub blocks: Vec<DataId>,
+    /// Jobs that became ready because the placed job was their last unplanned dependency.
+    pub ready: Vec<JobId>,
+}
+
+impl<'a> PlanCtx<'a> {
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        now: Seconds,
+        dcg: &'a Dcg,
+        model: &'a TimingModel,
+        kinds: &'a [JobKind],
+        data: &'a DataTable,
+        jobs: &'a mut JobTable,
+        sched: &'a mut Schedule,
+        runnable: &'a [Vec<bool>],
+    ) -> PlanCtx<'a> {
+        PlanCtx { now, dcg, model, kinds, data, jobs, sched, runnable, cache: HashMap::new(), placed: Vec::new(), changed: Change::default() }
+    }
+
+    /// Whether device `d` has a kernel for job kind `k`.
+    pub fn can_run(&self, k: KindId, d: DevId) -> bool {
+        self.runnable[k.index()][d.index()]
+    }
+
+    /// When device `d` is free for new work.
+    pub fn device_free(&self, d: DevId) -> Seconds {
+        self.sched.device_free(d, self.now)
+    }
+
+    /// Ready jobs, oldest first.
+    pub fn queue(&self) -> Vec<JobId> {
+        self.jobs.queue().iter().copied().collect()
+    }
+
+    fn memory_need(&self, j: JobId) -> Bytes {
+        let job = self.jobs.get(j);
+        let mut seen = HashSet::new();
+        let inputs: Bytes = job.inputs.iter().filter(|d| seen.insert(**d)).map(|&d| self.data.size(d)).sum();
+        inputs + job.output_estimate
+    }
+
+    /// Whether job `j` can ever fit in device `d`'s memory.
+    pub fn fits(&self, j: JobId, d: DevId) -> bool {
+        self.memory_need(j) <= self.dcg.memory(self.dcg.compute(d).memory).capacity
+    }
+
+    fn route_cached(&mut self, d: DataId, m: MemId, policy: RoutePolicy) -> Option<Route> {
+        let size = self.data.size(d);
+        let key = (d, m, size, policy == RoutePolicy::Sdc);
+        if let Some(c) = self.cache.get(&key) {
+            return c.route.clone();
+        }
+        let sources = self.sched.sources(d);
+        let view = self.sched.view(self.dcg, self.model, self.now, Some(d));
+        let route = match policy {
+            RoutePolicy::Sdc => sdc::route(self.dcg, &view, size, &sources, m, self.now),
+            RoutePolicy::Direct => sdc::direct(self.dcg, &view, size, &sources, m, self.now),
+        };
+        let (mut chans, mut links, mut mems) = (Vec::new(), Vec::new(), vec![m]);
+        if let Some(r) = &route {
+            for h in &r.hops {
+                chans.push(h.chan);
+                links.extend(self.dcg.channel(h.chan).links.iter().copied());
+                mems.push(self.dcg.channel(h.chan).to);
+            }
+        }
+        self.cache.insert(key, Cached { route: route.clone(), chans, links, mems });
+        route
+    }
+
+    /// Drops cached routes that a change to these channels, links, memories or blocks may
+    /// have made wrong. Channel finish times only grow and room only shrinks within a
+    /// round, so a cached route that touches none of them is still the best.
+    fn invalidate(&mut self, chans: &[ChanId], links: &[LinkId], mems: &[MemId], blocks: &[DataId]) {
+        if chans.is_empty() && mems.is_empty() && blocks.is_empty() {
+            return;
+        }
+        self.cache.retain(|k, c| {
+            !(blocks.contains(&k.0)
+                || c.chans.iter().any(|x| chans.contains(x))
+                || c.links.iter().any(|x| links.contains(x))
+                || c.mems.iter().any(|x| mems.contains(x)))
+        });
+    }
+
+    fn check_kernel(&self, j: JobId, d: DevId) -> Result<(), PlaceError> {
+        let kind = self.jobs.get(j).kind;
+        if self.can_run(kind, d) {
+            return Ok(());
+        }
+        let dev = self.dcg.compute(d);
+        Err(PlaceError::NoKernel { kind: self.kinds[kind.index()].name.clone(), device: dev.name.clone(), backend: dev.backend.clone() })
+    }
+
+    fn check_fit(&self, j: JobId, d: DevId) -> Result<(), PlaceError> {
+        if self.fits(j, d) {
+            return Ok(());
+        }
+        let m = self.dcg.memory(self.dcg.compute(d).memory);
+        Err(PlaceError::TooBig {
+            job: j,
+            kind: self.kinds[self.jobs.get(j).kind.index()].name.clone(),
+            need: self.memory_need(j),
+            memory: m.name.clone(),
+            capacity: m.capacity,
+        })
+    }
+
+    fn sizes(&self, j: JobId) -> Vec<Bytes> {
+        let job = self.jobs.get(j);
+        match &job.size_hint {
+            Some(h) => h.clone(),
+            None => job.inputs.iter().map(|&d| self.data.size(d)).collect(),
+        }
+    }
+
+    /// When every input of job `j` can be in memory `m` (routing missing ones by `policy`),
+    /// with the channels and links the routes use. `None` if some input cannot get there.
+    pub fn inputs_arrival(&mut self, j: JobId, m: MemId, policy: RoutePolicy) -> Option<(Seconds, Vec<ChanId>, Vec<LinkId>)> {
+        let mut t = Seconds::ZERO;
+        let (mut chans, mut links) = (Vec::new(), Vec::new());
+        for i in 0..self.jobs.get(j).inputs.len() {
+            let data = self.jobs.get(j).inputs[i];
+            match self.sched.ready_in(data, m) {
+                Some(r) => t = t.max(r),
+                None => {
+                    let r = self.route_cached(data, m, policy)?;
+                    t = t.max(r.arrival);
+                    for h in &r.hops {
+                        chans.push(h.chan);
+                        links.extend(self.dcg.channel(h.chan).links.iter().copied());
+                    }
+                }
+            }
+        }
+        Some((t, chans, links))
+    }
+
+    /// The earliest start the `after` dependencies of job `j` allow.
+    pub fn after_ready(&self, j: JobId) -> Seconds {
+        let mut t = Seconds::ZERO;
+        for &a in &self.jobs.get(j).after {
+            if let Some(e) = self.jobs.exec_of(a) {
+                let ex = &self.sched.execs[e as usize];
+                t = t.max(ex.actual.map_or(ex.at.end, |x| x.end));
+            }
+        }
+        t
+    }
+
+    /// Planned exec time of job `j` on a device of class `class`, and `T_setup / T_exec`.
+    pub fn exec_time(&self, j: JobId, class: crate::dcg::ClassId) -> (Seconds, f64) {
+        let p = self.model.exec_params(class, self.jobs.get(j).kind);
+        let t = p.time(&self.sizes(j));
+        (t, if t.0 > 0.0 { p.setup.0 / t.0 } else { 1.0 })
+    }
+
+    /// Forecasts placing job `j` on device `d`, routing missing inputs by `policy`.
+    pub fn estimate(&mut self, j: JobId, d: DevId, policy: RoutePolicy) -> Result<Estimate, PlaceError> {
+        self.check_kernel(j, d)?;
+        self.check_fit(j, d)?;
+        let m = self.dcg.compute(d).memory;
+        let free = self.device_free(d);
+        let mut start = free.max(self.after_ready(j));
+        let inputs = self.jobs.get(j).inputs.clone();
+        for data in inputs {
+            let t = match self.sched.ready_in(data, m) {
+                Some(t) => t,
+                None => match self.route_cached(data, m, policy) {
+                    Some(r) => r.arrival,
+                    None => return Err(PlaceError::Unreachable { job: j, data, memory: self.dcg.memory(m).name.clone() }),
+                },
+            };
+            start = start.max(t);
+        }
+        let kind = self.jobs.get(j).kind;
+        let class = self.dcg.compute(d).class;
+        let p = self.model.exec_params(class, kind);
+        let exec = p.time(&self.sizes(j));
+        let setup_ratio = if exec.0 > 0.0 { p.setup.0 / exec.0 } else { 1.0 };
+        Ok(Estimate { start, end: start + exec, free, fetch_free: start.0 <= free.0 + 1e-12, setup_ratio })
+    }
+
+    /// Places job `j` on device `d`: T-jobs for every missing input (routed by `policy`),
+    /// then the E-job. Returns the E-job's index in the schedule.
+    pub fn place(&mut self, j: JobId, d: DevId, policy: RoutePolicy) -> Result<u32, PlaceError> {
+        self.check_kernel(j, d)?;
+        self.check_fit(j, d)?;
+        let m = self.dcg.compute(d).memory;
+        let job = self.jobs.get(j).clone();
+        let mut distinct = Vec::new();
+        for &x in &job.inputs {
+            if !distinct.contains(&x) {
+                distinct.push(x);
+            }
+        }
+        // Everything missing must fit at once, next to what is already there.
+        let missing: Bytes = distinct.iter().filter(|&&x| !self.sched.residency[m.index()].contains(x)).map(|&x| self.data.size(x)).sum();
+        let probe = self.sched.view(self.dcg, self.model, self.now, None);
+        if missing > Bytes::ZERO && crate::route::ChannelState::space_from(&probe, m, missing).is_none() {
+            return Err(PlaceError::Unreachable { job: j, data: distinct[0], memory: self.dcg.memory(m).name.clone() });
+        }
+        let mut deps: Vec<Task> = Vec::new();
+        let mut ready = self.device_free(d).max(self.after_ready(j));
+        let mut pinned: Vec<(DataId, Seconds)> = Vec::new();
+        let far = Seconds(f64::MAX);
+        let mut failure = None;
+        self.changed = Change::default();
+        for &x in &distinct {
+            if let Some(t) = self.sched.ready_in(x, m) {
+                if let Some(task) = self.sched.arrival_task(x, m) {
+                    deps.push(task);
+                }
+                ready = ready.max(t);
+            } else {
+                self.cache.remove(&(x, m, self.data.size(x), policy == RoutePolicy::Sdc));
+                let Some(route) = self.route_cached(x, m, policy) else {
+                    failure = Some(PlaceError::Unreachable { job: j, data: x, memory: self.dcg.memory(m).name.clone() });
+                    break;
+                };
+                let evicted_before = self.sched.evictions.len();
+                let (task, arrival) = self.sched.commit_route(self.dcg, self.data, x, &route, self.now);
+                let chans: Vec<ChanId> = route.hops.iter().map(|h| h.chan).collect();
+                let links: Vec<LinkId> = chans.iter().flat_map(|c| self.dcg.channel(*c).links.iter().copied()).collect();
+                let mut mems: Vec<MemId> = chans.iter().map(|c| self.dcg.channel(*c).to).collect();
+                mems.push(route.source);
+                let mut blocks = vec![x];
+                blocks.extend(self.sched.evictions[evicted_before..].iter().map(|e| e.1));
+                self.invalidate(&chans, &links, &mems, &blocks);
+                self.changed.chans.extend(chans);
+                self.changed.links.extend(links);
+                self.changed.blocks.extend(blocks);
+                deps.extend(task);
+                ready = ready.max(arrival);
+            }
+            let prior = self.sched.residency[m.index()].get(x).map_or(Seconds::ZERO, |c| c.release);
+            self.sched.residency[m.index()].pin(x, far);
+            pinned.push((x, prior));
+        }
+        if let Some(e) = failure {
+            for (x, prior) in pinned {
+                self.sched.residency[m.index()].unpin(x);
+                if let Some(c) = self.sched.residency[m.index()].get_mut(x) {
+                    c.release = prior;
+                }
+            }
+            return Err(e);
+        }
+        for &a in &job.after {
+            if let Some(e) = self.jobs.exec_of(a) {
+                if self.sched.execs[e as usize].state != TaskState::Done {
+                    deps.push(Task::Exec(e));
+                }
+            }
+        }
+        deps.sort();
+        deps.dedup();
+        let class = self.dcg.compute(d).class;
+        let sizes = self.sizes(j);
+        let exec = self.model.exec_time(class, job.kind, &sizes);
+        let at = Interval::new(ready, ready + exec);
+        // Pins were placeholders until the end was known; the exec pins for real.
+        for (x, prior) in pinned {
+            let r = &mut self.sched.residency[m.index()];
+            r.unpin(x);
+            if let Some(c) = r.get_mut(x) {
+                c.release = prior;
+            }
+        }
+        let mut at = at;
+        if job.output_estimate > Bytes::ZERO {
+            let Some(room) = self.sched.reserve_room(m, job.output_estimate) else {
+                return Err(PlaceError::Unreachable { job: j, data: distinct[0], memory: self.dcg.memory(m).name.clone() });
+            };
+            if room > at.start {
+                at = Interval::new(room, room + exec);
+            }
+        }
+        let e = self.sched.commit_exec(
+            self.dcg,
+            PlannedExec {
+                device: d,
+                kind: job.kind,
+                jobs: vec![j],
+                inputs: distinct,
+                sizes,
+                at,
+                deps,
+                reserve: job.output_estimate,
+                predicted: job.predicted,
+                planned_at: self.now,
+                state: TaskState::Planned,
+                actual: None,
+            },
+        );
+        self.changed.ready = self.jobs.mark_planned(j, e);
+        self.invalidate(&[], &[], &[m], &[]);
+        self.placed.push(e);
+        Ok(e)
+    }
+}

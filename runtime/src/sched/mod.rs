@@ -1,0 +1,73 @@
+//! Schedulers: the policy that turns queued jobs into planned E-jobs and T-jobs.
+//!
+//! ## The `Scheduler` trait: order of calls and ownership
+//! 1. The executor calls [`Scheduler::plan`] at the start of a run, and again whenever a
+//!    compute device has no planned work left while the queue is not empty (or new jobs
+//!    arrived while a device is idle). `ctx.now` is the moment of the call.
+//! 2. During `plan`, the queued jobs in `ctx.queue()` are owned by the queue. A scheduler
+//!    takes jobs out only through [`PlanCtx::place`], which routes their inputs (chained
+//!    T-jobs), appends the E-job to the device's timeline and moves the jobs to `Planned`.
+//!    From then on the executor owns them; a scheduler never sees a placed job again except
+//!    through [`Scheduler::on_finish`].
+//! 3. After each E-job finishes, the executor calls [`Scheduler::on_finish`] with what it
+//!    measured (schedulers with their own bookkeeping, such as the baselines' rounds).
+//!
+//! The scheduler's own CPU time inside `plan` is measured by the executor and, on the
+//! virtual clock, charged to the simulated time, as the paper's scheduling overhead.
+
+mod ctx;
+mod gmb;
+mod round_robin;
+
+pub use ctx::{Change, Estimate, PlaceError, PlanCtx};
+pub use gmb::{Gmb, GmbConfig};
+pub use round_robin::{RandomAssign, RoundRobin};
+
+use crate::dcg::DevId;
+use crate::job::JobId;
+use crate::units::Seconds;
+
+/// What the executor tells a scheduler about a finished E-job.
+#[derive(Debug, Clone)]
+pub struct Finished<'a> {
+    pub device: DevId,
+    pub jobs: &'a [JobId],
+    pub started: Seconds,
+    pub ended: Seconds,
+}
+
+/// A scheduling policy. See the module docs for the order of calls.
+pub trait Scheduler: Send {
+    /// The name it is chosen by (`--scheduler NAME`).
+    fn name(&self) -> &str;
+    /// Plans queued jobs onto the schedule.
+    fn plan(&mut self, ctx: &mut PlanCtx<'_>) -> Result<(), PlaceError>;
+    /// An E-job finished.
+    fn on_finish(&mut self, _done: &Finished<'_>) {}
+}
+
+/// Options every scheduler factory receives.
+#[derive(Clone, Debug)]
+pub struct SchedOptions {
+    /// The planning horizon `k` (Sec. 4.2).
+    pub horizon: Seconds,
+    pub seed: u64,
+}
+
+impl Default for SchedOptions {
+    fn default() -> Self {
+        SchedOptions { horizon: Seconds(2.0), seed: 1 }
+    }
+}
+
+/// Builds a scheduler by name.
+pub type SchedulerFactory = fn(&SchedOptions) -> Box<dyn Scheduler>;
+
+/// Registers the schedulers of this crate.
+pub fn register(r: &mut crate::backend::Registry) {
+    r.add_scheduler("gmb", "Greedy Makespan Balancing with SDC routing (Son & Yoon, HPG 2017)", |o| {
+        Box::new(Gmb::new(GmbConfig { horizon: o.horizon, ..GmbConfig::default() }))
+    });
+    r.add_scheduler("round-robin", "floor: jobs to devices in turn, direct fetches", |_| Box::new(RoundRobin::default()));
+    r.add_scheduler("random", "floor: jobs to random devices, direct fetches", |o| Box::new(RandomAssign::new(o.seed)));
+}

@@ -1,0 +1,451 @@
+//! The schedule: E-jobs on compute-device timelines, T-jobs on channel (and link)
+//! timelines, with their dependencies, and residency over time per memory device.
+//!
+//! Who changes it: schedulers add tasks through [`PlanCtx`](crate::sched::PlanCtx); the
+//! executor marks tasks running and finished and cancels mispredicted ones. Nothing else.
+
+use crate::data::{DataId, DataTable, Semantics};
+use crate::dcg::{ChanId, Dcg, DevId, MemId};
+use crate::job::{JobId, KindId};
+use crate::residency::{Copy, Residency};
+use crate::route::{ChannelState, Route};
+use crate::timeline::{Interval, Task, Timeline};
+use crate::timing::TimingModel;
+use crate::units::{Bytes, Seconds};
+use std::collections::HashMap;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TaskState {
+    Planned,
+    Running,
+    Done,
+    Cancelled,
+}
+
+/// An E-job on a device's timeline. `jobs` are the queued jobs it runs: one, or several
+/// whose mergeable inputs were coalesced into one batch.
+#[derive(Clone, Debug)]
+pub struct PlannedExec {
+    pub device: DevId,
+    pub kind: KindId,
+    pub jobs: Vec<JobId>,
+    pub inputs: Vec<DataId>,
+    /// Input sizes as the timing model saw them (merged inputs summed).
+    pub sizes: Vec<Bytes>,
+    pub at: Interval,
+    pub deps: Vec<Task>,
+    pub reserve: Bytes,
+    pub predicted: bool,
+    pub planned_at: Seconds,
+    pub state: TaskState,
+    pub actual: Option<Interval>,
+}
+
+/// A T-job: one block over one channel.
+#[derive(Clone, Debug)]
+pub struct PlannedTransfer {
+    pub data: DataId,
+    pub chan: ChanId,
+    pub size: Bytes,
+    pub at: Interval,
+    pub deps: Vec<Task>,
+    /// Whether the block leaves the source (movable and mergeable data).
+    pub moves: bool,
+    pub planned_at: Seconds,
+    pub state: TaskState,
+    pub actual: Option<Interval>,
+}
+
+/// A change of residency in the plan, for capacity checking: `delta` bytes at `at`.
+#[derive(Clone, Copy, Debug)]
+struct MemEvent {
+    at: Seconds,
+    delta: i64,
+}
+
+#[derive(Debug, Clone)]
+pub struct Schedule {
+    pub devices: Vec<Timeline>,
+    pub channels: Vec<Timeline>,
+    pub links: Vec<Timeline>,
+    pub execs: Vec<PlannedExec>,
+    pub transfers: Vec<PlannedTransfer>,
+    pub residency: Vec<Residency>,
+    /// The task that brings (or brought) a block into a memory; absent for blocks that were
+    /// there from the start or were created there by a finished job.
+    arrivals: HashMap<(DataId, MemId), Task>,
+    /// Blocks a planned E-job will produce: the exec and its memory.
+    producers: HashMap<DataId, (u32, MemId)>,
+    /// Every way a block got into a memory: at a time outside any task, or by a task.
+    deliveries: HashMap<(DataId, MemId), Vec<Delivery>>,
+    mem_events: Vec<Vec<MemEvent>>,
+    /// Evictions the executor has to carry out: (memory, block).
+    pub evictions: Vec<(MemId, DataId)>,
+}
+
+/// A violated schedule invariant.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Violation {
+    #[error("{timeline}: {a:?} and {b:?} overlap")]
+    Overlap { timeline: String, a: Task, b: Task },
+    #[error("{task:?} starts at {start:?}, before its dependency {dep:?} ends at {end:?}")]
+    Dependency { task: Task, dep: Task, start: Seconds, end: Seconds },
+    #[error("E-job {exec} on {device} starts before input {data:?} is in {memory}")]
+    InputNotResident { exec: u32, device: String, data: DataId, memory: String },
+    #[error("{memory} holds {used:?} at {at:?}, over its capacity {capacity:?}")]
+    OverCapacity { memory: String, used: Bytes, capacity: Bytes, at: Seconds },
+    #[error("job {job:?} placed on {device}, whose backend `{backend}` has no kernel for it")]
+    NoKernel { job: JobId, device: String, backend: String },
+}
+
+const EPS: f64 = 1e-9;
+
+#[derive(Clone, Copy, Debug)]
+enum Delivery {
+    At(Seconds),
+    By(Task),
+}
+
+impl Schedule {
+    pub fn new(dcg: &Dcg) -> Schedule {
+        Schedule {
+            devices: vec![Timeline::default(); dcg.computes().len()],
+            channels: vec![Timeline::default(); dcg.channels().len()],
+            links: vec![Timeline::default(); dcg.links().len()],
+            execs: Vec::new(),
+            transfers: Vec::new(),
+            residency: dcg.memories().iter().map(|m| Residency::new(m.capacity)).collect(),
+            arrivals: HashMap::new(),
+            producers: HashMap::new(),
+            deliveries: HashMap::new(),
+            mem_events: vec![Vec::new(); dcg.memories().len()],
+            evictions: Vec::new(),
+        }
+    }
+
+    /// Places a block that exists at the start, or that a finished job created, in `m`.
+    /// Home copies are never evicted. Fails with the shortfall if it does not fit.
+    pub fn place_initial(&mut self, m: MemId, d: DataId, size: Bytes, evictable: bool, now: Seconds) -> Result<(), Bytes> {
+        if self.residency[m.index()].contains(d) {
+            return Ok(());
+        }
+        self.make_room(m, size, Some(d)).ok_or_else(|| {
+            let r = &self.residency[m.index()];
+            (r.used() + size).saturating_sub(r.capacity)
+        })?;
+        self.residency[m.index()].insert(d, Copy { size, ready: now, pins: 0, release: now, evictable });
+        self.mem_events[m.index()].push(MemEvent { at: now, delta: size.0 as i64 });
+        self.deliveries.entry((d, m)).or_default().push(Delivery::At(now));
+        Ok(())
+    }
+
+    /// Makes room for `size` bytes in `m` (keeping `keep`): evicts victims, records when
+    /// their bytes leave, and queues their payloads for the executor to drop. Returns when
+    /// the room is there.
+    fn make_room(&mut self, m: MemId, size: Bytes, keep: Option<DataId>) -> Option<Seconds> {
+        let r = &mut self.residency[m.index()];
+        let (t, victims) = r.plan_room(size, keep)?;
+        for v in victims {
+            let c = r.get(v).cloned().expect("victim is resident");
+            r.remove(v);
+            self.mem_events[m.index()].push(MemEvent { at: c.release, delta: -(c.size.0 as i64) });
+            if c.pins == 0 {
+                self.evictions.push((m, v));
+            }
+        }
+        Some(t)
+    }
+
+    pub fn device_free(&self, d: DevId, now: Seconds) -> Seconds {
+        self.devices[d.index()].end().max(now)
+    }
+
+    /// Copies of `d` that can serve as sources, with their ready times.
+    pub fn sources(&self, d: DataId) -> Vec<(MemId, Seconds)> {
+        let mut v = Vec::new();
+        for (i, r) in self.residency.iter().enumerate() {
+            if let Some(c) = r.get(d) {
+                v.push((MemId(i as u32), c.ready));
+            }
+        }
+        v
+    }
+
+    /// When `d` is (or will be) readable in `m` without a new transfer.
+    pub fn ready_in(&self, d: DataId, m: MemId) -> Option<Seconds> {
+        self.residency[m.index()].get(d).map(|c| c.ready)
+    }
+
+    /// The unfinished task a reader of `d` in `m` must wait for, if any: the T-job that
+    /// brings it or the E-job that produces it there.
+    pub fn arrival_task(&self, d: DataId, m: MemId) -> Option<Task> {
+        self.arrivals
+            .get(&(d, m))
+            .copied()
+            .or_else(|| self.producers.get(&d).filter(|p| p.1 == m).map(|p| Task::Exec(p.0)))
+            .filter(|t| self.task_state(*t) != TaskState::Done)
+    }
+
+    /// Makes room in `m` for an E-job's output reservation; returns from when it is there.
+    pub fn reserve_room(&mut self, m: MemId, size: Bytes) -> Option<Seconds> {
+        self.make_room(m, size, None)
+    }
+
+    pub fn task_state(&self, t: Task) -> TaskState {
+        match t {
+            Task::Exec(i) => self.execs[i as usize].state,
+            Task::Transfer(i) => self.transfers[i as usize].state,
+        }
+    }
+
+    /// A view for routing at time `now` with the planning model.
+    pub fn view<'a>(&'a self, dcg: &'a Dcg, model: &'a TimingModel, now: Seconds, keep: Option<DataId>) -> PlanView<'a> {
+        PlanView { sched: self, dcg, model, now, keep }
+    }
+
+    /// Commits a route for block `d` as chained T-jobs. Returns the task the reader waits
+    /// for (the last hop, or the arrival task already there), and the arrival time.
+    pub fn commit_route(&mut self, dcg: &Dcg, data: &DataTable, d: DataId, route: &Route, now: Seconds) -> (Option<Task>, Seconds) {
+        let size = data.size(d);
+        let moves = data.semantics(d) != Semantics::Replicable;
+        let mut prev: Option<Task> = self.arrival_task(d, route.source);
+        if route.hops.is_empty() {
+            return (prev, route.arrival);
+        }
+        for hop in &route.hops {
+            let ch = dcg.channel(hop.chan);
+            let (from, to) = (ch.from, ch.to);
+            let task = Task::Transfer(self.transfers.len() as u32);
+            let room_at = self.make_room(to, size, Some(d)).expect("the router only enters memories with room");
+            debug_assert!(room_at.0 <= hop.start.0 + EPS, "hop starts before its room is free");
+            let at = Interval::new(hop.start, hop.end);
+            self.channels[hop.chan.index()].push(at, task);
+            for l in &ch.links {
+                self.links[l.index()].push(at, task);
+            }
+            let deps: Vec<Task> = prev.into_iter().collect();
+            self.transfers.push(PlannedTransfer { data: d, chan: hop.chan, size, at, deps, moves, planned_at: now, state: TaskState::Planned, actual: None });
+            if self.residency[from.index()].contains(d) {
+                self.residency[from.index()].pin(d, hop.end);
+                if moves {
+                    self.residency[from.index()].remove(d);
+                    self.mem_events[from.index()].push(MemEvent { at: hop.end, delta: -(size.0 as i64) });
+                    self.arrivals.remove(&(d, from));
+                }
+            }
+            self.residency[to.index()].insert(d, Copy { size, ready: hop.end, pins: 0, release: hop.end, evictable: !moves });
+            self.mem_events[to.index()].push(MemEvent { at: hop.start, delta: size.0 as i64 });
+            self.arrivals.insert((d, to), task);
+            self.deliveries.entry((d, to)).or_default().push(Delivery::By(task));
+            prev = Some(task);
+        }
+        (prev, route.arrival)
+    }
+
+    /// Commits an E-job. `deps` must include the tasks that bring its inputs; its inputs
+    /// must be planned in the device's memory by then.
+    #[allow(clippy::too_many_arguments)]
+    pub fn commit_exec(&mut self, dcg: &Dcg, e: PlannedExec) -> u32 {
+        let id = self.execs.len() as u32;
+        let m = dcg.compute(e.device).memory;
+        for &d in &e.inputs {
+            self.residency[m.index()].pin(d, e.at.end);
+        }
+        if e.reserve > Bytes::ZERO {
+            self.residency[m.index()].reserve(e.reserve);
+            self.mem_events[m.index()].push(MemEvent { at: e.at.start, delta: e.reserve.0 as i64 });
+            self.mem_events[m.index()].push(MemEvent { at: e.at.end, delta: -(e.reserve.0 as i64) });
+        }
+        self.devices[e.device.index()].push(e.at, Task::Exec(id));
+        self.execs.push(e);
+        id
+    }
+
+    /// Declares that exec `e` will produce block `d` in memory `m` (size estimate in the
+    /// data table), so readers can be planned before it has run.
+    pub fn declare_output(&mut self, e: u32, d: DataId, m: MemId, size: Bytes) {
+        let end = self.execs[e as usize].at.end;
+        self.residency[m.index()].insert(d, Copy { size, ready: end, pins: 0, release: end, evictable: false });
+        self.mem_events[m.index()].push(MemEvent { at: self.execs[e as usize].at.start, delta: size.0 as i64 });
+        self.producers.insert(d, (e, m));
+        self.deliveries.entry((d, m)).or_default().push(Delivery::By(Task::Exec(e)));
+    }
+
+    /// Effective end of a dependency as seen by a task planned at `planned_at`.
+    fn dep_end(&self, dep: Task, planned_at: Seconds) -> Seconds {
+        let (at, actual) = match dep {
+            Task::Exec(i) => (self.execs[i as usize].at, self.execs[i as usize].actual),
+            Task::Transfer(i) => (self.transfers[i as usize].at, self.transfers[i as usize].actual),
+        };
+        match actual {
+            Some(a) if a.end.0 <= planned_at.0 + EPS => a.end,
+            _ => at.end,
+        }
+    }
+
+    fn task_info(&self, t: Task) -> (Interval, Seconds, TaskState, &[Task]) {
+        match t {
+            Task::Exec(i) => {
+                let e = &self.execs[i as usize];
+                (e.at, e.planned_at, e.state, &e.deps)
+            }
+            Task::Transfer(i) => {
+                let x = &self.transfers[i as usize];
+                (x.at, x.planned_at, x.state, &x.deps)
+            }
+        }
+    }
+
+    /// Checks every invariant of the plan: timelines without overlaps, dependencies
+    /// respected, inputs resident before E-jobs start, no memory over capacity, no job on a
+    /// device without a kernel. Cancelled tasks are ignored.
+    pub fn validate(&self, dcg: &Dcg, kernels: &dyn Fn(KindId, &str) -> bool) -> Result<(), Violation> {
+        let check_tl = |name: &str, tl: &Timeline| -> Result<(), Violation> {
+            let live: Vec<&(Interval, Task)> = tl.entries().iter().filter(|e| self.task_state(e.1) != TaskState::Cancelled).collect();
+            for w in live.windows(2) {
+                let (_, planned_at, _, _) = self.task_info(w[1].1);
+                let prev_end = self.dep_end(w[0].1, planned_at);
+                if prev_end.0 > w[1].0.start.0 + EPS {
+                    return Err(Violation::Overlap { timeline: name.to_owned(), a: w[0].1, b: w[1].1 });
+                }
+            }
+            // What happened must not overlap either.
+            let mut actual: Vec<(Interval, Task)> = live
+                .iter()
+                .filter_map(|e| match e.1 {
+                    Task::Exec(i) => self.execs[i as usize].actual.map(|a| (a, e.1)),
+                    Task::Transfer(i) => self.transfers[i as usize].actual.map(|a| (a, e.1)),
+                })
+                .collect();
+            actual.sort_by(|a, b| a.0.start.cmp(&b.0.start));
+            for w in actual.windows(2) {
+                if w[0].0.end.0 > w[1].0.start.0 + EPS {
+                    return Err(Violation::Overlap { timeline: format!("{name} (actual)"), a: w[0].1, b: w[1].1 });
+                }
+            }
+            Ok(())
+        };
+        for (i, tl) in self.devices.iter().enumerate() {
+            check_tl(&dcg.computes()[i].name, tl)?;
+        }
+        for (i, tl) in self.channels.iter().enumerate() {
+            check_tl(&dcg.channels()[i].name, tl)?;
+        }
+        for (i, tl) in self.links.iter().enumerate() {
+            check_tl(&dcg.links()[i].name, tl)?;
+        }
+        let all_tasks = (0..self.execs.len() as u32).map(Task::Exec).chain((0..self.transfers.len() as u32).map(Task::Transfer));
+        for t in all_tasks {
+            let (at, planned_at, state, deps) = self.task_info(t);
+            if state == TaskState::Cancelled {
+                continue;
+            }
+            for &dep in deps {
+                if self.task_state(dep) == TaskState::Cancelled {
+                    return Err(Violation::Dependency { task: t, dep, start: at.start, end: Seconds::INFINITY });
+                }
+                let end = self.dep_end(dep, planned_at);
+                if end.0 > at.start.0 + EPS {
+                    return Err(Violation::Dependency { task: t, dep, start: at.start, end });
+                }
+            }
+        }
+        for (i, e) in self.execs.iter().enumerate() {
+            if e.state == TaskState::Cancelled {
+                continue;
+            }
+            let dev = dcg.compute(e.device);
+            if !kernels(e.kind, &dev.backend) {
+                return Err(Violation::NoKernel { job: e.jobs[0], device: dev.name.clone(), backend: dev.backend.clone() });
+            }
+            for &d in &e.inputs {
+                // Resident: brought in or produced there by a task that ends before the
+                // exec starts, or placed there (at the start or by a finished job) before.
+                let resident = self.deliveries.get(&(d, dev.memory)).is_some_and(|ds| {
+                    ds.iter().any(|del| match *del {
+                        Delivery::At(t) => t.0 <= e.at.start.0 + EPS,
+                        Delivery::By(t) => self.task_state(t) != TaskState::Cancelled && self.dep_end(t, e.planned_at).0 <= e.at.start.0 + EPS,
+                    })
+                });
+                if !resident {
+                    return Err(Violation::InputNotResident { exec: i as u32, device: dev.name.clone(), data: d, memory: dcg.memory(dev.memory).name.clone() });
+                }
+            }
+        }
+        for (i, evs) in self.mem_events.iter().enumerate() {
+            let mut evs = evs.clone();
+            // At equal times releases come before arrivals.
+            evs.sort_by(|a, b| a.at.cmp(&b.at).then(a.delta.cmp(&b.delta)));
+            let mut used: i64 = 0;
+            let cap = dcg.memories()[i].capacity.0 as i64;
+            for ev in evs {
+                used += ev.delta;
+                if used > cap {
+                    return Err(Violation::OverCapacity { memory: dcg.memories()[i].name.clone(), used: Bytes(used as u64), capacity: Bytes(cap as u64), at: ev.at });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Grows (or shrinks) block `d` in `m` to `size`, as when a queue absorbs another.
+    /// Returns false, changing nothing, if the growth does not fit.
+    pub fn resize(&mut self, m: MemId, d: DataId, size: Bytes, now: Seconds) -> bool {
+        let Some(old) = self.residency[m.index()].get(d).map(|c| c.size) else { return false };
+        if size > old {
+            if self.make_room(m, size - old, Some(d)).is_none() {
+                return false;
+            }
+            self.mem_events[m.index()].push(MemEvent { at: now, delta: (size - old).0 as i64 });
+        } else {
+            self.mem_events[m.index()].push(MemEvent { at: now, delta: -((old - size).0 as i64) });
+        }
+        let r = &mut self.residency[m.index()];
+        let mut c = r.get(d).cloned().expect("present");
+        c.size = size;
+        r.insert(d, c);
+        true
+    }
+
+    /// Records an eviction's bytes leaving memory `m` at `at` (for capacity checking).
+    pub fn note_release(&mut self, m: MemId, size: Bytes, at: Seconds) {
+        self.mem_events[m.index()].push(MemEvent { at, delta: -(size.0 as i64) });
+    }
+
+    /// Records bytes arriving in memory `m` at `at` outside any planned task (data a job created).
+    pub fn note_arrival(&mut self, m: MemId, size: Bytes, at: Seconds) {
+        self.mem_events[m.index()].push(MemEvent { at, delta: size.0 as i64 });
+    }
+}
+
+/// The schedule as the router sees it at one moment.
+#[derive(Debug)]
+pub struct PlanView<'a> {
+    sched: &'a Schedule,
+    dcg: &'a Dcg,
+    model: &'a TimingModel,
+    now: Seconds,
+    keep: Option<DataId>,
+}
+
+impl ChannelState for PlanView<'_> {
+    fn finish_time(&self, c: ChanId) -> Seconds {
+        let mut t = self.sched.channels[c.index()].end().max(self.now);
+        for l in &self.dcg.channel(c).links {
+            t = t.max(self.sched.links[l.index()].end());
+        }
+        t
+    }
+    fn transfer_time(&self, c: ChanId, size: Bytes) -> Seconds {
+        self.model.transfer_time(c, size)
+    }
+    fn space_from(&self, m: MemId, size: Bytes) -> Option<Seconds> {
+        let r = &self.sched.residency[m.index()];
+        if let Some(k) = self.keep {
+            if r.contains(k) {
+                return Some(Seconds::ZERO);
+            }
+        }
+        r.space_from(size, self.keep)
+    }
+}

@@ -1,0 +1,250 @@
+//! The linear timing model of the paper (Eq. 1 and 2):
+//! `T_trans(c, w) = lat(c) + |w| / bw(c)` and `T_exec(d, j, W) = setup(d, j) + Σ rate_i(d, j)·|w_i|`.
+//!
+//! Constants start from the spec (or the job kind's defaults), are refit online by robust
+//! least squares from what the executor measured, and every prediction is compared with
+//! the measurement it was made for, so a report can say how wrong the model was.
+
+pub mod fit;
+
+use crate::dcg::{ChanId, ClassId, Dcg};
+use crate::job::KindId;
+use crate::units::{Bytes, BytesPerSec, Seconds};
+use fit::Sample;
+use serde::Serialize;
+use std::collections::{HashMap, VecDeque};
+
+/// `T_exec = setup + Σ per_byte[i] · |w_i|`, in seconds; missing entries count 0.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExecParams {
+    pub setup: Seconds,
+    pub per_byte: Vec<f64>,
+}
+
+impl ExecParams {
+    pub fn time(&self, sizes: &[Bytes]) -> Seconds {
+        let var: f64 = self.per_byte.iter().zip(sizes).map(|(k, s)| k * s.as_f64()).sum();
+        Seconds(self.setup.0 + var)
+    }
+    fn coef(&self, dims: usize) -> Vec<f64> {
+        let mut c = vec![self.setup.0];
+        c.extend((0..dims).map(|i| self.per_byte.get(i).copied().unwrap_or(0.0)));
+        c
+    }
+    fn from_coef(c: &[f64]) -> ExecParams {
+        ExecParams { setup: Seconds(c[0]), per_byte: c[1..].to_vec() }
+    }
+    fn scaled(&self, k: f64) -> ExecParams {
+        ExecParams { setup: self.setup * k, per_byte: self.per_byte.iter().map(|v| v * k).collect() }
+    }
+}
+
+/// `T_trans = latency + size / bandwidth`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChannelParams {
+    pub latency: Seconds,
+    pub bandwidth: BytesPerSec,
+}
+
+impl ChannelParams {
+    pub fn time(&self, size: Bytes) -> Seconds {
+        self.latency + size / self.bandwidth
+    }
+}
+
+/// How far the model's predictions were from what happened.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct ModelError {
+    pub samples: usize,
+    /// Median of |predicted − measured| / measured.
+    pub median_rel_error: f64,
+    pub p90_rel_error: f64,
+}
+
+const KEEP_SAMPLES: usize = 128;
+const REFIT_EVERY: usize = 4;
+const KEEP_ERRORS: usize = 4096;
+
+#[derive(Debug, Clone)]
+struct Learned<P> {
+    prior: P,
+    current: P,
+    samples: VecDeque<Sample>,
+    since_fit: usize,
+}
+
+impl<P: Clone> Learned<P> {
+    fn new(p: P) -> Self {
+        Learned { prior: p.clone(), current: p, samples: VecDeque::new(), since_fit: 0 }
+    }
+    fn push(&mut self, s: Sample) -> bool {
+        if self.samples.len() == KEEP_SAMPLES {
+            self.samples.pop_front();
+        }
+        self.samples.push_back(s);
+        self.since_fit += 1;
+        if self.since_fit >= REFIT_EVERY || self.samples.len() <= REFIT_EVERY {
+            self.since_fit = 0;
+            true
+        } else {
+            false
+        }
+    }
+}
+
+/// Refits `coef` from samples; where they cannot determine every constant, the prior is
+/// scaled by the median ratio measured/predicted instead.
+fn refit(samples: &VecDeque<Sample>, dims: usize, prior: &[f64]) -> Vec<f64> {
+    let v: Vec<Sample> = samples.iter().cloned().collect();
+    if let Some(c) = fit::robust_fit(&v, dims) {
+        if c.iter().all(|x| x.is_finite()) && fit::predict(&c, &v[0].x.iter().map(|_| 0.0).collect::<Vec<_>>()) >= 0.0 {
+            // A fit that explains the data worse than the scaled prior is not taken.
+            let scaled = scale_prior(&v, prior);
+            if median_rel_err(&v, &c) <= median_rel_err(&v, &scaled) * 1.05 {
+                return c;
+            }
+            return scaled;
+        }
+    }
+    scale_prior(&v, prior)
+}
+
+fn scale_prior(v: &[Sample], prior: &[f64]) -> Vec<f64> {
+    let mut ratios: Vec<f64> = v
+        .iter()
+        .filter_map(|s| {
+            let p = fit::predict(prior, &s.x);
+            (p > 0.0 && s.y.is_finite()).then(|| s.y / p)
+        })
+        .collect();
+    if ratios.is_empty() {
+        return prior.to_vec();
+    }
+    let k = fit::median(&mut ratios);
+    prior.iter().map(|c| c * k).collect()
+}
+
+fn median_rel_err(v: &[Sample], c: &[f64]) -> f64 {
+    let mut e: Vec<f64> = v.iter().filter(|s| s.y > 0.0).map(|s| ((fit::predict(c, &s.x) - s.y) / s.y).abs()).collect();
+    fit::median(&mut e)
+}
+
+/// The planning model: what schedulers believe about times.
+#[derive(Debug, Clone)]
+pub struct TimingModel {
+    exec: HashMap<(ClassId, KindId), Learned<ExecParams>>,
+    kind_defaults: Vec<ExecParams>,
+    channels: Vec<Learned<ChannelParams>>,
+    rel_errors: VecDeque<f64>,
+    observed: usize,
+    /// Whether measurements update the constants (they are always scored).
+    pub learn: bool,
+}
+
+impl TimingModel {
+    /// Channel constants from the DCG; exec constants from the given entries, falling back
+    /// to each job kind's defaults (`kind_defaults[kind]`).
+    pub fn new(dcg: &Dcg, kind_defaults: Vec<ExecParams>) -> TimingModel {
+        TimingModel {
+            exec: HashMap::new(),
+            kind_defaults,
+            channels: dcg.channels().iter().map(|c| Learned::new(c.params)).collect(),
+            rel_errors: VecDeque::new(),
+            observed: 0,
+            learn: true,
+        }
+    }
+
+    pub fn set_exec(&mut self, class: ClassId, kind: KindId, p: ExecParams) {
+        self.exec.insert((class, kind), Learned::new(p));
+    }
+
+    pub fn set_channel(&mut self, c: ChanId, p: ChannelParams) {
+        self.channels[c.index()] = Learned::new(p);
+    }
+
+    pub fn exec_params(&self, class: ClassId, kind: KindId) -> &ExecParams {
+        match self.exec.get(&(class, kind)) {
+            Some(l) => &l.current,
+            None => &self.kind_defaults[kind.index()],
+        }
+    }
+
+    pub fn exec_time(&self, class: ClassId, kind: KindId, sizes: &[Bytes]) -> Seconds {
+        self.exec_params(class, kind).time(sizes)
+    }
+
+    pub fn channel(&self, c: ChanId) -> ChannelParams {
+        self.channels[c.index()].current
+    }
+
+    pub fn transfer_time(&self, c: ChanId, size: Bytes) -> Seconds {
+        self.channels[c.index()].current.time(size)
+    }
+
+    fn score(&mut self, predicted: Seconds, actual: Seconds) {
+        if actual.0 > 0.0 {
+            if self.rel_errors.len() == KEEP_ERRORS {
+                self.rel_errors.pop_front();
+            }
+            self.rel_errors.push_back(((predicted.0 - actual.0) / actual.0).abs());
+        }
+        self.observed += 1;
+    }
+
+    /// Records a measured E-job and, when learning, refits that (class, kind).
+    pub fn observe_exec(&mut self, class: ClassId, kind: KindId, sizes: &[Bytes], actual: Seconds) {
+        let predicted = self.exec_time(class, kind, sizes);
+        self.score(predicted, actual);
+        if !self.learn {
+            return;
+        }
+        let default = self.kind_defaults[kind.index()].clone();
+        let l = self.exec.entry((class, kind)).or_insert_with(|| Learned::new(default));
+        let x: Vec<f64> = sizes.iter().map(|s| s.as_f64()).collect();
+        let dims = x.len();
+        if l.push(Sample { x, y: actual.0 }) {
+            let c = refit(&l.samples, dims, &l.prior.coef(dims));
+            l.current = ExecParams::from_coef(&c);
+        }
+    }
+
+    /// Records a measured T-job and, when learning, refits that channel.
+    pub fn observe_transfer(&mut self, c: ChanId, size: Bytes, actual: Seconds) {
+        let predicted = self.transfer_time(c, size);
+        self.score(predicted, actual);
+        if !self.learn {
+            return;
+        }
+        let l = &mut self.channels[c.index()];
+        if l.push(Sample { x: vec![size.as_f64()], y: actual.0 }) {
+            let prior = [l.prior.latency.0, 1.0 / l.prior.bandwidth.0];
+            let k = refit(&l.samples, 1, &prior);
+            let bw = if k[1] > 0.0 { BytesPerSec(1.0 / k[1]) } else { l.prior.bandwidth };
+            l.current = ChannelParams { latency: Seconds(k[0].max(0.0)), bandwidth: bw };
+        }
+    }
+
+    pub fn error(&self) -> ModelError {
+        let mut e: Vec<f64> = self.rel_errors.iter().copied().collect();
+        let med = fit::median(&mut e);
+        let p90 = if e.is_empty() { 0.0 } else { e[((e.len() - 1) as f64 * 0.9).round() as usize] };
+        ModelError { samples: self.observed, median_rel_error: med, p90_rel_error: p90 }
+    }
+
+    /// A copy whose every constant is multiplied by `k`: how far off a planning model is
+    /// allowed to be in the stability experiments.
+    pub fn scaled(&self, k: f64) -> TimingModel {
+        let mut m = self.clone();
+        for l in m.exec.values_mut() {
+            l.current = l.current.scaled(k);
+            l.prior = l.prior.scaled(k);
+        }
+        m.kind_defaults = m.kind_defaults.iter().map(|p| p.scaled(k)).collect();
+        for l in &mut m.channels {
+            let p = ChannelParams { latency: l.current.latency * k, bandwidth: BytesPerSec(l.current.bandwidth.0 / k) };
+            *l = Learned::new(p);
+        }
+        m
+    }
+}
