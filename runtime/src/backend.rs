@@ -57,6 +57,9 @@ pub enum Event {
     Transfer { transfer: u32, payload: Result<Payload, String>, started: Instant, ended: Instant },
 }
 
+/// Where units report completions.
+pub type EventSender = Sender<Event>;
+
 /// E-job work handed to a compute unit.
 pub struct Work {
     pub exec: u32,

@@ -289,6 +289,13 @@ impl Runtime {
 fn planning_model(dcg: &Dcg, spec: Option<&ClusterSpec>, kinds: &[JobKind]) -> TimingModel {
     let mut m = TimingModel::new(dcg, kinds.iter().map(|k| k.cost.clone()).collect());
     if let Some(spec) = spec {
+        for (class, factor) in &spec.speeds {
+            if let Some(c) = dcg.class_id(class) {
+                for (i, k) in kinds.iter().enumerate() {
+                    m.set_exec(c, KindId(i as u16), k.cost.scaled(1.0 / factor));
+                }
+            }
+        }
         for e in &spec.exec {
             let kind = kinds.iter().position(|k| k.name == e.kind).map(|i| KindId(i as u16));
             if let (Some(c), Some(k)) = (dcg.class_id(&e.class), kind) {

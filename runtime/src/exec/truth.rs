@@ -33,6 +33,13 @@ impl Truth {
         let (mut noise, mut seed) = (0.0, 0);
         if let Some(spec) = spec {
             let kind_of = |n: &str| kind_names.iter().position(|k| k == n).map(|i| KindId(i as u16));
+            for (class, factor) in &spec.speeds {
+                if let Some(c) = dcg.class_id(class) {
+                    for (i, p) in kind_defaults.iter().enumerate() {
+                        exec.insert((c, KindId(i as u16)), p.scaled(1.0 / factor));
+                    }
+                }
+            }
             for e in spec.exec.iter().chain(spec.truth.exec.iter()) {
                 if let (Some(c), Some(k)) = (dcg.class_id(&e.class), kind_of(&e.kind)) {
                     exec.insert((c, k), e.params.clone());

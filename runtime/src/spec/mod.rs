@@ -138,6 +138,8 @@ pub struct ClusterSpec {
     pub channels: Vec<ChannelSpec>,
     pub links: Vec<LinkSpec>,
     pub exec: Vec<ExecSpec>,
+    /// Device class → speed relative to the reference core of the app's default costs.
+    pub speeds: Vec<(String, f64)>,
     pub truth: TruthSpec,
     pub source: SpecSource,
 }

@@ -111,6 +111,17 @@ pub(super) struct RawNetwork {
 pub(super) struct RawTiming {
     #[serde(default)]
     pub exec: Vec<Spanned<RawExec>>,
+    /// Relative speed of a device class against the reference core the app's default job
+    /// costs are given for: exec time = default / factor, where no exec entry says otherwise.
+    #[serde(default)]
+    pub speed: Vec<Spanned<RawSpeed>>,
+}
+
+#[derive(Debug, Deserialize, Clone)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawSpeed {
+    pub class: String,
+    pub factor: f64,
 }
 
 #[derive(Debug, Deserialize, Clone)]

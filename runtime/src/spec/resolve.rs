@@ -250,6 +250,19 @@ pub(super) fn resolve(raw: RawSpec, source: SpecSource, registry: &Registry) -> 
         return Err(cx.err(&(0..0), "truth.noise must be a number ≥ 0", "e.g. `noise = 0.05` for about 5% spread"));
     }
 
+    let mut speeds = Vec::new();
+    for s in &raw.timing.speed {
+        let v = s.get_ref();
+        if !(v.factor.is_finite() && v.factor > 0.0) {
+            return Err(cx.err(&s.span(), format!("speed factor {} of class `{}` is not a positive number", v.factor, v.class), "use a factor such as 30 (thirty times the reference core)"));
+        }
+        if !computes.iter().any(|c| c.class == v.class) {
+            let classes: std::collections::BTreeSet<&str> = computes.iter().map(|c| c.class.as_str()).collect();
+            return Err(cx.err(&s.span(), format!("speed for class `{}`, which no compute device has", v.class), format!("use one of: {}", classes.into_iter().collect::<Vec<_>>().join(", "))));
+        }
+        speeds.push((v.class.clone(), v.factor));
+    }
+
     check_reachability(&cx, &memories, &computes, &channels)?;
 
     Ok(ClusterSpec {
@@ -260,6 +273,7 @@ pub(super) fn resolve(raw: RawSpec, source: SpecSource, registry: &Registry) -> 
         channels,
         links,
         exec,
+        speeds,
         truth: TruthSpec { noise: raw.truth.noise, seed: raw.truth.seed, exec: truth_exec, scale },
         source,
     })

@@ -34,7 +34,8 @@ impl ExecParams {
     fn from_coef(c: &[f64]) -> ExecParams {
         ExecParams { setup: Seconds(c[0]), per_byte: c[1..].to_vec() }
     }
-    fn scaled(&self, k: f64) -> ExecParams {
+    /// Every constant times `k`.
+    pub fn scaled(&self, k: f64) -> ExecParams {
         ExecParams { setup: self.setup * k, per_byte: self.per_byte.iter().map(|v| v * k).collect() }
     }
 }

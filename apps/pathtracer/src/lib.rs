@@ -1,0 +1,26 @@
+//! kairos-pathtracer: the out-of-core path tracer on the kairos runtime, and the `kairos`
+//! command line.
+
+pub mod cli;
+
+use kairos_runtime::{Registry, Role};
+
+/// Every backend and scheduler this build offers, plus the names of backends that specs
+/// may use but this build cannot drive yet (the virtual clock simulates them).
+pub fn registry() -> Registry {
+    let mut r = Registry::new();
+    kairos_backend_cpu::register(&mut r);
+    kairos_backend_empty::register(&mut r);
+    for (role, name, note) in [
+        (Role::Compute, "wgpu", "the wgpu backend"),
+        (Role::Compute, "opencl", "the OpenCL backend"),
+        (Role::Memory, "gpu", "GPU memory of the wgpu or OpenCL backend"),
+        (Role::Memory, "disk", "the disk backend"),
+        (Role::Channel, "pcie", "host<->GPU copies of the wgpu or OpenCL backend"),
+        (Role::Channel, "disk", "reads and writes of the disk backend"),
+        (Role::Channel, "tcp", "the TCP backend"),
+    ] {
+        r.add_known(role, name, note);
+    }
+    r
+}
