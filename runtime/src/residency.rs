@@ -11,8 +11,10 @@
 //! block being brought in.
 //!
 //! ## Invariant
-//! `used` = bytes of live copies + bytes of victims not yet released + reservations,
-//! and `used ≤ capacity` at every planned instant (checked by `Schedule::validate`).
+//! `used` = bytes of live copies (present or planned to arrive) + reservations: the memory
+//! as the plan leaves it. `doomed_bytes` = victims still present until their readers finish.
+//! Room for a block is there once `used + doomed + size ≤ capacity` after the releases it
+//! waits for; the plan never exceeds the capacity at any instant (`Schedule::validate`).
 
 use crate::data::DataId;
 use crate::units::{Bytes, Seconds};
@@ -38,12 +40,13 @@ pub struct Residency {
     /// Victims still pinned by planned readers.
     doomed: HashMap<DataId, Copy>,
     used: Bytes,
+    doomed_bytes: Bytes,
     reserved: Bytes,
 }
 
 impl Residency {
     pub fn new(capacity: Bytes) -> Residency {
-        Residency { capacity, copies: HashMap::new(), doomed: HashMap::new(), used: Bytes::ZERO, reserved: Bytes::ZERO }
+        Residency { capacity, copies: HashMap::new(), doomed: HashMap::new(), used: Bytes::ZERO, doomed_bytes: Bytes::ZERO, reserved: Bytes::ZERO }
     }
 
     pub fn get(&self, d: DataId) -> Option<&Copy> {
@@ -55,8 +58,9 @@ impl Residency {
     pub fn contains(&self, d: DataId) -> bool {
         self.copies.contains_key(&d)
     }
+    /// Bytes held or promised, victims on their way out included.
     pub fn used(&self) -> Bytes {
-        self.used
+        self.used + self.doomed_bytes
     }
     pub fn copies(&self) -> impl Iterator<Item = (&DataId, &Copy)> {
         self.copies.iter()
@@ -74,9 +78,10 @@ impl Residency {
     /// Removes a copy now (moved away, merged, retired). Returns it.
     pub fn remove(&mut self, d: DataId) -> Option<Copy> {
         let c = self.copies.remove(&d)?;
-        if c.pins == 0 {
-            self.used -= c.size;
-        } else {
+        self.used -= c.size;
+        if c.pins > 0 {
+            assert!(!self.doomed.contains_key(&d), "block {d:?} doomed twice in one memory");
+            self.doomed_bytes += c.size;
             self.doomed.insert(d, c.clone());
         }
         Some(c)
@@ -100,11 +105,16 @@ impl Residency {
             c.pins = c.pins.saturating_sub(1);
             if c.pins == 0 {
                 let c = self.doomed.remove(&d).expect("present");
-                self.used -= c.size;
+                self.doomed_bytes -= c.size;
                 return true;
             }
         }
         false
+    }
+
+    /// Victims still present, with when they leave.
+    pub fn leaving(&self) -> impl Iterator<Item = (Seconds, Bytes)> + '_ {
+        self.doomed.values().map(|c| (c.release, c.size))
     }
 
     /// Whether `d` is leaving (doomed, still pinned).
@@ -122,19 +132,34 @@ impl Residency {
     }
 
     /// Victims that make room for `size` more bytes (never `keep`), and from when the room
-    /// is there; `None` if evicting every evictable copy is not enough.
-    pub fn plan_room(&self, size: Bytes, keep: Option<DataId>) -> Option<(Seconds, Vec<DataId>)> {
-        if self.used + size <= self.capacity {
+    /// is there; `None` if evicting every evictable copy is not enough. With `now_only`,
+    /// only copies no planned task reads are victims: the room is there at once.
+    pub fn plan_room(&self, size: Bytes, keep: Option<DataId>, now_only: bool) -> Option<(Seconds, Vec<DataId>)> {
+        let total = self.used + self.doomed_bytes;
+        if total + size <= self.capacity {
             return Some((Seconds::ZERO, Vec::new()));
         }
         if size > self.capacity {
             return None;
         }
-        let mut need = (self.used + size) - self.capacity;
-        // A release time that is not finite belongs to a reader still being planned.
-        let mut cands: Vec<(&DataId, &Copy)> = self.copies.iter().filter(|(d, c)| c.evictable && c.release.0 < f64::MAX && Some(**d) != keep).collect();
-        cands.sort_by(|a, b| a.1.release.cmp(&b.1.release).then(a.0.cmp(b.0)));
+        let mut need = (total + size) - self.capacity;
         let mut t = Seconds::ZERO;
+        if !now_only {
+            // Victims already leaving free their bytes first, as their readers finish.
+            let mut leaving: Vec<&Copy> = self.doomed.values().collect();
+            leaving.sort_by(|a, b| a.release.cmp(&b.release));
+            for c in leaving {
+                t = t.max(c.release);
+                if c.size >= need {
+                    return Some((t, Vec::new()));
+                }
+                need -= c.size;
+            }
+        }
+        // A release time that is not finite belongs to a reader still being planned.
+        let mut cands: Vec<(&DataId, &Copy)> =
+            self.copies.iter().filter(|(d, c)| c.evictable && c.release.0 < f64::MAX && Some(**d) != keep && (!now_only || c.pins == 0)).collect();
+        cands.sort_by(|a, b| a.1.release.cmp(&b.1.release).then(a.0.cmp(b.0)));
         let mut victims = Vec::new();
         for (d, c) in cands {
             victims.push(*d);
@@ -149,16 +174,7 @@ impl Residency {
 
     /// From when `size` more bytes fit, without changing anything.
     pub fn space_from(&self, size: Bytes, keep: Option<DataId>) -> Option<Seconds> {
-        self.plan_room(size, keep).map(|(t, _)| t)
+        self.plan_room(size, keep, false).map(|(t, _)| t)
     }
 
-    /// Evicts victims as [`plan_room`](Self::plan_room) chose them. Returns them and the
-    /// time the room is there.
-    pub fn make_room(&mut self, size: Bytes, keep: Option<DataId>) -> Option<(Seconds, Vec<DataId>)> {
-        let (t, victims) = self.plan_room(size, keep)?;
-        for &v in &victims {
-            self.remove(v);
-        }
-        Some((t, victims))
-    }
 }

@@ -56,13 +56,6 @@ pub struct PlannedTransfer {
     pub actual: Option<Interval>,
 }
 
-/// A change of residency in the plan, for capacity checking: `delta` bytes at `at`.
-#[derive(Clone, Copy, Debug)]
-struct MemEvent {
-    at: Seconds,
-    delta: i64,
-}
-
 #[derive(Debug, Clone)]
 pub struct Schedule {
     pub devices: Vec<Timeline>,
@@ -78,9 +71,13 @@ pub struct Schedule {
     producers: HashMap<DataId, (u32, MemId)>,
     /// Every way a block got into a memory: at a time outside any task, or by a task.
     deliveries: HashMap<(DataId, MemId), Vec<Delivery>>,
-    mem_events: Vec<Vec<MemEvent>>,
     /// Evictions the executor has to carry out: (memory, block).
     pub evictions: Vec<(MemId, DataId)>,
+    /// Bytes really held per memory now (payloads present, transfers arriving, running
+    /// E-jobs' output reservations), kept by whoever executes the schedule.
+    pub present: Vec<u64>,
+    /// The most `present` ever was.
+    pub peak: Vec<u64>,
 }
 
 /// A violated schedule invariant.
@@ -118,23 +115,24 @@ impl Schedule {
             arrivals: HashMap::new(),
             producers: HashMap::new(),
             deliveries: HashMap::new(),
-            mem_events: vec![Vec::new(); dcg.memories().len()],
             evictions: Vec::new(),
+            present: vec![0; dcg.memories().len()],
+            peak: vec![0; dcg.memories().len()],
         }
     }
 
-    /// Places a block that exists at the start, or that a finished job created, in `m`.
-    /// Home copies are never evicted. Fails with the shortfall if it does not fit.
+    /// Places a block that exists at the start, or that a finished job created, in `m`,
+    /// at once: only copies no planned task reads make room for it. Home copies are never
+    /// evicted. Fails with the shortfall if it does not fit.
     pub fn place_initial(&mut self, m: MemId, d: DataId, size: Bytes, evictable: bool, now: Seconds) -> Result<(), Bytes> {
         if self.residency[m.index()].contains(d) {
             return Ok(());
         }
-        self.make_room(m, size, Some(d)).ok_or_else(|| {
+        self.make_room(m, size, Some(d), true).ok_or_else(|| {
             let r = &self.residency[m.index()];
             (r.used() + size).saturating_sub(r.capacity)
         })?;
         self.residency[m.index()].insert(d, Copy { size, ready: now, pins: 0, release: now, evictable });
-        self.mem_events[m.index()].push(MemEvent { at: now, delta: size.0 as i64 });
         self.deliveries.entry((d, m)).or_default().push(Delivery::At(now));
         Ok(())
     }
@@ -142,13 +140,12 @@ impl Schedule {
     /// Makes room for `size` bytes in `m` (keeping `keep`): evicts victims, records when
     /// their bytes leave, and queues their payloads for the executor to drop. Returns when
     /// the room is there.
-    fn make_room(&mut self, m: MemId, size: Bytes, keep: Option<DataId>) -> Option<Seconds> {
+    fn make_room(&mut self, m: MemId, size: Bytes, keep: Option<DataId>, now_only: bool) -> Option<Seconds> {
         let r = &mut self.residency[m.index()];
-        let (t, victims) = r.plan_room(size, keep)?;
+        let (t, victims) = r.plan_room(size, keep, now_only)?;
         for v in victims {
             let c = r.get(v).cloned().expect("victim is resident");
             r.remove(v);
-            self.mem_events[m.index()].push(MemEvent { at: c.release, delta: -(c.size.0 as i64) });
             if c.pins == 0 {
                 self.evictions.push((m, v));
             }
@@ -188,7 +185,7 @@ impl Schedule {
 
     /// Makes room in `m` for an E-job's output reservation; returns from when it is there.
     pub fn reserve_room(&mut self, m: MemId, size: Bytes) -> Option<Seconds> {
-        self.make_room(m, size, None)
+        self.make_room(m, size, None, false)
     }
 
     pub fn task_state(&self, t: Task) -> TaskState {
@@ -212,12 +209,12 @@ impl Schedule {
         if route.hops.is_empty() {
             return (prev, route.arrival);
         }
-        for hop in &route.hops {
+        for (i, hop) in route.hops.iter().enumerate() {
             let ch = dcg.channel(hop.chan);
             let (from, to) = (ch.from, ch.to);
             let task = Task::Transfer(self.transfers.len() as u32);
-            let room_at = self.make_room(to, size, Some(d)).expect("the router only enters memories with room");
-            debug_assert!(room_at.0 <= hop.start.0 + EPS, "hop starts before its room is free");
+            let room_at = self.make_room(to, size, Some(d), false).expect("the router only enters memories with room");
+            debug_assert!(room_at.0 <= hop.start.0 + EPS, "hop {i} of {route:?} into {} starts at {:?}, before its room is free at {room_at:?}", dcg.memory(to).name, hop.start);
             let at = Interval::new(hop.start, hop.end);
             self.channels[hop.chan.index()].push(at, task);
             for l in &ch.links {
@@ -229,12 +226,11 @@ impl Schedule {
                 self.residency[from.index()].pin(d, hop.end);
                 if moves {
                     self.residency[from.index()].remove(d);
-                    self.mem_events[from.index()].push(MemEvent { at: hop.end, delta: -(size.0 as i64) });
                     self.arrivals.remove(&(d, from));
                 }
             }
-            self.residency[to.index()].insert(d, Copy { size, ready: hop.end, pins: 0, release: hop.end, evictable: !moves });
-            self.mem_events[to.index()].push(MemEvent { at: hop.start, delta: size.0 as i64 });
+            // Pinned by its own arrival: a copy still on its way is no victim.
+            self.residency[to.index()].insert(d, Copy { size, ready: hop.end, pins: 1, release: hop.end, evictable: !moves });
             self.arrivals.insert((d, to), task);
             self.deliveries.entry((d, to)).or_default().push(Delivery::By(task));
             prev = Some(task);
@@ -253,8 +249,6 @@ impl Schedule {
         }
         if e.reserve > Bytes::ZERO {
             self.residency[m.index()].reserve(e.reserve);
-            self.mem_events[m.index()].push(MemEvent { at: e.at.start, delta: e.reserve.0 as i64 });
-            self.mem_events[m.index()].push(MemEvent { at: e.at.end, delta: -(e.reserve.0 as i64) });
         }
         self.devices[e.device.index()].push(e.at, Task::Exec(id));
         self.execs.push(e);
@@ -266,7 +260,6 @@ impl Schedule {
     pub fn declare_output(&mut self, e: u32, d: DataId, m: MemId, size: Bytes) {
         let end = self.execs[e as usize].at.end;
         self.residency[m.index()].insert(d, Copy { size, ready: end, pins: 0, release: end, evictable: false });
-        self.mem_events[m.index()].push(MemEvent { at: self.execs[e as usize].at.start, delta: size.0 as i64 });
         self.producers.insert(d, (e, m));
         self.deliveries.entry((d, m)).or_default().push(Delivery::By(Task::Exec(e)));
     }
@@ -372,33 +365,75 @@ impl Schedule {
                 }
             }
         }
-        for (i, evs) in self.mem_events.iter().enumerate() {
-            let mut evs = evs.clone();
-            // At equal times releases come before arrivals.
-            evs.sort_by(|a, b| a.at.cmp(&b.at).then(a.delta.cmp(&b.delta)));
-            let mut used: i64 = 0;
+        self.check_capacity(dcg)
+    }
+
+    /// From what each memory holds now, the plan's remaining arrivals and departures never
+    /// take it over its capacity. Departures: doomed copies at their release, moved blocks
+    /// when their T-job ends. Output reservations count from their E-job's start until it
+    /// has finished (what the job creates takes their place).
+    fn check_capacity(&self, dcg: &Dcg) -> Result<(), Violation> {
+        let n = dcg.memories().len();
+        let mut events: Vec<Vec<(Seconds, i64)>> = vec![Vec::new(); n];
+        for x in &self.transfers {
+            let ch = dcg.channel(x.chan);
+            if x.state == TaskState::Planned {
+                events[ch.to.index()].push((x.at.start, x.size.0 as i64));
+            }
+            if x.moves && matches!(x.state, TaskState::Planned | TaskState::Running) {
+                events[ch.from.index()].push((x.at.end, -(x.size.0 as i64)));
+            }
+        }
+        for e in &self.execs {
+            if e.state == TaskState::Planned && e.reserve > Bytes::ZERO {
+                events[dcg.compute(e.device).memory.index()].push((e.at.start, e.reserve.0 as i64));
+            }
+        }
+        for (i, r) in self.residency.iter().enumerate() {
+            for (t, size) in r.leaving() {
+                events[i].push((t, -(size.0 as i64)));
+            }
+        }
+        for (i, mut evs) in events.into_iter().enumerate() {
+            // At equal times departures come before arrivals.
+            evs.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.cmp(&b.1)));
             let cap = dcg.memories()[i].capacity.0 as i64;
-            for ev in evs {
-                used += ev.delta;
+            let mut used = self.present[i] as i64;
+            if used > cap {
+                return Err(Violation::OverCapacity { memory: dcg.memories()[i].name.clone(), used: Bytes(used as u64), capacity: Bytes(cap as u64), at: Seconds::ZERO });
+            }
+            for (at, delta) in evs {
+                used += delta;
                 if used > cap {
-                    return Err(Violation::OverCapacity { memory: dcg.memories()[i].name.clone(), used: Bytes(used as u64), capacity: Bytes(cap as u64), at: ev.at });
+                    return Err(Violation::OverCapacity { memory: dcg.memories()[i].name.clone(), used: Bytes(used as u64), capacity: Bytes(cap as u64), at });
                 }
             }
         }
         Ok(())
     }
 
-    /// Grows (or shrinks) block `d` in `m` to `size`, as when a queue absorbs another.
+    /// Turns `size` bytes of an E-job's output reservation in `m` into block `d`, created
+    /// by that job: the plan already holds the room.
+    pub fn place_reserved(&mut self, m: MemId, d: DataId, size: Bytes, now: Seconds) {
+        let r = &mut self.residency[m.index()];
+        r.unreserve(size);
+        r.insert(d, Copy { size, ready: now, pins: 0, release: now, evictable: false });
+        self.deliveries.entry((d, m)).or_default().push(Delivery::At(now));
+    }
+
+    /// Grows (or shrinks) block `d` in `m` to `size`, as when a queue absorbs another,
+    /// taking up to `from_reserve` bytes of growth out of an E-job's output reservation.
     /// Returns false, changing nothing, if the growth does not fit.
-    pub fn resize(&mut self, m: MemId, d: DataId, size: Bytes, now: Seconds) -> bool {
+    pub fn resize(&mut self, m: MemId, d: DataId, size: Bytes, from_reserve: Bytes) -> bool {
         let Some(old) = self.residency[m.index()].get(d).map(|c| c.size) else { return false };
         if size > old {
-            if self.make_room(m, size - old, Some(d)).is_none() {
+            let grow = size - old;
+            let covered = if grow <= from_reserve { grow } else { Bytes::ZERO };
+            if covered == Bytes::ZERO && self.make_room(m, grow, Some(d), true).is_none() {
                 return false;
             }
-            self.mem_events[m.index()].push(MemEvent { at: now, delta: (size - old).0 as i64 });
+            self.residency[m.index()].unreserve(covered);
         } else {
-            self.mem_events[m.index()].push(MemEvent { at: now, delta: -((old - size).0 as i64) });
         }
         let r = &mut self.residency[m.index()];
         let mut c = r.get(d).cloned().expect("present");
@@ -407,14 +442,11 @@ impl Schedule {
         true
     }
 
-    /// Records an eviction's bytes leaving memory `m` at `at` (for capacity checking).
-    pub fn note_release(&mut self, m: MemId, size: Bytes, at: Seconds) {
-        self.mem_events[m.index()].push(MemEvent { at, delta: -(size.0 as i64) });
-    }
-
-    /// Records bytes arriving in memory `m` at `at` outside any planned task (data a job created).
-    pub fn note_arrival(&mut self, m: MemId, size: Bytes, at: Seconds) {
-        self.mem_events[m.index()].push(MemEvent { at, delta: size.0 as i64 });
+    /// Changes what memory `m` really holds by `delta` bytes (the executor's bookkeeping).
+    pub fn add_present(&mut self, m: MemId, delta: i64) {
+        let p = &mut self.present[m.index()];
+        *p = (*p as i64 + delta).max(0) as u64;
+        self.peak[m.index()] = self.peak[m.index()].max(*p);
     }
 }
 
@@ -444,6 +476,11 @@ impl ChannelState for PlanView<'_> {
         if let Some(k) = self.keep {
             if r.contains(k) {
                 return Some(Seconds::ZERO);
+            }
+            // A copy on its way out still holds the block's place in that memory (one payload
+            // per block per memory): the block may come back once the copy is gone.
+            if r.is_doomed(k) {
+                return None;
             }
         }
         r.space_from(size, self.keep)

@@ -41,8 +41,10 @@ pub(crate) struct Executor<'a> {
     running_dev: Vec<Option<u32>>,
     running_chan: Vec<Option<u32>>,
     not_before: HashMap<Task, Seconds>,
-    used: Vec<u64>,
-    peak: Vec<u64>,
+    /// Per memory, tasks that will take room there (T-jobs into it, E-jobs reserving output),
+    /// by planned start. Room is granted in that order, so a task planned later never takes
+    /// the room the plan gave an earlier one.
+    claims: Vec<std::collections::BTreeSet<(Seconds, Task)>>,
     devs: Vec<DeviceReport>,
     chans: Vec<ChannelReport>,
     link_bytes: Vec<u64>,
@@ -73,7 +75,11 @@ impl<'a> Executor<'a> {
             .iter()
             .map(|k| dcg.computes().iter().map(|d| k.backends.iter().any(|b| *b == d.backend)).collect())
             .collect();
-        let used: Vec<u64> = stores.iter().map(|s| s.bytes().0).collect();
+        let mut sched = sched;
+        for (i, st) in stores.iter().enumerate() {
+            let b = st.bytes().0 as i64;
+            sched.add_present(MemId(i as u32), b);
+        }
         Executor {
             dcg,
             kinds,
@@ -92,8 +98,7 @@ impl<'a> Executor<'a> {
             running_dev: vec![None; dcg.computes().len()],
             running_chan: vec![None; dcg.channels().len()],
             not_before: HashMap::new(),
-            peak: used.clone(),
-            used,
+            claims: vec![Default::default(); dcg.memories().len()],
             devs: dcg
                 .computes()
                 .iter()
@@ -205,6 +210,17 @@ impl<'a> Executor<'a> {
         };
         let wall = t0.elapsed();
         self.sched_s += wall.as_secs_f64();
+        for e in before..self.sched.execs.len() {
+            let ex = &self.sched.execs[e];
+            if ex.reserve > Bytes::ZERO {
+                let m = self.dcg.compute(ex.device).memory;
+                self.claims[m.index()].insert((ex.at.start, Task::Exec(e as u32)));
+            }
+        }
+        for x in before_x..self.sched.transfers.len() {
+            let t = &self.sched.transfers[x];
+            self.claims[self.dcg.channel(t.chan).to.index()].insert((t.at.start, Task::Transfer(x as u32)));
+        }
         self.rounds += 1;
         let ready_at = self.clock.charge(wall);
         if ready_at > now {
@@ -275,10 +291,11 @@ impl<'a> Executor<'a> {
                 continue;
             }
             let m = self.dcg.compute(DevId(d as u32)).memory;
-            if self.used[m.index()] + ex.reserve.0 > self.dcg.memory(m).capacity.0 {
+            if ex.reserve > Bytes::ZERO && !self.room_granted(m, (ex.at.start, Task::Exec(e)), ex.reserve) {
                 continue;
             }
             let ex = ex.clone();
+            self.claims[m.index()].remove(&(ex.at.start, Task::Exec(e)));
             let mut inputs = Vec::with_capacity(ex.inputs.len());
             for &x in &ex.inputs {
                 let Some(p) = self.stores[m.index()].get(x) else {
@@ -308,9 +325,11 @@ impl<'a> Executor<'a> {
             }
             let ch = self.dcg.channel(t.chan);
             // Room must really be there: victims leave when their last reader finishes.
-            if self.used[ch.to.index()] + t.size.0 > self.dcg.memory(ch.to).capacity.0 {
+            let claim = (t.at.start, Task::Transfer(x));
+            if !self.room_granted(ch.to, claim, t.size) {
                 continue;
             }
+            self.claims[ch.to.index()].remove(&claim);
             let Some(payload) = self.stores[ch.from.index()].get(t.data) else {
                 return Err(RunError::Internal(format!("T-job {x} on {} started without {:?} at its source", ch.name, t.data)));
             };
@@ -323,14 +342,17 @@ impl<'a> Executor<'a> {
         Ok(())
     }
 
+    /// Whether `claim` is the earliest pending claim on `m` and `size` more bytes fit now.
+    fn room_granted(&self, m: MemId, claim: (Seconds, Task), size: Bytes) -> bool {
+        self.claims[m.index()].first() == Some(&claim) && self.sched.present[m.index()] + size.0 <= self.dcg.memory(m).capacity.0
+    }
+
     fn deps_done(&self, deps: &[Task]) -> bool {
         deps.iter().all(|&t| self.sched.task_state(t) == TaskState::Done)
     }
 
     fn add_used(&mut self, m: MemId, delta: i64) {
-        let u = &mut self.used[m.index()];
-        *u = (*u as i64 + delta).max(0) as u64;
-        self.peak[m.index()] = self.peak[m.index()].max(*u);
+        self.sched.add_present(m, delta);
     }
 
     /// Device time since the last event: busy, waiting for inputs, or idle.
@@ -385,10 +407,9 @@ impl<'a> Executor<'a> {
         self.devs[d.index()].jobs += 1;
         self.model.observe_exec(dev.class, ex.kind, &ex.sizes, dur);
 
-        if ex.reserve > Bytes::ZERO {
-            self.sched.residency[m.index()].unreserve(ex.reserve);
-            self.add_used(m, -(ex.reserve.0 as i64));
-        }
+        // What the job creates comes out of its reservation first; the rest is released.
+        let mut budget = ex.reserve;
+        self.add_used(m, -(ex.reserve.0 as i64));
         for &x in &ex.inputs {
             if self.sched.residency[m.index()].unpin(x) {
                 self.drop_payload(m, x);
@@ -400,7 +421,6 @@ impl<'a> Executor<'a> {
                 return Err(RunError::Internal(format!("job kind `{}` consumed replicable input {x:?}", self.kinds[ex.kind.index()].name)));
             }
             self.sched.residency[m.index()].remove(x);
-            self.sched.note_release(m, self.data.size(x), ended);
             self.drop_payload(m, x);
             self.data.retire(x);
         }
@@ -412,7 +432,7 @@ impl<'a> Executor<'a> {
         let mut absorbed: Vec<bool> = vec![false; spawned.len()];
         let mut payloads: Vec<Option<Payload>> = created.iter().map(|c| Some(c.1.clone())).collect();
         for (si, req) in spawned.iter().enumerate() {
-            if let Some(target) = self.try_merge(req, &created, &mut payloads, m, ended) {
+            if let Some(target) = self.try_merge(req, &created, &mut payloads, m, &mut budget) {
                 absorbed[si] = true;
                 tracing::trace!(?target, "merged into queued job");
             }
@@ -420,20 +440,26 @@ impl<'a> Executor<'a> {
         for (ci, (info, _)) in created.iter().enumerate() {
             let Some(p) = payloads[ci].take() else { continue };
             let id = self.data.add(info.clone());
-            let evictable = false;
-            self.sched.place_initial(m, id, info.size, evictable, ended).map_err(|over| RunError::Capacity {
-                memory: self.dcg.memory(m).name.clone(),
-                over,
-                what: format!("job kind `{}` created {} more than fits", self.kinds[ex.kind.index()].name, info.size),
-            })?;
+            if info.size <= budget {
+                budget -= info.size;
+                self.sched.place_reserved(m, id, info.size, ended);
+            } else {
+                self.sched.place_initial(m, id, info.size, false, ended).map_err(|over| RunError::Capacity {
+                    memory: self.dcg.memory(m).name.clone(),
+                    over,
+                    what: format!("job kind `{}` created {} beyond its output estimate, and more than fits", self.kinds[ex.kind.index()].name, info.size),
+                })?;
+            }
             self.drain_evictions();
             self.stores[m.index()].put(id, p, info.size).map_err(|e| RunError::Backend { message: e.to_string() })?;
             self.add_used(m, info.size.0 as i64);
-            if self.used[m.index()] > self.dcg.memory(m).capacity.0 {
-                return Err(RunError::Capacity { memory: self.dcg.memory(m).name.clone(), over: Bytes(self.used[m.index()] - self.dcg.memory(m).capacity.0), what: "blocks created by jobs".into() });
+            let present = self.sched.present[m.index()];
+            if present > self.dcg.memory(m).capacity.0 {
+                return Err(RunError::Capacity { memory: self.dcg.memory(m).name.clone(), over: Bytes(present - self.dcg.memory(m).capacity.0), what: "blocks created by jobs".into() });
             }
             ids[ci] = Some(id);
         }
+        self.sched.residency[m.index()].unreserve(budget);
         let parent = ex.jobs[0];
         let mut spawned_jobs = Vec::new();
         for (si, req) in spawned.into_iter().enumerate() {
@@ -465,7 +491,14 @@ impl<'a> Executor<'a> {
 
     /// Where a spawn's mergeable input, just created here, can join the same block of a
     /// queued job, merges the payloads and returns that job.
-    fn try_merge(&mut self, req: &crate::job::SpawnReq, created: &[(crate::data::DataInfo, Payload)], payloads: &mut [Option<Payload>], m: MemId, now: Seconds) -> Option<JobId> {
+    fn try_merge(
+        &mut self,
+        req: &crate::job::SpawnReq,
+        created: &[(crate::data::DataInfo, Payload)],
+        payloads: &mut [Option<Payload>],
+        m: MemId,
+        budget: &mut Bytes,
+    ) -> Option<JobId> {
         let (pos, ci) = req.inputs.iter().enumerate().find_map(|(p, r)| match *r {
             DataRef::Created(i) if self.data.class(created[i].0.class).semantics == Semantics::Mergeable => Some((p, i)),
             _ => None,
@@ -486,9 +519,13 @@ impl<'a> Executor<'a> {
         }
         let old = self.stores[m.index()].get(into)?;
         let add = payloads[ci].clone()?;
+        self.jobs.get_mut(target).output_estimate += req.output_estimate;
         let new_size = self.data.size(into) + info.size;
-        if !self.sched.resize(m, into, new_size, now) {
+        if !self.sched.resize(m, into, new_size, *budget) {
             return None;
+        }
+        if info.size <= *budget {
+            *budget -= info.size;
         }
         let merge = self.data.class(info.class).merge.clone().expect("mergeable class has a merge function");
         let merged = merge(vec![old, add]);
@@ -558,6 +595,7 @@ impl<'a> Executor<'a> {
         self.sched.devices[ex.device.index()].remove(Task::Exec(e));
         self.sched.execs[e as usize].state = TaskState::Cancelled;
         let m = self.dcg.compute(ex.device).memory;
+        self.claims[m.index()].remove(&(ex.at.start, Task::Exec(e)));
         for &x in &ex.inputs {
             if self.sched.residency[m.index()].unpin(x) {
                 self.drop_payload(m, x);
@@ -590,6 +628,10 @@ impl<'a> Executor<'a> {
         if let Some(c) = self.sched.residency[ch.to.index()].get_mut(t.data) {
             c.ready = c.ready.min(ended);
         }
+        // The copy's arrival pin (see `Schedule::commit_route`).
+        if self.sched.residency[ch.to.index()].unpin(t.data) {
+            self.drop_payload(ch.to, t.data);
+        }
         let released = self.sched.residency[ch.from.index()].unpin(t.data);
         if t.moves || released {
             self.drop_payload(ch.from, t.data);
@@ -606,6 +648,21 @@ impl<'a> Executor<'a> {
                 let ex = &self.sched.execs[e as usize];
                 let waiting: Vec<String> = ex.deps.iter().filter(|&&t| self.sched.task_state(t) != TaskState::Done).map(|t| format!("{t:?}")).collect();
                 why.push(format!("{} waits for {}", self.dcg.computes()[d].name, waiting.join(", ")));
+            }
+        }
+        for (c, tl) in self.sched.channels.iter().enumerate() {
+            if let Some(Task::Transfer(x)) = tl.next() {
+                let t = &self.sched.transfers[x as usize];
+                let ch = self.dcg.channel(t.chan);
+                let waiting: Vec<String> = t.deps.iter().filter(|&&d| self.sched.task_state(d) != TaskState::Done).map(|d| format!("{d:?}")).collect();
+                let to = self.dcg.memory(ch.to);
+                let present = self.sched.present[ch.to.index()];
+                let room = if present + t.size.0 > to.capacity.0 {
+                    format!(", and {} has {} of {} in use, {} short of room for {}", to.name, Bytes(present), to.capacity, Bytes(present + t.size.0 - to.capacity.0), t.size)
+                } else {
+                    String::new()
+                };
+                why.push(format!("{} holds Transfer({x}), waiting for [{}]{room}", self.dcg.channels()[c].name, waiting.join(", ")));
             }
         }
         let queued = self.jobs.queue().len();
@@ -640,7 +697,7 @@ impl<'a> Executor<'a> {
             .memories()
             .iter()
             .enumerate()
-            .map(|(i, m)| MemoryReport { name: m.name.clone(), kind: m.kind.clone(), capacity_bytes: m.capacity.0, peak_bytes: self.peak[i] })
+            .map(|(i, m)| MemoryReport { name: m.name.clone(), kind: m.kind.clone(), capacity_bytes: m.capacity.0, peak_bytes: self.sched.peak[i] })
             .collect();
         let (predicted, confirmed) = self.predictions;
         Report {

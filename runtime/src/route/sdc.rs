@@ -2,9 +2,11 @@
 //! the time each copy of the block is ready, relaxing with Eq. 3,
 //! `l_q = max(l_p, FinishTime(c_pq)) + T_trans(c_pq, w)`.
 //!
-//! Two refinements of Eq. 3 keep the plan feasible: a hop cannot start before the receiving
-//! memory has room for the block (`space_from`), and a hop cannot start before `now`.
-//! Both keep arrival times non-decreasing in `l_p`, so Dijkstra stays exact.
+//! Three refinements of Eq. 3 keep the plan feasible: a hop cannot start before the
+//! receiving memory has room for the block (`space_from`), nor before `now`; and no path
+//! enters a memory that already has (or is already getting) a copy, since that memory is a
+//! source in its own right. All keep arrival times non-decreasing in `l_p`, so Dijkstra
+//! stays exact.
 
 use crate::dcg::{ChanId, Dcg, MemId};
 use crate::units::{Bytes, Seconds};
@@ -45,6 +47,10 @@ pub fn route(dcg: &Dcg, state: &impl ChannelState, size: Bytes, sources: &[(MemI
     let mut via: Vec<Option<(ChanId, Seconds)>> = vec![None; n];
     let mut origin = vec![MemId(u32::MAX); n];
     let mut heap = BinaryHeap::new();
+    let mut holds = vec![false; n];
+    for &(m, _) in sources {
+        holds[m.index()] = true;
+    }
     for &(m, ready) in sources {
         let t = ready.max(now);
         if t < dist[m.index()] {
@@ -65,6 +71,9 @@ pub fn route(dcg: &Dcg, state: &impl ChannelState, size: Bytes, sources: &[(MemI
         }
         for c in dcg.out_channels(u) {
             let v = dcg.channel(c).to;
+            if holds[v.index()] {
+                continue;
+            }
             let space = *space_cache[v.index()].get_or_insert_with(|| state.space_from(v, size));
             let Some(space) = space else { continue };
             let start = t.max(state.finish_time(c)).max(space);

@@ -333,7 +333,9 @@ impl<'a> PlanCtx<'a> {
         let class = self.dcg.compute(d).class;
         let sizes = self.sizes(j);
         let exec = self.model.exec_time(class, job.kind, &sizes);
-        let at = Interval::new(ready, ready + exec);
+        let mut at = Interval::new(ready, ready + exec);
+        // Room for the output, while the inputs are still pinned so it cannot evict them.
+        let room = if job.output_estimate > Bytes::ZERO { self.sched.reserve_room(m, job.output_estimate) } else { Some(Seconds::ZERO) };
         // Pins were placeholders until the end was known; the exec pins for real.
         for (x, prior) in pinned {
             let r = &mut self.sched.residency[m.index()];
@@ -342,14 +344,11 @@ impl<'a> PlanCtx<'a> {
                 c.release = prior;
             }
         }
-        let mut at = at;
-        if job.output_estimate > Bytes::ZERO {
-            let Some(room) = self.sched.reserve_room(m, job.output_estimate) else {
-                return Err(PlaceError::Unreachable { job: j, data: distinct[0], memory: self.dcg.memory(m).name.clone() });
-            };
-            if room > at.start {
-                at = Interval::new(room, room + exec);
-            }
+        let Some(room) = room else {
+            return Err(PlaceError::Unreachable { job: j, data: distinct[0], memory: self.dcg.memory(m).name.clone() });
+        };
+        if room > at.start {
+            at = Interval::new(room, room + exec);
         }
         let e = self.sched.commit_exec(
             self.dcg,

@@ -92,13 +92,18 @@ impl Groups {
         for &d in &job.inputs {
             self.by_data.entry(d).or_default().push(gi);
         }
-        self.sort_members(ctx, gi);
     }
 
+    /// Orders a group's members largest first and drops what was cached for the old first.
     fn sort_members(&mut self, ctx: &PlanCtx<'_>, gi: usize) {
         let g = &mut self.list[gi];
         let size = |j: &JobId| -> u64 { ctx.jobs.get(*j).inputs.iter().map(|&d| ctx.data.size(d).0).sum() };
-        g.members.sort_by(|a, b| size(b).cmp(&size(a)).then(a.cmp(b)));
+        g.members.sort_by_cached_key(|j| (std::cmp::Reverse(size(j)), *j));
+        self.new_first(ctx, gi);
+    }
+
+    fn new_first(&mut self, ctx: &PlanCtx<'_>, gi: usize) {
+        let g = &mut self.list[gi];
         g.arrival.clear();
         g.exec.clear();
         g.after = g.members.first().map_or(Seconds::ZERO, |&j| ctx.after_ready(j));
@@ -135,6 +140,9 @@ impl Scheduler for Gmb {
         let mut groups = Groups { list: Vec::new(), by_key: HashMap::new(), by_chan: HashMap::new(), by_link: HashMap::new(), by_data: HashMap::new() };
         for j in ctx.queue() {
             groups.add(ctx, j);
+        }
+        for gi in 0..groups.list.len() {
+            groups.sort_members(ctx, gi);
         }
         // A job no device can ever hold or run is an error, not something to wait for.
         for g in &groups.list {
@@ -198,9 +206,12 @@ impl Scheduler for Gmb {
                 let key = (aged, start, ratio, gi);
                 let better = match best {
                     None => true,
-                    Some((ba, bs, br, _)) => {
+                    Some((ba, bs, br, bg)) => {
                         if aged != ba {
                             aged
+                        } else if aged {
+                            // Among jobs that waited too long, the longest waiting first.
+                            groups.list[gi].oldest < groups.list[bg].oldest
                         } else if (start.0 - bs.0).abs() > 1e-9 {
                             start < bs
                         } else {
@@ -231,11 +242,13 @@ impl Scheduler for Gmb {
             if let Some(&o) = g.members.iter().min_by_key(|&&j| ctx.jobs.get(j).enqueued) {
                 g.oldest = ctx.jobs.get(o).enqueued;
             }
-            groups.sort_members(ctx, gi);
+            groups.new_first(ctx, gi);
             let change = std::mem::take(&mut ctx.changed);
             groups.invalidate(&change);
             for r in &change.ready {
                 groups.add(ctx, *r);
+                let gi = groups.by_key[&Groups::key(ctx, *r)];
+                groups.sort_members(ctx, gi);
             }
             if !change.ready.is_empty() {
                 exhausted.iter_mut().for_each(|e| *e = false);

@@ -1,0 +1,217 @@
+//! GMB (and the floors) end to end on the virtual clock: valid schedules, every ray
+//! processed exactly once, kernels respected, starvation resolved by aging, oversized jobs
+//! refused.
+
+mod common;
+
+use common::*;
+use kairos_runtime::sched::{Gmb, GmbConfig, PlanCtx, Scheduler};
+use kairos_runtime::*;
+use proptest::prelude::*;
+use std::sync::Arc;
+
+/// A random cluster: `n` memories on a ring (so every block can reach every memory) plus
+/// random chords, 1–3 devices on each, one device class per memory.
+fn cluster(n: usize, devs: &[usize], chords: &[(usize, usize)], cap: u64) -> Dcg {
+    let mut b = DcgBuilder::default();
+    let m: Vec<MemId> = (0..n).map(|i| b.memory(&format!("m{i}"), "host", Bytes(cap))).collect();
+    for i in 0..n {
+        let j = (i + 1) % n;
+        if i != j {
+            b.channel(m[i], m[j], Seconds(1e-3), BytesPerSec(200e6 + 50e6 * i as f64));
+            b.channel(m[j], m[i], Seconds(2e-3), BytesPerSec(100e6));
+        }
+    }
+    for &(a, c) in chords {
+        if a % n != c % n {
+            b.channel(m[a % n], m[c % n], Seconds(5e-4), BytesPerSec(400e6));
+        }
+    }
+    for (i, &k) in devs.iter().enumerate() {
+        for j in 0..k {
+            b.compute(&format!("m{i}.d{j}"), "cpu", &format!("class{}", i % 2), m[i]);
+        }
+    }
+    b.build()
+}
+
+fn run_case(sched: &str, n: usize, devs: Vec<usize>, chords: Vec<(usize, usize)>, sizes: Vec<u64>, rays: u32, seed: u64, horizon: f64) -> Result<Report, String> {
+    let max_block = *sizes.iter().max().unwrap();
+    // Room for every home block, two more blocks and the queues: forces eviction elsewhere.
+    let homes: Vec<usize> = (0..sizes.len()).map(|i| (rng::hash(&[seed, i as u64]) % n as u64) as usize).collect();
+    let home_bytes: Vec<u64> = (0..n).map(|m| sizes.iter().zip(&homes).filter(|(_, h)| **h == m).map(|(s, _)| *s).sum()).collect();
+    let cap = home_bytes.iter().max().unwrap() + 2 * max_block + rays as u64 * RAY_BYTES * 4;
+    let dcg = cluster(n, &devs, &chords, cap);
+    let mut rt = Runtime::from_dcg(dcg);
+    let home_ids: Vec<MemId> = homes.iter().map(|&h| MemId(h as u32)).collect();
+    let w = ray_workload(&mut rt, &sizes, &home_ids, rays, seed, &["cpu"]);
+    let mut opts = RunOptions { scheduler: sched.into(), validate: true, ..Default::default() };
+    opts.sched.horizon = Seconds(horizon);
+    let out = rt.run(&Registry::new(), &opts).map_err(|e| e.to_string())?;
+    w.check()?;
+    for (m, r) in out.report.memories.iter().enumerate() {
+        if r.peak_bytes > r.capacity_bytes {
+            return Err(format!("memory {m} peaked at {} over {}", r.peak_bytes, r.capacity_bytes));
+        }
+    }
+    Ok(out.report)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+    /// Random clusters and ray streams: every planning round validates, every ray is
+    /// processed exactly once, no memory goes over capacity — for each scheduler.
+    #[test]
+    fn random_streams_give_valid_schedules(
+        n in 1usize..5,
+        devs in prop::collection::vec(1usize..4, 4),
+        chords in prop::collection::vec((0usize..4, 0usize..4), 0..4),
+        sizes in prop::collection::vec(1_000_000u64..40_000_000, 2..9),
+        rays in 50u32..400,
+        seed in any::<u64>(),
+        horizon in prop::sample::select(vec![0.005, 0.05, 2.0]),
+        sched in prop::sample::select(vec!["gmb", "round-robin", "random"]),
+    ) {
+        let r = run_case(sched, n, devs[..n].to_vec(), chords, sizes, rays, seed, horizon);
+        prop_assert!(r.is_ok(), "{}", r.unwrap_err());
+    }
+}
+
+#[test]
+fn gmb_merges_queues_and_uses_every_device() {
+    let r = run_case("gmb", 3, vec![2, 2, 2], vec![(0, 2)], vec![8_000_000; 6], 3000, 11, 0.05).unwrap();
+    eprintln!("jobs {} merged {} transfers {} makespan {:.3} s rounds {}", r.jobs_run, r.jobs_merged, r.transfers, r.makespan_s, r.planning_rounds);
+    assert!(r.jobs_merged > 0, "no queue was merged: {r:?}");
+    assert!(r.devices.iter().all(|d| d.jobs > 0), "an idle device: {:?}", r.devices.iter().map(|d| d.jobs).collect::<Vec<_>>());
+}
+
+/// Kernels exist only for some backends: GMB never places a job elsewhere.
+#[test]
+fn gmb_never_places_a_job_without_a_kernel() {
+    let mut b = DcgBuilder::default();
+    let ram = b.memory("ram", "host", Bytes(1 << 32));
+    let gpu = b.memory("gpu", "gpu", Bytes(1 << 32));
+    b.channel(ram, gpu, Seconds(1e-5), BytesPerSec(10e9));
+    b.channel(gpu, ram, Seconds(1e-5), BytesPerSec(10e9));
+    for i in 0..3 {
+        b.compute(&format!("cpu{i}"), "cpu", "core", ram);
+    }
+    b.compute("gpu0", "wgpu", "titan", gpu);
+    let mut rt = Runtime::from_dcg(b.build());
+    let w = ray_workload(&mut rt, &[4_000_000; 4], &[ram; 4], 500, 3, &["wgpu"]);
+    let out = rt.run(&Registry::new(), &RunOptions { validate: true, ..Default::default() }).unwrap();
+    w.check().unwrap();
+    let jobs: Vec<(String, u64)> = out.report.devices.iter().map(|d| (d.name.clone(), d.jobs)).collect();
+    assert!(jobs.iter().all(|(n, j)| (n == "gpu0") == (*j > 0)), "{jobs:?}");
+}
+
+/// StarPU issue 38: a job whose inputs cannot both fit is refused with a clear error.
+#[test]
+fn a_job_whose_inputs_cannot_fit_together_is_refused() {
+    let mut b = DcgBuilder::default();
+    let disk = b.memory("disk", "disk", Bytes(10 << 30));
+    let ram = b.memory("ram", "host", Bytes(1 << 30));
+    b.channel(disk, ram, Seconds(8e-3), BytesPerSec(130e6));
+    b.compute("cpu", "cpu", "core", ram);
+    let mut rt = Runtime::from_dcg(b.build());
+    let class = rt.add_data_class(DataClass { name: "block".into(), semantics: Semantics::Replicable, merge: None });
+    let a = rt.add_data(DataInfo { name: "a".into(), class, size: Bytes(600 << 20), merge_key: 0, tag: None }, Arc::new(()), &[disk]);
+    let c = rt.add_data(DataInfo { name: "c".into(), class, size: Bytes(600 << 20), merge_key: 0, tag: None }, Arc::new(()), &[disk]);
+    let kind = rt.add_kind(JobKind { name: "pair".into(), backends: vec!["cpu".into()], host: Arc::new(|_| Ok(())), cost: ExecParams { setup: Seconds(1e-3), per_byte: vec![] } });
+    rt.submit(JobSpec { kind, inputs: vec![a, c], ..Default::default() });
+    let err = rt.run(&Registry::new(), &RunOptions::default()).unwrap_err().to_string();
+    assert!(err.contains("do not fit in the memory of any device"), "{err}");
+}
+
+/// Sec. 4.3: with a tiny horizon, fetch-free jobs that keep arriving win every round and a
+/// job that needs a fetch starves until they stop. Aging serves it once it has waited.
+#[test]
+fn aging_ends_starvation_with_a_small_horizon() {
+    fn gmb_starving(_: &kairos_runtime::sched::SchedOptions) -> Box<dyn Scheduler> {
+        Box::new(Gmb::new(GmbConfig { horizon: Seconds(0.01), aging: Some(Seconds(1e9)), ..GmbConfig::default() }))
+    }
+    fn gmb_aging(_: &kairos_runtime::sched::SchedOptions) -> Box<dyn Scheduler> {
+        Box::new(Gmb::new(GmbConfig { horizon: Seconds(0.01), aging: Some(Seconds(0.05)), ..GmbConfig::default() }))
+    }
+    let finish_of_remote = |name: &str, f: kairos_runtime::sched::SchedulerFactory| -> (f64, f64) {
+        let mut b = DcgBuilder::default();
+        let near = b.memory("near", "host", Bytes(1 << 32));
+        let far = b.memory("far", "host", Bytes(1 << 32));
+        b.channel(far, near, Seconds(1e-3), BytesPerSec(10e6));
+        let d = b.compute("d", "cpu", "core", near);
+        let mut rt = Runtime::from_dcg(b.build());
+        let class = rt.add_data_class(DataClass { name: "block".into(), semantics: Semantics::Replicable, merge: None });
+        let local = rt.add_data(DataInfo { name: "local".into(), class, size: Bytes(1_000_000), merge_key: 0, tag: None }, Arc::new(()), &[near]);
+        let remote = rt.add_data(DataInfo { name: "remote".into(), class, size: Bytes(5_000_000), merge_key: 0, tag: None }, Arc::new(()), &[far]);
+        let left = Arc::new(std::sync::atomic::AtomicUsize::new(400));
+        // Each local job spawns three more: the queue always holds young fetch-free jobs.
+        let kind = rt.add_kind(JobKind {
+            name: "work".into(),
+            backends: vec!["cpu".into()],
+            host: Arc::new(move |ctx: &mut JobCtx| {
+                for _ in 0..3 {
+                    use std::sync::atomic::Ordering::Relaxed;
+                    if ctx.input_ids[0] == local && left.fetch_update(Relaxed, Relaxed, |v| v.checked_sub(1)).is_ok() {
+                        ctx.spawn(SpawnReq { kind: ctx.kind, inputs: vec![DataRef::Existing(local)], after: vec![], output_estimate: Bytes::ZERO });
+                    }
+                }
+                Ok(())
+            }),
+            cost: ExecParams { setup: Seconds(5e-3), per_byte: vec![0.0] },
+        });
+        let remote_job = rt.submit(JobSpec { kind, inputs: vec![remote], ..Default::default() });
+        for _ in 0..10 {
+            rt.submit(JobSpec { kind, inputs: vec![local], ..Default::default() });
+        }
+        let mut reg = Registry::new();
+        reg.add_scheduler(name, "", f);
+        let out = rt.run(&reg, &RunOptions { scheduler: name.into(), validate: true, ..Default::default() }).unwrap();
+        let e = out.schedule.execs.iter().find(|e| e.jobs.contains(&remote_job)).unwrap();
+        assert_eq!(e.device, d);
+        (e.actual.unwrap().end.0, out.report.makespan_s)
+    };
+    let (starved, makespan) = finish_of_remote("starving", gmb_starving);
+    assert!(starved >= makespan - 1e-9, "without aging the remote job should run last: {starved} of {makespan}");
+    let (aged, makespan) = finish_of_remote("aging", gmb_aging);
+    assert!(aged < 0.25 * makespan, "with aging the remote job should run early: {aged} of {makespan}");
+}
+
+/// GMB's choice: with one device and one fetch-free job and one that needs a fetch, the
+/// fetch-free one goes first; between fetch-free jobs the coarser one goes first.
+#[test]
+fn gmb_prefers_fetch_free_then_coarse_work() {
+    let mut b = DcgBuilder::default();
+    let near = b.memory("near", "host", Bytes(1 << 32));
+    let far = b.memory("far", "host", Bytes(1 << 32));
+    b.channel(far, near, Seconds(1e-3), BytesPerSec(100e6));
+    b.compute("d", "cpu", "core", near);
+    let dcg = b.build();
+    let mut data = DataTable::default();
+    let class = data.add_class(DataClass { name: "b".into(), semantics: Semantics::Replicable, merge: None });
+    let mk = |data: &mut DataTable, name: &str, size| data.add(DataInfo { name: name.into(), class, size: Bytes(size), merge_key: 0, tag: None });
+    let small = mk(&mut data, "small", 1_000_000);
+    let big = mk(&mut data, "big", 50_000_000);
+    let remote = mk(&mut data, "remote", 50_000_000);
+    let kinds = vec![JobKind { name: "k".into(), backends: vec!["cpu".into()], host: Arc::new(|_| Ok(())), cost: ExecParams { setup: Seconds(1e-2), per_byte: vec![1e-9] } }];
+    let model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
+    let mut sched = Schedule::new(&dcg);
+    for (d, m) in [(small, near), (big, near), (remote, far)] {
+        sched.place_initial(m, d, data.size(d), false, Seconds::ZERO).unwrap();
+    }
+    let mut jobs = kairos_runtime::job::JobTable::default();
+    let jr = jobs.submit(JobSpec { kind: KindId(0), inputs: vec![remote], ..Default::default() }, None, false, Seconds::ZERO);
+    let js = jobs.submit(JobSpec { kind: KindId(0), inputs: vec![small], ..Default::default() }, None, false, Seconds::ZERO);
+    let jb = jobs.submit(JobSpec { kind: KindId(0), inputs: vec![big], ..Default::default() }, None, false, Seconds::ZERO);
+    let runnable = vec![vec![true]];
+    let mut ctx = PlanCtx::new(Seconds::ZERO, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
+    Gmb::new(GmbConfig { horizon: Seconds(10.0), ..GmbConfig::default() }).plan(&mut ctx).unwrap();
+    let order: Vec<JobId> = sched.execs.iter().map(|e| e.jobs[0]).collect();
+    assert_eq!(order, vec![jb, js, jr]);
+    sched.validate(&dcg, &|_, _| true).unwrap();
+}
+
+/// Found by `random_streams_give_valid_schedules`: a multi-hop route whose room had moved.
+#[test]
+fn regression_room_on_the_way() {
+    run_case("gmb", 4, vec![3, 3, 2, 1], vec![(1, 3), (0, 2)], vec![13235140, 30582317, 12152600, 31609903, 28689926, 6256833], 285, 874514413456319355, 0.05).unwrap();
+}
