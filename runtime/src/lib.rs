@@ -90,6 +90,7 @@ mod runtime;
 pub mod sched;
 pub mod schedule;
 pub mod spec;
+pub mod testing;
 pub mod timeline;
 pub mod timing;
 pub mod trace;

@@ -18,7 +18,7 @@
 
 use crate::data::DataId;
 use crate::units::{Bytes, Seconds};
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 #[derive(Clone, Debug)]
 pub struct Copy {
@@ -46,7 +46,7 @@ pub struct Residency {
 
 impl Residency {
     pub fn new(capacity: Bytes) -> Residency {
-        Residency { capacity, copies: HashMap::new(), doomed: HashMap::new(), used: Bytes::ZERO, doomed_bytes: Bytes::ZERO, reserved: Bytes::ZERO }
+        Residency { capacity, copies: HashMap::default(), doomed: HashMap::default(), used: Bytes::ZERO, doomed_bytes: Bytes::ZERO, reserved: Bytes::ZERO }
     }
 
     pub fn get(&self, d: DataId) -> Option<&Copy> {
@@ -66,8 +66,8 @@ impl Residency {
         self.copies.iter()
     }
 
-    /// Adds a copy; the caller made room first ([`make_room`](Self::make_room)).
-    pub fn insert(&mut self, d: DataId, copy: Copy) {
+    /// Adds a copy; the caller made room first. Through `Schedule`, which indexes copies.
+    pub(crate) fn insert(&mut self, d: DataId, copy: Copy) {
         let size = copy.size;
         if let Some(old) = self.copies.insert(d, copy) {
             self.used -= old.size;
@@ -75,8 +75,8 @@ impl Residency {
         self.used += size;
     }
 
-    /// Removes a copy now (moved away, merged, retired). Returns it.
-    pub fn remove(&mut self, d: DataId) -> Option<Copy> {
+    /// Removes a copy now (moved away, merged, retired). Returns it. Through `Schedule`.
+    pub(crate) fn remove(&mut self, d: DataId) -> Option<Copy> {
         let c = self.copies.remove(&d)?;
         self.used -= c.size;
         if c.pins > 0 {

@@ -12,7 +12,7 @@ use crate::route::{ChannelState, Route};
 use crate::timeline::{Interval, Task, Timeline};
 use crate::timing::TimingModel;
 use crate::units::{Bytes, Seconds};
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TaskState {
@@ -67,8 +67,8 @@ pub struct Schedule {
     /// The task that brings (or brought) a block into a memory; absent for blocks that were
     /// there from the start or were created there by a finished job.
     arrivals: HashMap<(DataId, MemId), Task>,
-    /// Blocks a planned E-job will produce: the exec and its memory.
-    producers: HashMap<DataId, (u32, MemId)>,
+    /// Where each block has a live copy (the memories whose residency holds it).
+    locs: HashMap<DataId, Vec<MemId>>,
     /// Every way a block got into a memory: at a time outside any task, or by a task.
     deliveries: HashMap<(DataId, MemId), Vec<Delivery>>,
     /// Evictions the executor has to carry out: (memory, block).
@@ -112,9 +112,9 @@ impl Schedule {
             execs: Vec::new(),
             transfers: Vec::new(),
             residency: dcg.memories().iter().map(|m| Residency::new(m.capacity)).collect(),
-            arrivals: HashMap::new(),
-            producers: HashMap::new(),
-            deliveries: HashMap::new(),
+            arrivals: HashMap::default(),
+            locs: HashMap::default(),
+            deliveries: HashMap::default(),
             evictions: Vec::new(),
             present: vec![0; dcg.memories().len()],
             peak: vec![0; dcg.memories().len()],
@@ -132,7 +132,7 @@ impl Schedule {
             let r = &self.residency[m.index()];
             (r.used() + size).saturating_sub(r.capacity)
         })?;
-        self.residency[m.index()].insert(d, Copy { size, ready: now, pins: 0, release: now, evictable });
+        self.put_copy(m, d, Copy { size, ready: now, pins: 0, release: now, evictable });
         self.deliveries.entry((d, m)).or_default().push(Delivery::At(now));
         Ok(())
     }
@@ -141,11 +141,9 @@ impl Schedule {
     /// their bytes leave, and queues their payloads for the executor to drop. Returns when
     /// the room is there.
     fn make_room(&mut self, m: MemId, size: Bytes, keep: Option<DataId>, now_only: bool) -> Option<Seconds> {
-        let r = &mut self.residency[m.index()];
-        let (t, victims) = r.plan_room(size, keep, now_only)?;
+        let (t, victims) = self.residency[m.index()].plan_room(size, keep, now_only)?;
         for v in victims {
-            let c = r.get(v).cloned().expect("victim is resident");
-            r.remove(v);
+            let c = self.take_copy(m, v).expect("victim is resident");
             if c.pins == 0 {
                 self.evictions.push((m, v));
             }
@@ -159,13 +157,34 @@ impl Schedule {
 
     /// Copies of `d` that can serve as sources, with their ready times.
     pub fn sources(&self, d: DataId) -> Vec<(MemId, Seconds)> {
-        let mut v = Vec::new();
-        for (i, r) in self.residency.iter().enumerate() {
-            if let Some(c) = r.get(d) {
-                v.push((MemId(i as u32), c.ready));
+        let mut v: Vec<(MemId, Seconds)> = self
+            .locs
+            .get(&d)
+            .map(|l| l.iter().filter_map(|&m| self.residency[m.index()].get(d).map(|c| (m, c.ready))).collect())
+            .unwrap_or_default();
+        v.sort_by_key(|s| s.0);
+        v
+    }
+
+    /// Feeds where `d`'s copies are, and from when, to a hasher (in memory order).
+    pub fn hash_sources(&self, d: DataId, h: &mut impl std::hash::Hasher) {
+        use std::hash::Hash;
+        let mut ms: [u32; 32] = [u32::MAX; 32];
+        let l = self.locs.get(&d).map_or(&[][..], |v| v.as_slice());
+        let n = l.len().min(32);
+        for (i, m) in l.iter().take(n).enumerate() {
+            ms[i] = m.0;
+        }
+        ms[..n].sort_unstable();
+        for &m in &ms[..n] {
+            m.hash(h);
+            self.residency[m as usize].get(d).map_or(0, |c| c.ready.0.to_bits()).hash(h);
+        }
+        if l.len() > 32 {
+            for m in &l[32..] {
+                m.0.hash(h);
             }
         }
-        v
     }
 
     /// When `d` is (or will be) readable in `m` without a new transfer.
@@ -173,14 +192,31 @@ impl Schedule {
         self.residency[m.index()].get(d).map(|c| c.ready)
     }
 
-    /// The unfinished task a reader of `d` in `m` must wait for, if any: the T-job that
-    /// brings it or the E-job that produces it there.
+    /// The unfinished T-job a reader of `d` in `m` must wait for, if any.
     pub fn arrival_task(&self, d: DataId, m: MemId) -> Option<Task> {
-        self.arrivals
-            .get(&(d, m))
-            .copied()
-            .or_else(|| self.producers.get(&d).filter(|p| p.1 == m).map(|p| Task::Exec(p.0)))
-            .filter(|t| self.task_state(*t) != TaskState::Done)
+        self.arrivals.get(&(d, m)).copied().filter(|t| self.task_state(*t) != TaskState::Done)
+    }
+
+    /// Adds (or replaces) the copy of `d` in `m`.
+    fn put_copy(&mut self, m: MemId, d: DataId, c: Copy) {
+        self.residency[m.index()].insert(d, c);
+        let l = self.locs.entry(d).or_default();
+        if !l.contains(&m) {
+            l.push(m);
+        }
+    }
+
+    /// Removes the copy of `d` in `m` from the plan (it may stay doomed until its readers
+    /// are done). Returns it.
+    pub fn take_copy(&mut self, m: MemId, d: DataId) -> Option<Copy> {
+        let c = self.residency[m.index()].remove(d)?;
+        if let Some(l) = self.locs.get_mut(&d) {
+            l.retain(|&x| x != m);
+            if l.is_empty() {
+                self.locs.remove(&d);
+            }
+        }
+        Some(c)
     }
 
     /// Makes room in `m` for an E-job's output reservation; returns from when it is there.
@@ -225,12 +261,12 @@ impl Schedule {
             if self.residency[from.index()].contains(d) {
                 self.residency[from.index()].pin(d, hop.end);
                 if moves {
-                    self.residency[from.index()].remove(d);
+                    self.take_copy(from, d);
                     self.arrivals.remove(&(d, from));
                 }
             }
             // Pinned by its own arrival: a copy still on its way is no victim.
-            self.residency[to.index()].insert(d, Copy { size, ready: hop.end, pins: 1, release: hop.end, evictable: !moves });
+            self.put_copy(to, d, Copy { size, ready: hop.end, pins: 1, release: hop.end, evictable: !moves });
             self.arrivals.insert((d, to), task);
             self.deliveries.entry((d, to)).or_default().push(Delivery::By(task));
             prev = Some(task);
@@ -253,15 +289,6 @@ impl Schedule {
         self.devices[e.device.index()].push(e.at, Task::Exec(id));
         self.execs.push(e);
         id
-    }
-
-    /// Declares that exec `e` will produce block `d` in memory `m` (size estimate in the
-    /// data table), so readers can be planned before it has run.
-    pub fn declare_output(&mut self, e: u32, d: DataId, m: MemId, size: Bytes) {
-        let end = self.execs[e as usize].at.end;
-        self.residency[m.index()].insert(d, Copy { size, ready: end, pins: 0, release: end, evictable: false });
-        self.producers.insert(d, (e, m));
-        self.deliveries.entry((d, m)).or_default().push(Delivery::By(Task::Exec(e)));
     }
 
     /// Effective end of a dependency as seen by a task planned at `planned_at`.
@@ -293,7 +320,9 @@ impl Schedule {
     /// respected, inputs resident before E-jobs start, no memory over capacity, no job on a
     /// device without a kernel. Cancelled tasks are ignored.
     pub fn validate(&self, dcg: &Dcg, kernels: &dyn Fn(KindId, &str) -> bool) -> Result<(), Violation> {
-        let check_tl = |name: &str, tl: &Timeline| -> Result<(), Violation> {
+        // Links are shared: transfers on one may overlap in fact (they share its bandwidth), so
+        // only their plan must not.
+        let check_tl = |name: &str, tl: &Timeline, exclusive: bool| -> Result<(), Violation> {
             let live: Vec<&(Interval, Task)> = tl.entries().iter().filter(|e| self.task_state(e.1) != TaskState::Cancelled).collect();
             for w in live.windows(2) {
                 let (_, planned_at, _, _) = self.task_info(w[1].1);
@@ -301,6 +330,9 @@ impl Schedule {
                 if prev_end.0 > w[1].0.start.0 + EPS {
                     return Err(Violation::Overlap { timeline: name.to_owned(), a: w[0].1, b: w[1].1 });
                 }
+            }
+            if !exclusive {
+                return Ok(());
             }
             // What happened must not overlap either.
             let mut actual: Vec<(Interval, Task)> = live
@@ -319,13 +351,13 @@ impl Schedule {
             Ok(())
         };
         for (i, tl) in self.devices.iter().enumerate() {
-            check_tl(&dcg.computes()[i].name, tl)?;
+            check_tl(&dcg.computes()[i].name, tl, true)?;
         }
         for (i, tl) in self.channels.iter().enumerate() {
-            check_tl(&dcg.channels()[i].name, tl)?;
+            check_tl(&dcg.channels()[i].name, tl, true)?;
         }
         for (i, tl) in self.links.iter().enumerate() {
-            check_tl(&dcg.links()[i].name, tl)?;
+            check_tl(&dcg.links()[i].name, tl, false)?;
         }
         let all_tasks = (0..self.execs.len() as u32).map(Task::Exec).chain((0..self.transfers.len() as u32).map(Task::Transfer));
         for t in all_tasks {
@@ -415,9 +447,8 @@ impl Schedule {
     /// Turns `size` bytes of an E-job's output reservation in `m` into block `d`, created
     /// by that job: the plan already holds the room.
     pub fn place_reserved(&mut self, m: MemId, d: DataId, size: Bytes, now: Seconds) {
-        let r = &mut self.residency[m.index()];
-        r.unreserve(size);
-        r.insert(d, Copy { size, ready: now, pins: 0, release: now, evictable: false });
+        self.residency[m.index()].unreserve(size);
+        self.put_copy(m, d, Copy { size, ready: now, pins: 0, release: now, evictable: false });
         self.deliveries.entry((d, m)).or_default().push(Delivery::At(now));
     }
 

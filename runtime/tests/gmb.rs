@@ -2,9 +2,9 @@
 //! processed exactly once, kernels respected, starvation resolved by aging, oversized jobs
 //! refused.
 
-mod common;
 
-use common::*;
+
+use kairos_runtime::testing::*;
 use kairos_runtime::sched::{Gmb, GmbConfig, PlanCtx, Scheduler};
 use kairos_runtime::*;
 use proptest::prelude::*;

@@ -420,7 +420,7 @@ impl<'a> Executor<'a> {
             if self.data.semantics(x) == Semantics::Replicable {
                 return Err(RunError::Internal(format!("job kind `{}` consumed replicable input {x:?}", self.kinds[ex.kind.index()].name)));
             }
-            self.sched.residency[m.index()].remove(x);
+            self.sched.take_copy(m, x);
             self.drop_payload(m, x);
             self.data.retire(x);
         }

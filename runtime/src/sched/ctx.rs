@@ -8,7 +8,8 @@ use crate::schedule::{PlannedExec, Schedule, TaskState};
 use crate::timeline::{Interval, Task};
 use crate::timing::TimingModel;
 use crate::units::{Bytes, Seconds};
-use std::collections::{HashMap, HashSet};
+use rustc_hash::FxHashMap as HashMap;
+use std::collections::HashSet;
 
 /// Why a job cannot be placed on a device.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -40,8 +41,20 @@ pub struct Estimate {
     pub setup_ratio: f64,
 }
 
+/// Routes depend on where the copies are and from when, the size and the target; blocks
+/// with equal copies share one. A block on its way out of some memory is routed alone.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+enum RouteKey {
+    Copies(Vec<(u32, u64)>),
+    Block(DataId),
+}
+
 #[derive(Debug, Clone)]
 struct Cached {
+    key: RouteKey,
+    target: MemId,
+    size: Bytes,
+    sdc: bool,
     route: Option<Route>,
     chans: Vec<ChanId>,
     links: Vec<LinkId>,
@@ -60,7 +73,8 @@ pub struct PlanCtx<'a> {
     pub sched: &'a mut Schedule,
     /// Kernel availability, `[kind][device]`.
     runnable: &'a [Vec<bool>],
-    cache: HashMap<(DataId, MemId, Bytes, bool), Cached>,
+    /// Routes by a hash of their key; each bucket checks the full key.
+    cache: HashMap<u64, Vec<Cached>>,
     /// E-jobs placed in this round.
     pub placed: Vec<u32>,
     /// What the last [`place`](Self::place) changed, for schedulers that cache estimates.
@@ -89,7 +103,7 @@ impl<'a> PlanCtx<'a> {
         sched: &'a mut Schedule,
         runnable: &'a [Vec<bool>],
     ) -> PlanCtx<'a> {
-        PlanCtx { now, dcg, model, kinds, data, jobs, sched, runnable, cache: HashMap::new(), placed: Vec::new(), changed: Change::default() }
+        PlanCtx { now, dcg, model, kinds, data, jobs, sched, runnable, cache: HashMap::default(), placed: Vec::new(), changed: Change::default() }
     }
 
     /// Whether device `d` has a kernel for job kind `k`.
@@ -107,7 +121,8 @@ impl<'a> PlanCtx<'a> {
         self.jobs.queue().iter().copied().collect()
     }
 
-    fn memory_need(&self, j: JobId) -> Bytes {
+    /// Bytes job `j` needs in a device's memory at once: inputs and output estimate.
+    pub fn memory_need(&self, j: JobId) -> Bytes {
         let job = self.jobs.get(j);
         let mut seen = HashSet::new();
         let inputs: Bytes = job.inputs.iter().filter(|d| seen.insert(**d)).map(|&d| self.data.size(d)).sum();
@@ -119,13 +134,31 @@ impl<'a> PlanCtx<'a> {
         self.memory_need(j) <= self.dcg.memory(self.dcg.compute(d).memory).capacity
     }
 
-    fn route_cached(&mut self, d: DataId, m: MemId, policy: RoutePolicy) -> Option<Route> {
-        let size = self.data.size(d);
-        let key = (d, m, size, policy == RoutePolicy::Sdc);
-        if let Some(c) = self.cache.get(&key) {
-            return c.route.clone();
+    /// The cache slot of block `d`'s route into `m`, computed without allocating.
+    fn route_hash(&self, d: DataId, m: MemId, policy: RoutePolicy) -> (u64, bool) {
+        use std::hash::{Hash, Hasher};
+        let mut h = rustc_hash::FxHasher::default();
+        let doomed = self.sched.residency.iter().any(|r| r.is_doomed(d));
+        if doomed {
+            d.hash(&mut h);
+        } else {
+            self.sched.hash_sources(d, &mut h);
         }
+        (m, self.data.size(d), policy == RoutePolicy::Sdc).hash(&mut h);
+        (h.finish(), doomed)
+    }
+
+    fn lookup(&mut self, d: DataId, m: MemId, policy: RoutePolicy) -> &Cached {
+        let (h, doomed) = self.route_hash(d, m, policy);
+        let size = self.data.size(d);
+        let sdc = policy == RoutePolicy::Sdc;
         let sources = self.sched.sources(d);
+        let key = if doomed { RouteKey::Block(d) } else { RouteKey::Copies(sources.iter().map(|s| (s.0 .0, s.1 .0.to_bits())).collect()) };
+        let bucket = self.cache.get(&h);
+        let pos = bucket.and_then(|b| b.iter().position(|c| c.key == key && c.target == m && c.size == size && c.sdc == sdc));
+        if let Some(i) = pos {
+            return &self.cache[&h][i];
+        }
         let view = self.sched.view(self.dcg, self.model, self.now, Some(d));
         let route = match policy {
             RoutePolicy::Sdc => sdc::route(self.dcg, &view, size, &sources, m, self.now),
@@ -133,14 +166,29 @@ impl<'a> PlanCtx<'a> {
         };
         let (mut chans, mut links, mut mems) = (Vec::new(), Vec::new(), vec![m]);
         if let Some(r) = &route {
-            for h in &r.hops {
-                chans.push(h.chan);
-                links.extend(self.dcg.channel(h.chan).links.iter().copied());
-                mems.push(self.dcg.channel(h.chan).to);
+            for hop in &r.hops {
+                chans.push(hop.chan);
+                links.extend(self.dcg.channel(hop.chan).links.iter().copied());
+                mems.push(self.dcg.channel(hop.chan).to);
             }
         }
-        self.cache.insert(key, Cached { route: route.clone(), chans, links, mems });
-        route
+        let b = self.cache.entry(h).or_default();
+        b.push(Cached { key, target: m, size, sdc, route, chans, links, mems });
+        b.last().expect("just pushed")
+    }
+
+    /// A fast path for the common case of a cached route: only its arrival and what it uses.
+    fn cached_arrival(&mut self, d: DataId, m: MemId, policy: RoutePolicy) -> Option<(Seconds, &[ChanId], &[LinkId])> {
+        let (h, _) = self.route_hash(d, m, policy);
+        let size = self.data.size(d);
+        let sdc = policy == RoutePolicy::Sdc;
+        let hit = self.cache.get(&h).is_some_and(|b| b.len() == 1 && b[0].target == m && b[0].size == size && b[0].sdc == sdc);
+        let c = if hit { &self.cache[&h][0] } else { self.lookup(d, m, policy) };
+        c.route.as_ref().map(|r| (r.arrival, c.chans.as_slice(), c.links.as_slice()))
+    }
+
+    fn route_cached(&mut self, d: DataId, m: MemId, policy: RoutePolicy) -> Option<Route> {
+        self.lookup(d, m, policy).route.clone()
     }
 
     /// Drops cached routes that a change to these channels, links, memories or blocks may
@@ -150,11 +198,14 @@ impl<'a> PlanCtx<'a> {
         if chans.is_empty() && mems.is_empty() && blocks.is_empty() {
             return;
         }
-        self.cache.retain(|k, c| {
-            !(blocks.contains(&k.0)
-                || c.chans.iter().any(|x| chans.contains(x))
-                || c.links.iter().any(|x| links.contains(x))
-                || c.mems.iter().any(|x| mems.contains(x)))
+        self.cache.retain(|_, bucket| {
+            bucket.retain(|c| {
+                !(matches!(c.key, RouteKey::Block(d) if blocks.contains(&d))
+                    || c.chans.iter().any(|x| chans.contains(x))
+                    || c.links.iter().any(|x| links.contains(x))
+                    || c.mems.iter().any(|x| mems.contains(x)))
+            });
+            !bucket.is_empty()
         });
     }
 
@@ -199,12 +250,10 @@ impl<'a> PlanCtx<'a> {
             match self.sched.ready_in(data, m) {
                 Some(r) => t = t.max(r),
                 None => {
-                    let r = self.route_cached(data, m, policy)?;
-                    t = t.max(r.arrival);
-                    for h in &r.hops {
-                        chans.push(h.chan);
-                        links.extend(self.dcg.channel(h.chan).links.iter().copied());
-                    }
+                    let (a, c, l) = self.cached_arrival(data, m, policy)?;
+                    t = t.max(a);
+                    chans.extend_from_slice(c);
+                    links.extend_from_slice(l);
                 }
             }
         }
@@ -288,7 +337,6 @@ impl<'a> PlanCtx<'a> {
                 }
                 ready = ready.max(t);
             } else {
-                self.cache.remove(&(x, m, self.data.size(x), policy == RoutePolicy::Sdc));
                 let Some(route) = self.route_cached(x, m, policy) else {
                     failure = Some(PlaceError::Unreachable { job: j, data: x, memory: self.dcg.memory(m).name.clone() });
                     break;

@@ -6,7 +6,7 @@ use crate::dcg::{ChanId, DevId, LinkId, MemId};
 use crate::job::{JobId, KindId};
 use crate::route::RoutePolicy;
 use crate::units::Seconds;
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 #[derive(Clone, Debug)]
 pub struct GmbConfig {
@@ -42,11 +42,17 @@ struct Group {
     kind: KindId,
     members: Vec<JobId>,
     oldest: Seconds,
-    /// Per memory: when the representative's inputs can all be there (cached).
-    arrival: HashMap<MemId, Seconds>,
+    /// Where the representative's inputs are (a hash of their copies, sizes and whether one is
+    /// leaving somewhere): groups with equal signatures share arrival times.
+    sig: Option<u64>,
+    /// Per memory: a lower bound on that, or the exact time when every input is there
+    /// already (`true`). Depends only on where the inputs are, not on channel load.
+    bound: HashMap<MemId, (Seconds, bool)>,
     /// Per device class: exec time and setup ratio of the representative (cached).
     exec: HashMap<u16, (Seconds, f64)>,
     after: Seconds,
+    /// Bytes the representative needs in a device's memory at once.
+    need: crate::units::Bytes,
 }
 
 type GroupKey = (KindId, Vec<(DataId, u32)>);
@@ -55,8 +61,11 @@ struct Groups {
     list: Vec<Group>,
     by_key: HashMap<GroupKey, usize>,
     /// Reverse indexes for cache invalidation.
-    by_chan: HashMap<ChanId, Vec<(usize, MemId)>>,
-    by_link: HashMap<LinkId, Vec<(usize, MemId)>>,
+    /// When inputs with a signature can all be in a memory, and the reverse indexes that
+    /// say which of these a change to a channel or link may have made wrong.
+    arrival: HashMap<(u64, MemId), Seconds>,
+    by_chan: HashMap<ChanId, Vec<(u64, MemId)>>,
+    by_link: HashMap<LinkId, Vec<(u64, MemId)>>,
     by_data: HashMap<DataId, Vec<usize>>,
 }
 
@@ -83,7 +92,7 @@ impl Groups {
         let key = Self::key(ctx, j);
         let job = ctx.jobs.get(j);
         let gi = *self.by_key.entry(key).or_insert_with(|| {
-            self.list.push(Group { kind: job.kind, members: Vec::new(), oldest: job.enqueued, arrival: HashMap::new(), exec: HashMap::new(), after: Seconds::ZERO });
+            self.list.push(Group { kind: job.kind, members: Vec::new(), oldest: job.enqueued, sig: None, bound: HashMap::default(), exec: HashMap::default(), after: Seconds::ZERO, need: crate::units::Bytes::ZERO });
             self.list.len() - 1
         });
         let g = &mut self.list[gi];
@@ -104,26 +113,134 @@ impl Groups {
 
     fn new_first(&mut self, ctx: &PlanCtx<'_>, gi: usize) {
         let g = &mut self.list[gi];
-        g.arrival.clear();
+        g.sig = None;
+        g.bound.clear();
         g.exec.clear();
         g.after = g.members.first().map_or(Seconds::ZERO, |&j| ctx.after_ready(j));
+        g.need = g.members.first().map_or(crate::units::Bytes::ZERO, |&j| ctx.memory_need(j));
     }
 
     fn invalidate(&mut self, ch: &super::Change) {
         for c in &ch.chans {
-            for (g, m) in self.by_chan.remove(c).unwrap_or_default() {
-                self.list[g].arrival.remove(&m);
+            for k in self.by_chan.remove(c).unwrap_or_default() {
+                self.arrival.remove(&k);
             }
         }
         for l in &ch.links {
-            for (g, m) in self.by_link.remove(l).unwrap_or_default() {
-                self.list[g].arrival.remove(&m);
+            for k in self.by_link.remove(l).unwrap_or_default() {
+                self.arrival.remove(&k);
             }
         }
         for d in &ch.blocks {
             for &g in self.by_data.get(d).map(|v| v.as_slice()).unwrap_or(&[]) {
-                self.list[g].arrival.clear();
+                self.list[g].sig = None;
+                self.list[g].bound.clear();
             }
+        }
+    }
+}
+
+/// Where job `j`'s inputs are: copies and their ready times, sizes, and whether a copy is
+/// leaving some memory (such a block cannot come back there yet).
+fn signature(ctx: &PlanCtx<'_>, j: JobId) -> u64 {
+    use std::hash::{Hash, Hasher};
+    let mut h = rustc_hash::FxHasher::default();
+    for &x in &ctx.jobs.get(j).inputs {
+        ctx.sched.hash_sources(x, &mut h);
+        ctx.data.size(x).hash(&mut h);
+        if ctx.sched.residency.iter().any(|r| r.is_doomed(x)) {
+            x.hash(&mut h);
+        }
+    }
+    h.finish()
+}
+
+/// The best candidate so far for one device.
+#[derive(Clone, Copy, Debug)]
+struct Choice {
+    aged: bool,
+    start: Seconds,
+    ratio: f64,
+    group: usize,
+    oldest: Seconds,
+}
+
+/// Lower bounds on transfer times between memories, from the planning model: over any
+/// path, `Σ latency + size · Σ 1/bandwidth ≥ min Σ latency + size · min Σ 1/bandwidth`,
+/// both minima by Floyd–Warshall, with channel load ignored.
+struct Bounds {
+    n: usize,
+    latency: Vec<f64>,
+    inv_bw: Vec<f64>,
+}
+
+impl Bounds {
+    fn new(ctx: &PlanCtx<'_>) -> Bounds {
+        let n = ctx.dcg.memories().len();
+        let (mut lat, mut inv) = (vec![f64::INFINITY; n * n], vec![f64::INFINITY; n * n]);
+        for i in 0..n {
+            lat[i * n + i] = 0.0;
+            inv[i * n + i] = 0.0;
+        }
+        for c in ctx.dcg.chan_ids() {
+            let ch = ctx.dcg.channel(c);
+            let p = ctx.model.channel(c);
+            let k = ch.from.index() * n + ch.to.index();
+            lat[k] = lat[k].min(p.latency.0);
+            inv[k] = inv[k].min(1.0 / p.bandwidth.0);
+        }
+        for k in 0..n {
+            for i in 0..n {
+                for j in 0..n {
+                    lat[i * n + j] = lat[i * n + j].min(lat[i * n + k] + lat[k * n + j]);
+                    inv[i * n + j] = inv[i * n + j].min(inv[i * n + k] + inv[k * n + j]);
+                }
+            }
+        }
+        Bounds { n, latency: lat, inv_bw: inv }
+    }
+
+    /// No route brings block `x` into `m` before this.
+    fn arrival(&self, ctx: &PlanCtx<'_>, x: DataId, m: MemId) -> Seconds {
+        let size = ctx.data.size(x).as_f64();
+        let mut best = f64::INFINITY;
+        for (s, ready) in ctx.sched.sources(x) {
+            let k = s.index() * self.n + m.index();
+            best = best.min(ready.max(ctx.now).0 + self.latency[k] + size * self.inv_bw[k]);
+        }
+        Seconds(best)
+    }
+}
+
+impl Gmb {
+    /// Scores group `gi` on device `d` with its inputs there at `arrival`, keeping the better
+    /// of it and `best`: aged before young (the longest waiting first), then the earliest
+    /// start (fetch-free jobs all start when the device is free), then the smallest
+    /// `T_setup / T_exec`.
+    #[allow(clippy::too_many_arguments)]
+    fn consider(&self, ctx: &PlanCtx<'_>, groups: &mut Groups, gi: usize, d: DevId, arrival: Seconds, aged: bool, best: &mut Option<Choice>) {
+        let class = ctx.dcg.compute(d).class;
+        let free = ctx.device_free(d);
+        let g = &mut groups.list[gi];
+        let rep = g.members[0];
+        let (_, ratio) = *g.exec.entry(class.0).or_insert_with(|| ctx.exec_time(rep, class));
+        let c = Choice { aged, start: free.max(arrival).max(g.after), ratio, group: gi, oldest: g.oldest };
+        let better = match best {
+            None => true,
+            Some(b) => {
+                if c.aged != b.aged {
+                    c.aged
+                } else if c.aged {
+                    c.oldest < b.oldest
+                } else if (c.start.0 - b.start.0).abs() > 1e-9 {
+                    c.start < b.start
+                } else {
+                    c.ratio < b.ratio
+                }
+            }
+        };
+        if better {
+            *best = Some(c);
         }
     }
 }
@@ -137,7 +254,7 @@ impl Scheduler for Gmb {
         let limit = ctx.now + self.cfg.horizon;
         let aging = self.cfg.aging.unwrap_or(self.cfg.horizon * 2.0);
         let ndev = ctx.dcg.computes().len();
-        let mut groups = Groups { list: Vec::new(), by_key: HashMap::new(), by_chan: HashMap::new(), by_link: HashMap::new(), by_data: HashMap::new() };
+        let mut groups = Groups { list: Vec::new(), by_key: HashMap::default(), arrival: HashMap::default(), by_chan: HashMap::default(), by_link: HashMap::default(), by_data: HashMap::default() };
         for j in ctx.queue() {
             groups.add(ctx, j);
         }
@@ -158,6 +275,7 @@ impl Scheduler for Gmb {
                 return Err(PlaceError::Unplaceable { job: j, kind, why });
             }
         }
+        let bounds = Bounds::new(ctx);
         let mut exhausted = vec![false; ndev];
         loop {
             let Some(d) = (0..ndev)
@@ -170,59 +288,94 @@ impl Scheduler for Gmb {
             else {
                 break;
             };
-            let dev = ctx.dcg.compute(d);
-            let (m, class) = (dev.memory, dev.class);
+            let m = ctx.dcg.compute(d).memory;
+            let mem_capacity = ctx.dcg.memory(m).capacity;
             let free = ctx.device_free(d);
-            // (aged?, start if not fetch-free, setup ratio, group)
-            let mut best: Option<(bool, Seconds, f64, usize)> = None;
+            // Branch and bound: groups whose inputs are all here first (exact and cheap); the
+            // others in order of a lower bound on their arrival, stopping at the first bound
+            // that cannot beat the best so far. Groups that waited past `aging` are all evaluated.
+            let mut best: Option<Choice> = None;
+            let mut pending: Vec<(Seconds, usize)> = Vec::new();
             for gi in 0..groups.list.len() {
                 let g = &groups.list[gi];
-                if g.members.is_empty() || !ctx.can_run(g.kind, d) {
+                if g.members.is_empty() || !ctx.can_run(g.kind, d) || g.need > mem_capacity {
                     continue;
                 }
-                let rep = g.members[0];
-                if !ctx.fits(rep, d) {
-                    continue;
+                let aged = ctx.now - g.oldest > aging;
+                let (bound, all_here) = match g.bound.get(&m) {
+                    Some(&b) => b,
+                    None => {
+                        let mut here = Seconds::ZERO;
+                        let mut bound = Seconds::ZERO;
+                        let mut all_here = true;
+                        for &x in &ctx.jobs.get(g.members[0]).inputs {
+                            match ctx.sched.ready_in(x, m) {
+                                Some(t) => here = here.max(t),
+                                None => {
+                                    all_here = false;
+                                    bound = bound.max(bounds.arrival(ctx, x, m));
+                                }
+                            }
+                        }
+                        let b = (bound.max(here), all_here);
+                        groups.list[gi].bound.insert(m, b);
+                        b
+                    }
+                };
+                if all_here {
+                    self.consider(ctx, &mut groups, gi, d, bound, aged, &mut best);
+                } else {
+                    pending.push((if aged { Seconds(f64::NEG_INFINITY) } else { bound }, gi));
                 }
-                let arrival = match g.arrival.get(&m) {
+            }
+            pending.sort_by(|a, b| a.0.cmp(&b.0));
+            for (bound, gi) in pending {
+                let g = &groups.list[gi];
+                let aged = ctx.now - g.oldest > aging;
+                if let Some(b) = &best {
+                    if b.aged && !aged {
+                        break;
+                    }
+                    if !b.aged {
+                        let lo = bound.max(free).max(g.after);
+                        if lo.0 > b.start.0 + 1e-9 {
+                            break;
+                        }
+                        // Cannot start earlier, and no finer a job: it cannot win the tie.
+                        let class = ctx.dcg.compute(d).class;
+                        let rep = g.members[0];
+                        let ratio = groups.list[gi].exec.entry(class.0).or_insert_with(|| ctx.exec_time(rep, class)).1;
+                        if lo.0 >= b.start.0 - 1e-9 && ratio >= b.ratio {
+                            continue;
+                        }
+                    }
+                }
+                let g = &groups.list[gi];
+                let sig = match g.sig {
+                    Some(s) => s,
+                    None => {
+                        let s = signature(ctx, g.members[0]);
+                        groups.list[gi].sig = Some(s);
+                        s
+                    }
+                };
+                let arrival = match groups.arrival.get(&(sig, m)) {
                     Some(&t) => t,
                     None => {
-                        let Some((t, chans, links)) = ctx.inputs_arrival(rep, m, self.cfg.route) else { continue };
+                        let Some((t, chans, links)) = ctx.inputs_arrival(groups.list[gi].members[0], m, self.cfg.route) else { continue };
                         for c in chans {
-                            groups.by_chan.entry(c).or_default().push((gi, m));
+                            groups.by_chan.entry(c).or_default().push((sig, m));
                         }
                         for l in links {
-                            groups.by_link.entry(l).or_default().push((gi, m));
+                            groups.by_link.entry(l).or_default().push((sig, m));
                         }
-                        groups.list[gi].arrival.insert(m, t);
+                        groups.arrival.insert((sig, m), t);
                         t
                     }
                 };
-                let g = &mut groups.list[gi];
-                let (_, ratio) = *g.exec.entry(class.0).or_insert_with(|| ctx.exec_time(rep, class));
-                let start = free.max(arrival).max(g.after);
-                let aged = ctx.now - g.oldest > aging;
-                // Fetch-free jobs all start at `free`: they tie on start and differ by ratio.
-                let key = (aged, start, ratio, gi);
-                let better = match best {
-                    None => true,
-                    Some((ba, bs, br, bg)) => {
-                        if aged != ba {
-                            aged
-                        } else if aged {
-                            // Among jobs that waited too long, the longest waiting first.
-                            groups.list[gi].oldest < groups.list[bg].oldest
-                        } else if (start.0 - bs.0).abs() > 1e-9 {
-                            start < bs
-                        } else {
-                            ratio < br
-                        }
-                    }
-                };
-                if better {
-                    best = Some(key);
-                }
+                self.consider(ctx, &mut groups, gi, d, arrival, aged, &mut best);
             }
+            let best = best.map(|b| (b.aged, b.start, b.ratio, b.group));
             let Some((_, _, _, gi)) = best else {
                 exhausted[d.index()] = true;
                 continue;

@@ -1,30 +1,41 @@
-//! A ray-like workload for runtime tests: scene blocks (replicable), queues of "rays"
-//! (mergeable), and one job kind that processes a block's queue and sends each ray on to
-//! its next block. Each ray's path depends only on its id, so what must be processed is
-//! known in advance, whatever the scheduler, merging or clock.
-#![allow(dead_code)]
+//! A synthetic ray-like workload for tests and benchmarks: scene blocks (replicable),
+//! queues of "rays" (mergeable), and one job kind that processes a block's queue and sends
+//! each ray on to its next block. Each ray's path depends only on its id, so what must be
+//! processed is known in advance, whatever the scheduler, merging, devices or clock:
+//! [`Workload::check`] tells whether every (ray, hop) was processed exactly once.
 
-use kairos_runtime::*;
+use crate::*;
 use parking_lot::Mutex;
 use std::sync::Arc;
 
+/// Bytes per ray in a queue.
 pub const RAY_BYTES: u64 = 32;
 
+/// The payload of a queue: (ray, hop) pairs.
 #[derive(Clone, Debug)]
 pub struct Rays(pub Vec<(u32, u32)>); // (ray, hop)
 
+/// How many blocks ray `ray` visits.
 pub fn lifetime(ray: u32, seed: u64) -> u32 {
     (rng::hash(&[seed, ray as u64]) % 4) as u32 + 1
 }
 
+/// The block ray `ray` visits at hop `hop`.
 pub fn block_of(ray: u32, hop: u32, seed: u64, blocks: usize) -> usize {
     (rng::hash(&[seed, ray as u64, hop as u64, 7]) % blocks as u64) as usize
 }
 
+/// The registered workload and what it must process.
 pub struct Workload {
     pub kind: KindId,
     pub log: Arc<Mutex<Vec<(u32, u32)>>>,
     pub expected: Vec<(u32, u32)>,
+}
+
+impl std::fmt::Debug for Workload {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Workload").field("expected", &self.expected.len()).finish()
+    }
 }
 
 /// Registers the classes and the kind, adds `sizes.len()` blocks at `homes`, and submits
@@ -122,13 +133,3 @@ impl Workload {
     }
 }
 
-/// A registry that knows the backend names the tests' specs use, without driving them.
-pub fn sim_registry() -> Registry {
-    let mut r = Registry::new();
-    for role in [Role::Compute, Role::Memory, Role::Channel] {
-        for n in ["cpu", "host", "memcpy", "gpu", "tcp", "disk", "pcie", "wgpu"] {
-            r.add_known(role, n, "test");
-        }
-    }
-    r
-}
