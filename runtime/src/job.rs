@@ -233,7 +233,8 @@ impl JobTable {
         self.exec_of.insert(j, exec);
         if let Some(ds) = self.dependents.remove(&j) {
             for d in ds {
-                let n = self.unplanned_deps.get_mut(&d).expect("dependent is blocked");
+                // A dependent discarded meanwhile waits for nothing.
+                let Some(n) = self.unplanned_deps.get_mut(&d) else { continue };
                 *n -= 1;
                 if *n == 0 {
                     self.unplanned_deps.remove(&d);
@@ -248,6 +249,7 @@ impl JobTable {
     /// A queued job leaves without running (absorbed by a merge, or a prediction dropped).
     pub fn discard_queued(&mut self, j: JobId) {
         self.queue.remove(&j);
+        self.unplanned_deps.remove(&j);
         self.jobs[j.index()].state = JobState::Discarded;
     }
 

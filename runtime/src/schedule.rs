@@ -166,6 +166,15 @@ impl Schedule {
         v
     }
 
+    /// Calls `f` with each memory holding a copy of `d` and when that copy is ready.
+    pub fn for_each_source(&self, d: DataId, mut f: impl FnMut(MemId, Seconds)) {
+        for &m in self.locs.get(&d).map_or(&[][..], |v| v.as_slice()) {
+            if let Some(c) = self.residency[m.index()].get(d) {
+                f(m, c.ready);
+            }
+        }
+    }
+
     /// Feeds where `d`'s copies are, and from when, to a hasher (in memory order).
     pub fn hash_sources(&self, d: DataId, h: &mut impl std::hash::Hasher) {
         use std::hash::Hash;

@@ -462,7 +462,11 @@ impl<'a> Executor<'a> {
         self.sched.residency[m.index()].unreserve(budget);
         let parent = ex.jobs[0];
         let mut spawned_jobs = Vec::new();
+        // What each spawn asked for, merged or not: the shapes predictions are checked against.
+        let mut shapes: Vec<(KindId, Vec<DataId>)> = Vec::new();
         for (si, req) in spawned.into_iter().enumerate() {
+            let existing = req.inputs.iter().filter_map(|r| if let DataRef::Existing(x) = *r { Some(x) } else { None }).collect();
+            shapes.push((req.kind, existing));
             if absorbed[si] {
                 self.merged += 1;
                 continue;
@@ -483,7 +487,7 @@ impl<'a> Executor<'a> {
         for &j in &ex.jobs {
             self.jobs.set_state(j, JobState::Done);
         }
-        self.check_predictions(parent, &spawned_jobs);
+        self.check_predictions(parent, &spawned_jobs, &shapes);
         self.scheduler.on_finish(&Finished { device: d, jobs: &ex.jobs, started, ended });
         self.dirty = true;
         Ok(())
@@ -550,7 +554,7 @@ impl<'a> Executor<'a> {
     }
 
     /// The parent finished: confirm or drop each of its predicted children.
-    fn check_predictions(&mut self, parent: JobId, spawned: &[JobId]) {
+    fn check_predictions(&mut self, parent: JobId, spawned: &[JobId], shapes: &[(KindId, Vec<DataId>)]) {
         let children: Vec<JobId> = self.jobs.iter().filter(|j| j.predicted && j.parent == Some(parent) && j.state != JobState::Discarded).map(|j| j.id).collect();
         if children.is_empty() && self.predictor.is_none() {
             return;
@@ -562,7 +566,7 @@ impl<'a> Executor<'a> {
         }
         for c in children {
             let pc = self.jobs.get(c).clone();
-            let confirmed = real.iter().any(|r| r.kind == pc.kind && pc.inputs.iter().all(|x| r.inputs.contains(x)));
+            let confirmed = shapes.iter().any(|(k, inputs)| *k == pc.kind && pc.inputs.iter().all(|x| inputs.contains(x)));
             if confirmed {
                 self.predictions.1 += 1;
             }

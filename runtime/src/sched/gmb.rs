@@ -80,7 +80,8 @@ impl Groups {
                     (d, u32::MAX)
                 } else {
                     // Identified by where it is, not by which block it is.
-                    let loc = ctx.sched.sources(d).first().map_or(u32::MAX - 1, |s| s.0 .0);
+                    let mut loc = u32::MAX - 1;
+                    ctx.sched.for_each_source(d, |m, _| loc = loc.min(m.0));
                     (DataId(u32::MAX), loc)
                 }
             })
@@ -204,10 +205,10 @@ impl Bounds {
     fn arrival(&self, ctx: &PlanCtx<'_>, x: DataId, m: MemId) -> Seconds {
         let size = ctx.data.size(x).as_f64();
         let mut best = f64::INFINITY;
-        for (s, ready) in ctx.sched.sources(x) {
+        ctx.sched.for_each_source(x, |s, ready| {
             let k = s.index() * self.n + m.index();
             best = best.min(ready.max(ctx.now).0 + self.latency[k] + size * self.inv_bw[k]);
-        }
+        });
         Seconds(best)
     }
 }

@@ -1,0 +1,68 @@
+//! The timing model under outliers (StarPU issue 50: one timing spike must not poison the
+//! model and send all work to one device).
+
+use kairos_runtime::job::JobTable;
+use kairos_runtime::sched::{Gmb, GmbConfig, PlanCtx, Scheduler};
+use kairos_runtime::*;
+use std::sync::Arc;
+
+fn two_classes() -> (Dcg, Vec<JobKind>) {
+    let mut b = DcgBuilder::default();
+    let m = b.memory("ram", "host", Bytes(1 << 34));
+    b.compute("a", "cpu", "class-a", m);
+    b.compute("b", "cpu", "class-b", m);
+    let kinds = vec![JobKind { name: "k".into(), backends: vec!["cpu".into()], host: Arc::new(|_| Ok(())), cost: ExecParams { setup: Seconds(1e-3), per_byte: vec![1e-8] } }];
+    (b.build(), kinds)
+}
+
+#[test]
+fn a_spike_barely_moves_the_fit_and_the_error_reports_it() {
+    let (dcg, kinds) = two_classes();
+    let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
+    let a = dcg.class_id("class-a").unwrap();
+    let truth = |s: u64| Seconds(2e-3 + 3e-8 * s as f64);
+    for i in 0..40u64 {
+        let size = 100_000 + 50_000 * (i % 9);
+        let t = if i == 17 { truth(size) * 100.0 } else { truth(size) };
+        model.observe_exec(a, KindId(0), &[Bytes(size)], t);
+    }
+    for size in [100_000u64, 300_000, 500_000] {
+        let p = model.exec_time(a, KindId(0), &[Bytes(size)]);
+        assert!((p.0 / truth(size).0 - 1.0).abs() < 0.02, "predicted {p:?} for {size}, truth {:?}", truth(size));
+    }
+    let e = model.error();
+    assert_eq!(e.samples, 40);
+    assert!(e.median_rel_error < 0.05, "{e:?}");
+    assert!(e.p90_rel_error < 1.0, "{e:?}");
+}
+
+#[test]
+fn after_a_spike_gmb_still_balances_two_equal_devices() {
+    let (dcg, kinds) = two_classes();
+    let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
+    let (a, b) = (dcg.class_id("class-a").unwrap(), dcg.class_id("class-b").unwrap());
+    for i in 0..20u64 {
+        let size = Bytes(100_000 + 10_000 * i);
+        let t = kinds[0].cost.time(&[size]);
+        model.observe_exec(b, KindId(0), &[size], t);
+        // Device a had one enormous spike among otherwise identical timings.
+        model.observe_exec(a, KindId(0), &[size], if i == 3 { t * 1000.0 } else { t });
+    }
+    let mut data = DataTable::default();
+    let class = data.add_class(DataClass { name: "x".into(), semantics: Semantics::Replicable, merge: None });
+    let mut sched = Schedule::new(&dcg);
+    let mut jobs = JobTable::default();
+    for i in 0..200 {
+        let d = data.add(DataInfo { name: format!("x{i}"), class, size: Bytes(200_000), merge_key: 0, tag: None });
+        sched.place_initial(MemId(0), d, Bytes(200_000), false, Seconds::ZERO).unwrap();
+        jobs.submit(JobSpec { kind: KindId(0), inputs: vec![d], ..Default::default() }, None, false, Seconds::ZERO);
+    }
+    let runnable = vec![vec![true, true]];
+    let mut ctx = PlanCtx::new(Seconds::ZERO, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
+    Gmb::new(GmbConfig { horizon: Seconds(1.0), ..GmbConfig::default() }).plan(&mut ctx).unwrap();
+    let on_a = sched.execs.iter().filter(|e| e.device == DevId(0)).count() as f64;
+    let total = sched.execs.len() as f64;
+    assert!(total > 50.0);
+    assert!((on_a / total - 0.5).abs() < 0.05, "{on_a} of {total} jobs on the device with the spike");
+    sched.validate(&dcg, &|_, _| true).unwrap();
+}

@@ -1,0 +1,66 @@
+//! Job prediction: predicted jobs are planned like real ones (their fetches run ahead),
+//! checked when their parent finishes, and dropped either way; the work done is unchanged.
+
+use kairos_runtime::testing::*;
+use kairos_runtime::*;
+
+/// Predicts, for a job on block `b`, one job on each of the next `fan` blocks.
+struct Neighbours {
+    blocks: Vec<DataId>,
+    fan: usize,
+    observed: usize,
+}
+
+impl Predictor for Neighbours {
+    fn predict(&mut self, job: &Job, data: &DataTable) -> Vec<Prediction> {
+        let Some(b) = self.blocks.iter().position(|&x| x == job.inputs[0]) else { return vec![] };
+        // A predicted job carries its predicted sizes instead of a queue.
+        let rays = match &job.size_hint {
+            Some(h) => h[1],
+            None => data.size(job.inputs[1]),
+        };
+        (1..=self.fan)
+            .map(|k| Prediction { kind: job.kind, inputs: vec![self.blocks[(b + k) % self.blocks.len()]], sizes: vec![data.size(self.blocks[0]), Bytes(rays.0 / self.fan as u64)] })
+            .collect()
+    }
+    fn observe(&mut self, _job: &Job, _spawned: &[Job], _data: &DataTable) {
+        self.observed += 1;
+    }
+}
+
+fn run(depth: usize, fan: usize) -> (Report, Schedule) {
+    let mut b = DcgBuilder::default();
+    let disk = b.memory("disk", "disk", Bytes(1 << 34));
+    let ram = b.memory("ram", "host", Bytes(120 << 20));
+    b.channel(disk, ram, Seconds(8e-3), BytesPerSec(130e6));
+    b.compute("cpu0", "cpu", "core", ram);
+    b.compute("cpu1", "cpu", "core", ram);
+    let mut rt = Runtime::from_dcg(b.build());
+    let w = ray_workload(&mut rt, &[20_000_000; 8], &[disk; 8], 3000, 5, &["cpu"]);
+    let blocks: Vec<DataId> = (0..8).map(|i| DataId(i)).collect();
+    rt.set_predictor(Box::new(Neighbours { blocks, fan, observed: 0 }));
+    let out = rt.run(&Registry::new(), &RunOptions { predict_depth: depth, validate: true, ..Default::default() }).unwrap();
+    w.check().unwrap();
+    (out.report, out.schedule)
+}
+
+#[test]
+fn predictions_are_planned_checked_and_dropped() {
+    let (r, s) = run(1, 3);
+    assert!(r.prediction.predicted > 0);
+    assert!(r.prediction.confirmed > 0 && r.prediction.confirmed <= r.prediction.predicted, "{:?}", r.prediction);
+    assert!((r.prediction.accuracy - r.prediction.confirmed as f64 / r.prediction.predicted as f64).abs() < 1e-12);
+    let planned = s.execs.iter().filter(|e| e.predicted).count();
+    assert!(planned > 0, "no prediction was planned");
+    assert!(s.execs.iter().filter(|e| e.predicted).all(|e| e.actual.is_none()), "a predicted E-job ran");
+}
+
+#[test]
+fn deeper_prediction_predicts_more_and_still_does_the_same_work() {
+    let (r1, _) = run(1, 2);
+    let (r2, _) = run(2, 2);
+    assert!(r2.prediction.predicted > r1.prediction.predicted, "{} vs {}", r2.prediction.predicted, r1.prediction.predicted);
+    let (r0, s0) = run(0, 2);
+    assert_eq!(r0.prediction.predicted, 0);
+    assert!(s0.execs.iter().all(|e| !e.predicted));
+}
