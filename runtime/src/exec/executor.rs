@@ -405,7 +405,7 @@ impl<'a> Executor<'a> {
         self.devs[d.index()].busy_s += dur.0;
         self.devs[d.index()].setup_s += setup.0.min(dur.0);
         self.devs[d.index()].jobs += 1;
-        self.model.observe_exec(dev.class, ex.kind, &ex.sizes, dur);
+        self.model.observe_exec_on(d, dev.class, ex.kind, &ex.sizes, dur);
 
         // What the job creates comes out of its reservation first; the rest is released.
         let mut budget = ex.reserve;

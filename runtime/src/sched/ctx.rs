@@ -302,6 +302,7 @@ impl<'a> PlanCtx<'a> {
         let p = self.model.exec_params(class, kind);
         let exec = p.time(&self.sizes(j));
         let setup_ratio = if exec.0 > 0.0 { p.setup.0 / exec.0 } else { 1.0 };
+        let exec = exec * self.model.device_factor(d);
         Ok(Estimate { start, end: start + exec, free, fetch_free: start.0 <= free.0 + 1e-12, setup_ratio })
     }
 
@@ -380,7 +381,7 @@ impl<'a> PlanCtx<'a> {
         deps.dedup();
         let class = self.dcg.compute(d).class;
         let sizes = self.sizes(j);
-        let exec = self.model.exec_time(class, job.kind, &sizes);
+        let exec = self.model.exec_time_on(d, class, job.kind, &sizes);
         let mut at = Interval::new(ready, ready + exec);
         // Room for the output, while the inputs are still pinned so it cannot evict them.
         let room = if job.output_estimate > Bytes::ZERO { self.sched.reserve_room(m, job.output_estimate) } else { Some(Seconds::ZERO) };

@@ -4,10 +4,14 @@
 //! Constants start from the spec (or the job kind's defaults), are refit online by robust
 //! least squares from what the executor measured, and every prediction is compared with
 //! the measurement it was made for, so a report can say how wrong the model was.
+//!
+//! Devices of one class share constants (few samples go a long way); each device also
+//! carries a factor, the median of its recent measured/predicted ratios, so one device that
+//! is slower than its class (throttled, shared, failing) is planned as it really runs.
 
 pub mod fit;
 
-use crate::dcg::{ChanId, ClassId, Dcg};
+use crate::dcg::{ChanId, ClassId, Dcg, DevId};
 use crate::job::KindId;
 use crate::units::{Bytes, BytesPerSec, Seconds};
 use fit::Sample;
@@ -65,6 +69,7 @@ pub struct ModelError {
 const KEEP_SAMPLES: usize = 128;
 const REFIT_EVERY: usize = 4;
 const KEEP_ERRORS: usize = 4096;
+const KEEP_RATIOS: usize = 16;
 
 #[derive(Debug, Clone)]
 struct Learned<P> {
@@ -138,6 +143,9 @@ pub struct TimingModel {
     channels: Vec<Learned<ChannelParams>>,
     rel_errors: VecDeque<f64>,
     observed: usize,
+    /// Per compute device: recent measured / class-predicted ratios, and their median.
+    dev_ratios: Vec<VecDeque<f64>>,
+    dev_factor: Vec<f64>,
     /// Whether measurements update the constants (they are always scored).
     pub learn: bool,
 }
@@ -152,6 +160,8 @@ impl TimingModel {
             channels: dcg.channels().iter().map(|c| Learned::new(c.params)).collect(),
             rel_errors: VecDeque::new(),
             observed: 0,
+            dev_ratios: vec![VecDeque::new(); dcg.computes().len()],
+            dev_factor: vec![1.0; dcg.computes().len()],
             learn: true,
         }
     }
@@ -175,6 +185,17 @@ impl TimingModel {
         self.exec_params(class, kind).time(sizes)
     }
 
+    /// Planned time on device `d` (of class `class`): the class's constants times the
+    /// device's own factor.
+    pub fn exec_time_on(&self, d: DevId, class: ClassId, kind: KindId, sizes: &[Bytes]) -> Seconds {
+        self.exec_time(class, kind, sizes) * self.dev_factor[d.index()]
+    }
+
+    /// How much slower (>1) or faster than its class device `d` has been running.
+    pub fn device_factor(&self, d: DevId) -> f64 {
+        self.dev_factor[d.index()]
+    }
+
     pub fn channel(&self, c: ChanId) -> ChannelParams {
         self.channels[c.index()].current
     }
@@ -193,13 +214,42 @@ impl TimingModel {
         self.observed += 1;
     }
 
-    /// Records a measured E-job and, when learning, refits that (class, kind).
-    pub fn observe_exec(&mut self, class: ClassId, kind: KindId, sizes: &[Bytes], actual: Seconds) {
-        let predicted = self.exec_time(class, kind, sizes);
-        self.score(predicted, actual);
+    /// Records an E-job measured on device `d` and, when learning, updates the device's
+    /// factor and refits its class from the measurement with that factor taken out.
+    pub fn observe_exec_on(&mut self, d: DevId, class: ClassId, kind: KindId, sizes: &[Bytes], actual: Seconds) {
+        let class_pred = self.exec_time(class, kind, sizes);
+        self.score(class_pred * self.dev_factor[d.index()], actual);
         if !self.learn {
             return;
         }
+        if class_pred.0 > 0.0 && actual.0 > 0.0 {
+            let r = &mut self.dev_ratios[d.index()];
+            if r.len() == KEEP_RATIOS {
+                r.pop_front();
+            }
+            r.push_back(actual.0 / class_pred.0);
+            // The class fit absorbs what all its devices share; the factor keeps only how
+            // this device differs from the class's median device.
+            let mut own: Vec<f64> = r.iter().copied().collect();
+            let mine = fit::median(&mut own);
+            let mut all: Vec<f64> = self.dev_ratios.iter().filter(|v| !v.is_empty()).map(|v| fit::median(&mut v.iter().copied().collect::<Vec<_>>())).collect();
+            let typical = fit::median(&mut all).max(f64::MIN_POSITIVE);
+            self.dev_factor[d.index()] = (mine / typical).clamp(1e-3, 1e3);
+        }
+        let normalised = actual * (1.0 / self.dev_factor[d.index()]);
+        self.learn_exec(class, kind, sizes, normalised);
+    }
+
+    /// Records a measured E-job of a class and, when learning, refits that (class, kind).
+    pub fn observe_exec(&mut self, class: ClassId, kind: KindId, sizes: &[Bytes], actual: Seconds) {
+        let predicted = self.exec_time(class, kind, sizes);
+        self.score(predicted, actual);
+        if self.learn {
+            self.learn_exec(class, kind, sizes, actual);
+        }
+    }
+
+    fn learn_exec(&mut self, class: ClassId, kind: KindId, sizes: &[Bytes], actual: Seconds) {
         let default = self.kind_defaults[kind.index()].clone();
         let l = self.exec.entry((class, kind)).or_insert_with(|| Learned::new(default));
         let x: Vec<f64> = sizes.iter().map(|s| s.as_f64()).collect();

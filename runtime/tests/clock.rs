@@ -1,0 +1,72 @@
+//! The virtual clock: deterministic given its seed, charged with planning time, perturbed by
+//! noise and faults as its spec says.
+
+use kairos_runtime::testing::*;
+use kairos_runtime::*;
+
+const SPEC: &str = r#"
+    [[node]]
+    name = "n"
+    memory = [ { name = "disk", kind = "disk", capacity = "1 TB", holds = ["scene"] },
+               { name = "ram",  kind = "host", capacity = "200 MiB" } ]
+    compute = [ { name = "cpu", backend = "cpu", class = "core", count = 3, memory = "ram" } ]
+    channel = [ { from = "disk", to = "ram", kind = "disk", latency = "8 ms", bandwidth = "130 MB/s" } ]
+    [truth]
+    noise = NOISE
+    seed = 9
+"#;
+
+fn run(noise: f64, opts: RunOptions) -> Report {
+    let mut reg = Registry::new();
+    for (r, n) in [(Role::Memory, "disk"), (Role::Memory, "host"), (Role::Compute, "cpu"), (Role::Channel, "disk")] {
+        reg.add_known(r, n, "test");
+    }
+    let spec = ClusterSpec::parse(&SPEC.replace("NOISE", &noise.to_string()), "clock.toml".as_ref(), &reg).unwrap();
+    let mut rt = Runtime::new(&spec);
+    let disk = rt.dcg().find_memory("n.disk").unwrap();
+    let w = ray_workload(&mut rt, &[10_000_000; 6], &[disk; 6], 20_000, 3, &["cpu"]);
+    let out = rt.run(&reg, &RunOptions { validate: true, ..opts }).unwrap();
+    w.check().unwrap();
+    out.report
+}
+
+fn exact() -> RunOptions {
+    RunOptions { sched_time_scale: 0.0, ..Default::default() }
+}
+
+#[test]
+fn same_seed_same_run() {
+    let (a, b) = (run(0.1, exact()), run(0.1, exact()));
+    assert_eq!(a.makespan_s, b.makespan_s);
+    assert_eq!(a.jobs_run, b.jobs_run);
+    assert_eq!(a.bytes_moved, b.bytes_moved);
+}
+
+#[test]
+fn planning_time_is_charged_to_the_virtual_clock() {
+    let free = run(0.0, exact());
+    let costly = run(0.0, RunOptions { sched_time_scale: 1000.0, ..Default::default() });
+    assert!(costly.scheduler_s > 0.0);
+    assert!(costly.makespan_s > free.makespan_s + 0.5 * costly.scheduler_s * 1000.0 / costly.planning_rounds as f64, "{} vs {}", costly.makespan_s, free.makespan_s);
+}
+
+#[test]
+fn noise_shows_in_the_models_error() {
+    let quiet = run(0.0, exact());
+    let noisy = run(0.2, exact());
+    assert!(quiet.model.median_rel_error < 0.02, "{:?}", quiet.model);
+    assert!(noisy.model.median_rel_error > 0.05 && noisy.model.median_rel_error < 0.4, "{:?}", noisy.model);
+}
+
+#[test]
+fn a_device_that_slows_down_mid_run_gets_less_work() {
+    let base = run(0.0, exact());
+    let faults = vec![(Seconds(0.0), Fault::SlowDevice { prefix: "n.cpu0".into(), factor: 20.0 })];
+    let slow = run(0.0, RunOptions { faults, ..exact() });
+    assert!(slow.makespan_s > base.makespan_s, "{} vs {}", slow.makespan_s, base.makespan_s);
+    let jobs: Vec<u64> = slow.devices.iter().map(|d| d.jobs).collect();
+    assert!(jobs[0] < jobs[1] && jobs[0] < jobs[2], "the slowed device should do the least: {jobs:?}");
+    let faults = vec![(Seconds(0.0), Fault::SlowChannel { prefix: "n.disk->".into(), factor: 100.0 })];
+    let starved = run(0.0, RunOptions { faults, ..exact() });
+    assert!(starved.makespan_s > 10.0 * base.makespan_s, "{} vs {}", starved.makespan_s, base.makespan_s);
+}
