@@ -2,6 +2,7 @@
 //! command line.
 
 pub mod cli;
+pub mod mesh;
 
 use kairos_runtime::{Registry, Role};
 
