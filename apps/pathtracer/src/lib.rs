@@ -2,7 +2,10 @@
 //! command line.
 
 pub mod cli;
+pub mod camera;
+pub mod kernel;
 pub mod mesh;
+pub mod partition;
 
 use kairos_runtime::{Registry, Role};
 

@@ -1,0 +1,102 @@
+//! The pinhole camera, with Mitsuba 3's `perspective` conventions (../shared/REFERENCE.md):
+//! `look_at(origin, target, up)`, `fov` the full angle along `fov_axis` (x by default),
+//! row 0 at the top, column 0 at the left, ray weight 1.
+
+use glam::Vec3;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FovAxis {
+    X,
+    Y,
+}
+
+#[derive(Clone, Debug)]
+pub struct Camera {
+    pub origin: Vec3,
+    forward: Vec3,
+    right: Vec3,
+    up: Vec3,
+    tan_x: f32,
+    tan_y: f32,
+    pub width: u32,
+    pub height: u32,
+}
+
+/// A camera that cannot be built from what was given.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CameraError {
+    #[error("the camera looks at its own position")]
+    ZeroView,
+    #[error("`up` is parallel to the viewing direction")]
+    UpParallel,
+    #[error("field of view {0}° is not in (0, 180)")]
+    Fov(f32),
+    #[error("image size {0}x{1} is empty")]
+    Size(u32, u32),
+}
+
+impl Camera {
+    pub fn look_at(origin: Vec3, target: Vec3, up: Vec3, fov_deg: f32, axis: FovAxis, width: u32, height: u32) -> Result<Camera, CameraError> {
+        if width == 0 || height == 0 {
+            return Err(CameraError::Size(width, height));
+        }
+        if !(fov_deg > 0.0 && fov_deg < 180.0) {
+            return Err(CameraError::Fov(fov_deg));
+        }
+        let f = target - origin;
+        if f.length_squared() == 0.0 || !f.is_finite() {
+            return Err(CameraError::ZeroView);
+        }
+        let f = f.normalize();
+        let r = f.cross(up);
+        if r.length_squared() < 1e-12 {
+            return Err(CameraError::UpParallel);
+        }
+        let r = r.normalize();
+        let u = r.cross(f);
+        let t = (fov_deg.to_radians() * 0.5).tan();
+        let aspect = height as f32 / width as f32;
+        let (tan_x, tan_y) = match axis {
+            FovAxis::X => (t, t * aspect),
+            FovAxis::Y => (t / aspect, t),
+        };
+        Ok(Camera { origin, forward: f, right: r, up: u, tan_x, tan_y, width, height })
+    }
+
+    /// The unit direction through film point (`px`, `py`) in pixels, (0, 0) the image's
+    /// top-left corner.
+    pub fn direction(&self, px: f32, py: f32) -> Vec3 {
+        let sx = 2.0 * px / self.width as f32 - 1.0;
+        let sy = 1.0 - 2.0 * py / self.height as f32;
+        (self.forward + sx * self.tan_x * self.right + sy * self.tan_y * self.up).normalize()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn follows_mitsubas_conventions() {
+        // Looking down -z from z = 5, y up, 90° horizontal: the left edge of the image is at
+        // x = -1 per unit of depth, the top edge at y = +h/w.
+        let c = Camera::look_at(Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO, Vec3::Y, 90.0, FovAxis::X, 320, 200).unwrap();
+        let centre = c.direction(160.0, 100.0);
+        assert!((centre - Vec3::NEG_Z).length() < 1e-6);
+        let left = c.direction(0.0, 100.0);
+        assert!((left - Vec3::new(-1.0, 0.0, -1.0).normalize()).length() < 1e-6, "{left}");
+        let top = c.direction(160.0, 0.0);
+        assert!((top - Vec3::new(0.0, 200.0 / 320.0, -1.0).normalize()).length() < 1e-6, "{top}");
+        let y = Camera::look_at(Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO, Vec3::Y, 90.0, FovAxis::Y, 320, 200).unwrap();
+        assert!((y.direction(160.0, 0.0) - Vec3::new(0.0, 1.0, -1.0).normalize()).length() < 1e-6);
+    }
+
+    #[test]
+    fn refuses_impossible_cameras() {
+        let o = Vec3::new(0.0, 0.0, 5.0);
+        assert_eq!(Camera::look_at(o, o, Vec3::Y, 40.0, FovAxis::X, 8, 8).unwrap_err(), CameraError::ZeroView);
+        assert_eq!(Camera::look_at(o, Vec3::ZERO, Vec3::Z, 40.0, FovAxis::X, 8, 8).unwrap_err(), CameraError::UpParallel);
+        assert_eq!(Camera::look_at(o, Vec3::ZERO, Vec3::Y, 180.0, FovAxis::X, 8, 8).unwrap_err(), CameraError::Fov(180.0));
+        assert_eq!(Camera::look_at(o, Vec3::ZERO, Vec3::Y, 40.0, FovAxis::X, 0, 8).unwrap_err(), CameraError::Size(0, 8));
+    }
+}

@@ -1,0 +1,174 @@
+//! CPU ray kernels over one block: closest hit and any hit, on a compressed-wide BVH
+//! (obvhs CWBVH) of the block's own triangles.
+
+use crate::mesh::Mesh;
+use crate::partition::Part;
+use glam::{Vec3, Vec3A};
+use obvhs::cwbvh::CwBvh;
+use obvhs::ray::{Ray, RayHit};
+use obvhs::triangle::Triangle;
+use std::time::Duration;
+
+/// A scene block ready to trace: its triangles in BVH order and the mesh ids they came from.
+pub struct Block {
+    tris: Vec<Triangle>,
+    ids: Vec<u32>,
+    bvh: CwBvh,
+    pub lo: Vec3,
+    pub hi: Vec3,
+}
+
+impl std::fmt::Debug for Block {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Block").field("triangles", &self.tris.len()).field("lo", &self.lo).field("hi", &self.hi).finish()
+    }
+}
+
+/// The closest hit: distance along the ray and the mesh triangle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    pub t: f32,
+    pub triangle: u32,
+}
+
+impl Block {
+    pub fn build(mesh: &Mesh, part: &Part) -> Block {
+        let tris: Vec<Triangle> = part
+            .triangles
+            .iter()
+            .map(|&t| {
+                let [a, b, c] = mesh.corners(t as usize);
+                Triangle { v0: a.into(), v1: b.into(), v2: c.into() }
+            })
+            .collect();
+        let bvh = obvhs::cwbvh::builder::build_cwbvh_from_tris(&tris, obvhs::BvhBuildParams::medium_build(), &mut Duration::default());
+        // Triangles in the order the BVH's leaves index them.
+        let order: Vec<usize> = bvh.primitive_indices.iter().map(|&i| i as usize).collect();
+        let ids = order.iter().map(|&i| part.triangles[i]).collect();
+        let tris = order.iter().map(|&i| tris[i]).collect();
+        Block { tris, ids, bvh, lo: part.lo, hi: part.hi }
+    }
+
+    pub fn len(&self) -> usize {
+        self.tris.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.tris.is_empty()
+    }
+
+    /// The nearest hit with `tmin < t < tmax`.
+    pub fn closest(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<Hit> {
+        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
+        let mut hit = RayHit::none();
+        let tris = &self.tris;
+        let found = self.bvh.ray_traverse(ray, &mut hit, |r, i| {
+            let t = tris[i].intersect(r);
+            if t > tmin { t } else { f32::INFINITY }
+        });
+        found.then(|| Hit { t: hit.t, triangle: self.ids[hit.primitive_id as usize] })
+    }
+
+    /// Whether anything lies with `tmin < t < tmax` (shadow rays).
+    pub fn occluded(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> bool {
+        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
+        let tris = &self.tris;
+        !self.bvh.ray_traverse_miss(ray, |r, i| {
+            let t = tris[i].intersect(r);
+            if t > tmin { t } else { f32::INFINITY }
+        })
+    }
+
+    /// Where the ray enters and leaves the block's bounds (`None` if it misses them).
+    pub fn entry(&self, origin: Vec3, dir: Vec3, tmax: f32) -> Option<(f32, f32)> {
+        let inv = dir.recip();
+        let t0 = (self.lo - origin) * inv;
+        let t1 = (self.hi - origin) * inv;
+        let near = t0.min(t1).max_element().max(0.0);
+        let far = t0.max(t1).min_element().min(tmax);
+        (near <= far).then_some((near, far))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::partition::partition;
+    use kairos_runtime::rng;
+
+    fn bunny() -> Mesh {
+        crate::mesh::ply::parse("bunny.ply".as_ref(), include_bytes!("../assets/bunny.ply")).unwrap().0
+    }
+
+    /// Möller–Trumbore over every triangle: the answer the BVH must give.
+    fn brute(mesh: &Mesh, o: Vec3, d: Vec3, tmin: f32) -> Option<(f32, u32)> {
+        let mut best: Option<(f32, u32)> = None;
+        for t in 0..mesh.triangles.len() {
+            let [a, b, c] = mesh.corners(t);
+            let (e1, e2) = (b - a, c - a);
+            let p = d.cross(e2);
+            let det = e1.dot(p);
+            if det.abs() < 1e-12 {
+                continue;
+            }
+            let s = o - a;
+            let u = s.dot(p) / det;
+            let q = s.cross(e1);
+            let v = d.dot(q) / det;
+            let tt = e2.dot(q) / det;
+            if u >= 0.0 && v >= 0.0 && u + v <= 1.0 && tt > tmin && best.is_none_or(|b| tt < b.0) {
+                best = Some((tt, t as u32));
+            }
+        }
+        best
+    }
+
+    #[test]
+    fn blocks_agree_with_brute_force() {
+        let mesh = bunny();
+        let (lo, hi) = mesh.bounds();
+        let mut s = 17;
+        for n in [1, 4, 16] {
+            let blocks: Vec<Block> = partition(&mesh, n).iter().map(|p| Block::build(&mesh, p)).collect();
+            assert_eq!(blocks.iter().map(|b| b.len()).sum::<usize>(), mesh.triangles.len());
+            let mut hits = 0;
+            for _ in 0..400 {
+                let u = |s: &mut u64| rng::unit_f64(rng::splitmix64(s)) as f32;
+                let o = lo + (hi - lo) * Vec3::new(u(&mut s), u(&mut s), u(&mut s)) * 1.4 - (hi - lo) * 0.2;
+                let d = Vec3::new(u(&mut s) - 0.5, u(&mut s) - 0.5, u(&mut s) - 0.5).normalize();
+                let want = brute(&mesh, o, d, 1e-4);
+                let got = blocks.iter().filter_map(|b| b.closest(o, d, 1e-4, f32::INFINITY)).min_by(|a, b| a.t.total_cmp(&b.t));
+                match (want, got) {
+                    (None, None) => {}
+                    (Some((t, _)), Some(h)) => {
+                        hits += 1;
+                        assert!((h.t - t).abs() <= 1e-4 * t.max(1.0), "n = {n}: t {} vs {t}", h.t);
+                        let occl = blocks.iter().any(|b| b.occluded(o, d, 1e-4, t * 1.001));
+                        assert!(occl);
+                        assert!(!blocks.iter().any(|b| b.occluded(o, d, 1e-4, t * 0.999)));
+                    }
+                    (w, g) => panic!("n = {n}: brute force {w:?}, blocks {g:?}"),
+                }
+            }
+            assert!(hits > 50, "too few rays hit the bunny to test anything: {hits}");
+        }
+    }
+
+    #[test]
+    fn entry_distances_bound_the_hits() {
+        let mesh = bunny();
+        let blocks: Vec<Block> = partition(&mesh, 8).iter().map(|p| Block::build(&mesh, p)).collect();
+        let (lo, hi) = mesh.bounds();
+        let o = (lo + hi) * 0.5 + Vec3::new(0.0, 0.0, 10.0);
+        for i in 0..100 {
+            let target = lo + (hi - lo) * (i as f32 / 100.0);
+            let d = (target - o).normalize();
+            for b in &blocks {
+                if let Some(h) = b.closest(o, d, 0.0, f32::INFINITY) {
+                    let (near, far) = b.entry(o, d, f32::INFINITY).expect("a hit inside the bounds");
+                    assert!(h.t >= near - 1e-4 && h.t <= far + 1e-4);
+                }
+            }
+        }
+    }
+}
