@@ -106,6 +106,7 @@ pub struct JobCtx {
     pub(crate) created: Vec<(DataInfo, Payload)>,
     pub(crate) spawned: Vec<SpawnReq>,
     pub(crate) consumed: Vec<usize>,
+    pub(crate) replaced: Vec<(usize, Payload)>,
 }
 
 impl std::fmt::Debug for JobCtx {
@@ -116,7 +117,7 @@ impl std::fmt::Debug for JobCtx {
 
 impl JobCtx {
     pub(crate) fn new(job: JobId, kind: KindId, device: String, input_ids: Vec<DataId>, inputs: Vec<Payload>) -> JobCtx {
-        JobCtx { job, kind, device, input_ids, inputs, created: Vec::new(), spawned: Vec::new(), consumed: Vec::new() }
+        JobCtx { job, kind, device, input_ids, inputs, created: Vec::new(), spawned: Vec::new(), consumed: Vec::new(), replaced: Vec::new() }
     }
 
     /// Input `i` as its concrete type. A wrong type is a bug in the app: it panics.
@@ -142,6 +143,12 @@ impl JobCtx {
         if !self.consumed.contains(&i) {
             self.consumed.push(i);
         }
+    }
+
+    /// Gives input `i` a new payload of the same size once the job has finished (a framebuffer
+    /// updated in place). Only movable inputs may be replaced: the job owns them.
+    pub fn replace(&mut self, i: usize, payload: Payload) {
+        self.replaced.push((i, payload));
     }
 
     /// Bytes created so far.

@@ -69,6 +69,9 @@ pub struct Schedule {
     arrivals: HashMap<(DataId, MemId), Task>,
     /// Where each block has a live copy (the memories whose residency holds it).
     locs: HashMap<DataId, Vec<MemId>>,
+    /// The last E-job planned on a movable block: the next one (or a transfer of the block)
+    /// waits for it. A movable block has one owner at a time.
+    owners: HashMap<DataId, u32>,
     /// Every way a block got into a memory: at a time outside any task, or by a task.
     deliveries: HashMap<(DataId, MemId), Vec<Delivery>>,
     /// Evictions the executor has to carry out: (memory, block).
@@ -114,6 +117,7 @@ impl Schedule {
             residency: dcg.memories().iter().map(|m| Residency::new(m.capacity)).collect(),
             arrivals: HashMap::default(),
             locs: HashMap::default(),
+            owners: HashMap::default(),
             deliveries: HashMap::default(),
             evictions: Vec::new(),
             present: vec![0; dcg.memories().len()],
@@ -155,12 +159,29 @@ impl Schedule {
         self.devices[d.index()].end().max(now)
     }
 
-    /// Copies of `d` that can serve as sources, with their ready times.
+    /// The unfinished E-job that owns movable block `d`, and when it is planned to end.
+    pub fn owner(&self, d: DataId) -> Option<(Task, Seconds)> {
+        let &e = self.owners.get(&d)?;
+        let ex = &self.execs[e as usize];
+        matches!(ex.state, TaskState::Planned | TaskState::Running).then_some((Task::Exec(e), ex.at.end))
+    }
+
+    /// Makes exec `e` the owner of movable block `d`.
+    pub fn set_owner(&mut self, d: DataId, e: u32) {
+        self.owners.insert(d, e);
+    }
+
+    fn owned_ready(&self, d: DataId, ready: Seconds) -> Seconds {
+        self.owner(d).map_or(ready, |(_, end)| ready.max(end))
+    }
+
+    /// Copies of `d` that can serve as sources, with their ready times (for a movable
+    /// block, not before its owner is done with it).
     pub fn sources(&self, d: DataId) -> Vec<(MemId, Seconds)> {
         let mut v: Vec<(MemId, Seconds)> = self
             .locs
             .get(&d)
-            .map(|l| l.iter().filter_map(|&m| self.residency[m.index()].get(d).map(|c| (m, c.ready))).collect())
+            .map(|l| l.iter().filter_map(|&m| self.residency[m.index()].get(d).map(|c| (m, self.owned_ready(d, c.ready)))).collect())
             .unwrap_or_default();
         v.sort_by_key(|s| s.0);
         v
@@ -170,7 +191,7 @@ impl Schedule {
     pub fn for_each_source(&self, d: DataId, mut f: impl FnMut(MemId, Seconds)) {
         for &m in self.locs.get(&d).map_or(&[][..], |v| v.as_slice()) {
             if let Some(c) = self.residency[m.index()].get(d) {
-                f(m, c.ready);
+                f(m, self.owned_ready(d, c.ready));
             }
         }
     }
@@ -187,7 +208,7 @@ impl Schedule {
         ms[..n].sort_unstable();
         for &m in &ms[..n] {
             m.hash(h);
-            self.residency[m as usize].get(d).map_or(0, |c| c.ready.0.to_bits()).hash(h);
+            self.residency[m as usize].get(d).map_or(0, |c| self.owned_ready(d, c.ready).0.to_bits()).hash(h);
         }
         if l.len() > 32 {
             for m in &l[32..] {
@@ -198,7 +219,7 @@ impl Schedule {
 
     /// When `d` is (or will be) readable in `m` without a new transfer.
     pub fn ready_in(&self, d: DataId, m: MemId) -> Option<Seconds> {
-        self.residency[m.index()].get(d).map(|c| c.ready)
+        self.residency[m.index()].get(d).map(|c| self.owned_ready(d, c.ready))
     }
 
     /// The unfinished T-job a reader of `d` in `m` must wait for, if any.
@@ -254,6 +275,7 @@ impl Schedule {
         if route.hops.is_empty() {
             return (prev, route.arrival);
         }
+        let owner = self.owner(d).map(|o| o.0);
         for (i, hop) in route.hops.iter().enumerate() {
             let ch = dcg.channel(hop.chan);
             let (from, to) = (ch.from, ch.to);
@@ -265,7 +287,10 @@ impl Schedule {
             for l in &ch.links {
                 self.links[l.index()].push(at, task);
             }
-            let deps: Vec<Task> = prev.into_iter().collect();
+            let mut deps: Vec<Task> = prev.into_iter().collect();
+            if i == 0 {
+                deps.extend(owner);
+            }
             self.transfers.push(PlannedTransfer { data: d, chan: hop.chan, size, at, deps, moves, planned_at: now, state: TaskState::Planned, actual: None });
             if self.residency[from.index()].contains(d) {
                 self.residency[from.index()].pin(d, hop.end);

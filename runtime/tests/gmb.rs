@@ -215,3 +215,40 @@ fn gmb_prefers_fetch_free_then_coarse_work() {
 fn regression_room_on_the_way() {
     run_case("gmb", 4, vec![3, 3, 2, 1], vec![(1, 3), (0, 2)], vec![13235140, 30582317, 12152600, 31609903, 28689926, 6256833], 285, 874514413456319355, 0.05).unwrap();
 }
+
+/// A movable block has one owner at a time: jobs that update it in place are serialised,
+/// even with idle devices beside them, and on whatever memory they run.
+#[test]
+fn jobs_updating_a_movable_block_take_turns() {
+    for sched in ["gmb", "round-robin", "random"] {
+        let mut b = DcgBuilder::default();
+        let m0 = b.memory("m0", "host", Bytes(1 << 30));
+        let m1 = b.memory("m1", "host", Bytes(1 << 30));
+        b.channel(m0, m1, Seconds(1e-4), BytesPerSec(1e9));
+        b.channel(m1, m0, Seconds(1e-4), BytesPerSec(1e9));
+        for i in 0..3 {
+            b.compute(&format!("a{i}"), "cpu", "core", m0);
+            b.compute(&format!("b{i}"), "cpu", "core", m1);
+        }
+        let mut rt = Runtime::from_dcg(b.build());
+        let class = rt.add_data_class(DataClass { name: "counter".into(), semantics: Semantics::Movable, merge: None });
+        let counter = rt.add_data(DataInfo { name: "counter".into(), class, size: Bytes(8), merge_key: 0, tag: None }, Arc::new(0u64), &[m0]);
+        let kind = rt.add_kind(JobKind {
+            name: "add".into(),
+            backends: vec!["cpu".into()],
+            host: Arc::new(|ctx: &mut JobCtx| {
+                let v = *ctx.input::<u64>(0);
+                ctx.replace(0, Arc::new(v + 1));
+                Ok(())
+            }),
+            cost: ExecParams { setup: Seconds(1e-3), per_byte: vec![0.0] },
+        });
+        for _ in 0..50 {
+            rt.submit(JobSpec { kind, inputs: vec![counter], ..Default::default() });
+        }
+        let out = rt.run(&Registry::new(), &RunOptions { scheduler: sched.into(), validate: true, ..Default::default() }).unwrap();
+        let v = *out.payload(counter).unwrap().downcast_ref::<u64>().unwrap();
+        assert_eq!(v, 50, "{sched}: lost updates");
+        assert_eq!(out.holders(counter).len(), 1, "{sched}: a movable block in two places");
+    }
+}

@@ -1,9 +1,13 @@
 //! The `kairos` command line (DESIGN.md lists the whole contract).
 
+use crate::render::{render, RenderSettings};
 use clap::{Parser, Subcommand};
-use kairos_runtime::ClusterSpec;
+use kairos_runtime::{ClockKind, ClusterSpec, RunOptions, Seconds};
 use std::path::PathBuf;
 use std::process::ExitCode;
+
+/// The spec of this kind of machine, built in so `kairos render` needs no files.
+const WORKSTATION: &str = include_str!("../../../specs/clusters/workstation.toml");
 
 #[derive(Parser, Debug)]
 #[command(name = "kairos", version, about = "Out-of-core path tracing on a heterogeneous task runtime")]
@@ -12,15 +16,52 @@ pub struct Cli {
     pub command: Option<Command>,
 }
 
+#[derive(clap::Args, Debug, Clone)]
+pub struct RenderArgs {
+    /// A scene file; none: the embedded Cornell box with the Stanford bunny.
+    pub scene: Option<PathBuf>,
+    #[arg(long, default_value_t = 16)]
+    pub spp: u32,
+    /// Image size, WIDTHxHEIGHT.
+    #[arg(long, default_value = "256x256", value_parser = parse_res)]
+    pub res: (u32, u32),
+    /// Maximum path segments (Mitsuba's max_depth; -1: unlimited).
+    #[arg(long, default_value_t = 5, allow_hyphen_values = true)]
+    pub max_depth: i32,
+    /// Scene blocks (median-split kd-tree).
+    #[arg(long, default_value_t = 8)]
+    pub blocks: usize,
+    /// Cluster spec; default: this machine (two CPU workers).
+    #[arg(long)]
+    pub cluster: Option<PathBuf>,
+    /// Scheduling policy; `help` lists them.
+    #[arg(long, default_value = "gmb")]
+    pub scheduler: String,
+    #[arg(long, default_value = "real")]
+    pub clock: String,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output image, .png (sRGB) or .pfm (linear radiance).
+    #[arg(long, default_value = "kairos.png")]
+    pub out: PathBuf,
+    /// Write the run's JSON report here.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// Write a Chrome/Perfetto trace here.
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+}
+
+fn parse_res(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("`{s}` is not WIDTHxHEIGHT, e.g. 256x256"))?;
+    let p = |v: &str| v.trim().parse::<u32>().ok().filter(|&n| n > 0 && n <= 16384).ok_or_else(|| format!("`{v}` is not a size from 1 to 16384"));
+    Ok((p(w)?, p(h)?))
+}
+
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// Render a scene (the embedded default scene when none is given).
-    Render {
-        scene: Option<PathBuf>,
-        /// Scheduling policy; `help` lists them.
-        #[arg(long, default_value = "gmb")]
-        scheduler: String,
-    },
+    Render(RenderArgs),
     /// Cluster specs.
     Spec {
         #[command(subcommand)]
@@ -38,18 +79,19 @@ pub enum SpecCommand {
 
 pub fn main(cli: Cli) -> ExitCode {
     let registry = crate::registry();
-    match cli.command.unwrap_or(Command::Render { scene: None, scheduler: "gmb".into() }) {
-        Command::Render { scheduler, .. } if scheduler == "help" => {
+    let default = RenderArgs::parse_from_default();
+    match cli.command.unwrap_or(Command::Render(default)) {
+        Command::Render(a) if a.scheduler == "help" => {
             print!("schedulers:\n{}", registry.scheduler_help());
             ExitCode::SUCCESS
         }
-        Command::Render { .. } => {
-            eprintln!(
-                "kairos: the path tracer is not built yet; the runtime, its schedulers and `kairos spec check` are.\n\
-                 Rendering arrives with the path-tracer work (issue 3)."
-            );
-            ExitCode::from(2)
-        }
+        Command::Render(a) => match run_render(&a, &registry) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::FAILURE
+            }
+        },
         Command::Spec { what: SpecCommand::Check { spec } } => match ClusterSpec::load(&spec, &registry) {
             Ok(s) => {
                 print!("{}", s.summary(&registry));
@@ -65,4 +107,55 @@ pub fn main(cli: Cli) -> ExitCode {
             ExitCode::SUCCESS
         }
     }
+}
+
+impl RenderArgs {
+    fn parse_from_default() -> RenderArgs {
+        #[derive(Parser)]
+        struct Only {
+            #[command(flatten)]
+            a: RenderArgs,
+        }
+        Only::parse_from(["kairos"]).a
+    }
+}
+
+fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(), String> {
+    if let Some(scene) = &a.scene {
+        return Err(format!("{}: scene files are not read yet; `kairos render` with no scene renders the embedded one", scene.display()));
+    }
+    let clock: ClockKind = a.clock.parse()?;
+    let spec = match &a.cluster {
+        Some(p) => ClusterSpec::load(p, registry).map_err(|e| e.to_string())?,
+        None => ClusterSpec::parse(WORKSTATION, "specs/clusters/workstation.toml".as_ref(), registry).map_err(|e| e.to_string())?,
+    };
+    let scene = crate::scene::default_scene(a.res.0, a.res.1).map_err(|e| format!("camera: {e}"))?;
+    let settings = RenderSettings { spp: a.spp, max_depth: a.max_depth, blocks: a.blocks, seed: a.seed, ..RenderSettings::default() };
+    let mut opts = RunOptions { clock, scheduler: a.scheduler.clone(), ..RunOptions::default() };
+    opts.sched.horizon = Seconds(2.0);
+    opts.sched.seed = a.seed;
+    let t = std::time::Instant::now();
+    let r = render(scene, settings, &spec, registry, &opts).map_err(|e| e.to_string())?;
+    crate::image_io::write(&a.out, &r.image).map_err(|e| e.to_string())?;
+    if let Some(p) = &a.report {
+        let json = serde_json::to_string_pretty(&r.report).map_err(|e| e.to_string())?;
+        std::fs::write(p, json).map_err(|e| format!("{}: {e}", p.display()))?;
+    }
+    if let Some(p) = &a.trace {
+        std::fs::write(p, r.trace.to_string()).map_err(|e| format!("{}: {e}", p.display()))?;
+    }
+    eprintln!(
+        "rendered {}x{} at {} spp with `{}` on `{}` ({} clock): makespan {:.3} s, {} jobs, {:.2} s wall",
+        a.res.0,
+        a.res.1,
+        a.spp,
+        r.report.scheduler,
+        r.report.cluster,
+        r.report.clock,
+        r.report.makespan_s,
+        r.report.jobs_run,
+        t.elapsed().as_secs_f64()
+    );
+    println!("{}", a.out.display());
+    Ok(())
 }

@@ -28,7 +28,10 @@ impl std::fmt::Debug for Block {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Hit {
     pub t: f32,
+    /// The triangle's id in the mesh.
     pub triangle: u32,
+    /// Its index within the block (BVH order), for per-block shading data.
+    pub local: u32,
 }
 
 impl Block {
@@ -49,6 +52,11 @@ impl Block {
         Block { tris, ids, bvh, lo: part.lo, hi: part.hi }
     }
 
+    /// Mesh ids of the block's triangles, in BVH order.
+    pub fn ids(&self) -> &[u32] {
+        &self.ids
+    }
+
     pub fn len(&self) -> usize {
         self.tris.len()
     }
@@ -66,7 +74,7 @@ impl Block {
             let t = tris[i].intersect(r);
             if t > tmin { t } else { f32::INFINITY }
         });
-        found.then(|| Hit { t: hit.t, triangle: self.ids[hit.primitive_id as usize] })
+        found.then(|| Hit { t: hit.t, triangle: self.ids[hit.primitive_id as usize], local: hit.primitive_id })
     }
 
     /// Whether anything lies with `tmin < t < tmax` (shadow rays).

@@ -3,9 +3,12 @@
 
 pub mod cli;
 pub mod camera;
+pub mod image_io;
 pub mod kernel;
 pub mod mesh;
 pub mod partition;
+pub mod render;
+pub mod scene;
 
 use kairos_runtime::{Registry, Role};
 

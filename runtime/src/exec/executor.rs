@@ -415,6 +415,14 @@ impl<'a> Executor<'a> {
                 self.drop_payload(m, x);
             }
         }
+        for (i, payload) in std::mem::take(&mut ctx.replaced) {
+            let x = ex.inputs[i];
+            if self.data.semantics(x) != Semantics::Movable {
+                return Err(RunError::Internal(format!("job kind `{}` replaced input {x:?}, which is not movable", self.kinds[ex.kind.index()].name)));
+            }
+            let size = self.data.size(x);
+            self.stores[m.index()].put(x, payload, size).map_err(|e| RunError::Backend { message: e.to_string() })?;
+        }
         for &i in &ctx.consumed {
             let x = ex.inputs[i];
             if self.data.semantics(x) == Semantics::Replicable {

@@ -336,6 +336,9 @@ impl<'a> PlanCtx<'a> {
                 if let Some(task) = self.sched.arrival_task(x, m) {
                     deps.push(task);
                 }
+                if let Some((owner, _)) = self.sched.owner(x) {
+                    deps.push(owner);
+                }
                 ready = ready.max(t);
             } else {
                 let Some(route) = self.route_cached(x, m, policy) else {
@@ -416,6 +419,11 @@ impl<'a> PlanCtx<'a> {
                 actual: None,
             },
         );
+        for &x in &self.sched.execs[e as usize].inputs.clone() {
+            if self.data.semantics(x) == crate::data::Semantics::Movable {
+                self.sched.set_owner(x, e);
+            }
+        }
         self.changed.ready = self.jobs.mark_planned(j, e);
         self.invalidate(&[], &[], &[m], &[]);
         self.placed.push(e);

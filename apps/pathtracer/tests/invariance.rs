@@ -1,0 +1,60 @@
+//! The image does not depend on how it was computed: blocks, scheduler, workers, clock.
+
+use kairos_pathtracer::render::{render, Image, RenderSettings};
+use kairos_pathtracer::scene::default_scene;
+use kairos_runtime::{ClockKind, ClusterSpec, RunOptions};
+use std::path::PathBuf;
+
+fn spec(name: &str) -> ClusterSpec {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../specs/clusters").join(name);
+    ClusterSpec::load(&p, &kairos_pathtracer::registry()).unwrap()
+}
+
+fn image(blocks: usize, cluster: &str, scheduler: &str, clock: ClockKind) -> Image {
+    let scene = default_scene(16, 16).unwrap();
+    let settings = RenderSettings { spp: 64, blocks, tile: 97, ..RenderSettings::default() };
+    // Validating every planning round of 84 devices costs minutes; the scheduler tests do that.
+    let validate = !cluster.starts_with("hpg17");
+    let opts = RunOptions { clock, scheduler: scheduler.into(), validate, sched_time_scale: 0.0, ..RunOptions::default() };
+    let r = render(scene, settings, &spec(cluster), &kairos_pathtracer::registry(), &opts).unwrap_or_else(|e| panic!("{blocks} blocks, {cluster}, {scheduler}: {e}"));
+    assert_eq!(r.report.app["samples_requested"], 16 * 16 * 64);
+    r.image
+}
+
+fn max_rel_diff(a: &Image, b: &Image) -> f32 {
+    let mut worst = 0.0f32;
+    for (p, q) in a.rgb.iter().zip(&b.rgb) {
+        for k in 0..3 {
+            let d = (p[k] - q[k]).abs() / p[k].abs().max(q[k].abs()).max(1e-3);
+            worst = worst.max(d);
+        }
+    }
+    worst
+}
+
+#[test]
+fn same_image_whatever_blocks_scheduler_workers_or_clock() {
+    let reference = image(1, "single-core.toml", "round-robin", ClockKind::Real);
+    let mean: f32 = reference.rgb.iter().map(|p| p[0] + p[1] + p[2]).sum::<f32>() / reference.rgb.len() as f32;
+    assert!(mean > 0.05, "the image is black: {mean}");
+    for (blocks, cluster, sched, clock) in [
+        (8, "single-core.toml", "gmb", ClockKind::Real),
+        (64, "workstation.toml", "gmb", ClockKind::Real),
+        (8, "workstation.toml", "round-robin", ClockKind::Real),
+        (8, "two-memories.toml", "gmb", ClockKind::Real),
+        (8, "hpg17-fig7.toml", "gmb", ClockKind::Virtual),
+    ] {
+        let img = image(blocks, cluster, sched, clock);
+        let d = max_rel_diff(&reference, &img);
+        assert!(d <= 1e-5, "{blocks} blocks, {cluster}, {sched}, {clock:?}: max relative difference {d}");
+    }
+}
+
+#[test]
+fn a_different_seed_gives_a_different_image() {
+    let scene = default_scene(16, 16).unwrap();
+    let opts = RunOptions { validate: true, ..RunOptions::default() };
+    let a = render(scene.clone(), RenderSettings { spp: 4, seed: 1, ..RenderSettings::default() }, &spec("single-core.toml"), &kairos_pathtracer::registry(), &RunOptions { clock: ClockKind::Real, ..opts.clone() }).unwrap();
+    let b = render(scene, RenderSettings { spp: 4, seed: 2, ..RenderSettings::default() }, &spec("single-core.toml"), &kairos_pathtracer::registry(), &RunOptions { clock: ClockKind::Real, ..opts }).unwrap();
+    assert!(max_rel_diff(&a.image, &b.image) > 0.1);
+}
