@@ -124,6 +124,10 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
     if let Some(scene) = &a.scene {
         return Err(format!("{}: scene files are not read yet; `kairos render` with no scene renders the embedded one", scene.display()));
     }
+    let ext = a.out.extension().map(|e| e.to_string_lossy().to_lowercase()).unwrap_or_default();
+    if !matches!(ext.as_str(), "png" | "pfm") {
+        return Err(format!("{}: unknown image format; use .png or .pfm", a.out.display()));
+    }
     let clock: ClockKind = a.clock.parse()?;
     let spec = match &a.cluster {
         Some(p) => ClusterSpec::load(p, registry).map_err(|e| e.to_string())?,

@@ -430,9 +430,13 @@ pub fn render(scene: Scene, settings: RenderSettings, spec: &ClusterSpec, regist
     Ok(Rendered { image: Image { width: w, height: h, rgb }, report, trace })
 }
 
+/// Appends the later parts to the first, reusing the first's buffer when nobody else holds it.
 fn merge_vec<T: Clone + Send + Sync + 'static>(parts: Vec<Payload>) -> Payload {
-    let mut all: Vec<T> = Vec::new();
-    for p in parts {
+    let mut it = parts.into_iter();
+    let Some(first) = it.next() else { return Arc::new(Vec::<T>::new()) };
+    let first = first.downcast::<Vec<T>>().expect("mergeable blocks of one class hold one type");
+    let mut all = Arc::try_unwrap(first).unwrap_or_else(|shared| (*shared).clone());
+    for p in it {
         all.extend_from_slice(p.downcast_ref::<Vec<T>>().expect("mergeable blocks of one class hold one type"));
     }
     Arc::new(all)

@@ -52,3 +52,35 @@ fn backends_are_listed_with_what_this_build_lacks() {
     assert!(out.contains("cpu") && out.contains("memcpy") && out.contains("empty"), "{out}");
     assert!(out.contains("wgpu") && out.contains("not in this build"), "{out}");
 }
+
+#[test]
+fn render_writes_the_image_it_names_and_a_report() {
+    let dir = std::env::temp_dir().join(format!("kairos-render-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (out, report) = (dir.join("img.png"), dir.join("report.json"));
+    let (code, stdout, err) = kairos(&["render", "--res", "16x12", "--spp", "2", "--blocks", "4", "--out", out.to_str().unwrap(), "--report", report.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(stdout.trim(), out.to_str().unwrap());
+    let png = std::fs::read(&out).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(r["samples_requested"], 16 * 12 * 2);
+    assert_eq!(r["clock"], "real");
+    let pfm = dir.join("img.pfm");
+    let (code, _, err) = kairos(&["render", "--res", "8x8", "--spp", "1", "--out", pfm.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(std::fs::read(&pfm).unwrap().len(), "PF\n8 8\n-1\n".len() + 8 * 8 * 12);
+}
+
+#[test]
+fn render_refuses_bad_arguments_clearly() {
+    let (code, _, err) = kairos(&["render", "--res", "16by16"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("WIDTHxHEIGHT"), "{err}");
+    let (code, _, err) = kairos(&["render", "--res", "8x8", "--out", "x.bmp"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("unknown image format"), "{err}");
+    let (code, _, err) = kairos(&["render", "--clock", "sundial"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("unknown clock"), "{err}");
+}

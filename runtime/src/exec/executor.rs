@@ -529,11 +529,14 @@ impl<'a> Executor<'a> {
             self.merge_index.remove(&key);
             return None;
         }
-        let old = self.stores[m.index()].get(into)?;
+        // Out of the store while merging, so the merge function may own the payload.
+        let old = self.stores[m.index()].remove(into)?;
         let add = payloads[ci].clone()?;
         self.jobs.get_mut(target).output_estimate += req.output_estimate;
         let new_size = self.data.size(into) + info.size;
         if !self.sched.resize(m, into, new_size, *budget) {
+            let old_size = self.data.size(into);
+            self.stores[m.index()].put(into, old, old_size).ok()?;
             return None;
         }
         if info.size <= *budget {
