@@ -167,38 +167,33 @@ impl Shared {
     /// Sends rays to their blocks' queues and shadow rays to theirs, and splats to the film.
     fn emit(&self, ctx: &mut JobCtx, rays: Vec<PathRay>, shadows: Vec<ShadowRay>, splats: Splats) {
         let k = self.kinds();
-        let n = self.bounds.len();
-        let mut by_block: Vec<Vec<PathRay>> = vec![Vec::new(); n];
-        for r in rays {
-            by_block[r.route[r.at].1 as usize].push(r);
-        }
-        for (b, rs) in by_block.into_iter().enumerate() {
-            if rs.is_empty() {
-                continue;
-            }
-            let size = Bytes(rs.len() as u64 * RAY_BYTES);
-            let info = DataInfo { name: format!("rays{b}"), class: self.classes.rays, size, merge_key: b as u64, tag: None };
-            let q = ctx.create(info, Arc::new(rs));
-            ctx.spawn(SpawnReq { kind: k.intersect, inputs: vec![DataRef::Existing(self.blocks()[b]), q], after: vec![], output_estimate: Bytes(size.0 * 2) });
-        }
-        let mut by_block: Vec<Vec<ShadowRay>> = vec![Vec::new(); n];
-        for r in shadows {
-            by_block[r.route[r.at].1 as usize].push(r);
-        }
-        for (b, rs) in by_block.into_iter().enumerate() {
-            if rs.is_empty() {
-                continue;
-            }
-            let size = Bytes(rs.len() as u64 * RAY_BYTES);
-            let info = DataInfo { name: format!("shadows{b}"), class: self.classes.shadows, size, merge_key: b as u64, tag: None };
-            let q = ctx.create(info, Arc::new(rs));
-            ctx.spawn(SpawnReq { kind: k.shadow, inputs: vec![DataRef::Existing(self.blocks()[b]), q], after: vec![], output_estimate: size });
-        }
+        self.queue_by_block(ctx, rays, |r| r.route[r.at].1, "rays", self.classes.rays, k.intersect, 2);
+        self.queue_by_block(ctx, shadows, |r| r.route[r.at].1, "shadows", self.classes.shadows, k.shadow, 1);
         if !splats.is_empty() {
             let size = Bytes(splats.len() as u64 * 16);
             let info = DataInfo { name: "splats".into(), class: self.classes.splats, size, merge_key: 0, tag: None };
             let s = ctx.create(info, Arc::new(splats));
             ctx.spawn(SpawnReq { kind: k.accumulate, inputs: vec![DataRef::Existing(FILM), s], after: vec![], output_estimate: Bytes::ZERO });
+        }
+    }
+
+    /// One queue per block for `items`, each the input of a `kind` job on that block, whose
+    /// output is estimated at `out_factor` times the queue.
+    #[allow(clippy::too_many_arguments)]
+    fn queue_by_block<T: Send + Sync + 'static>(&self, ctx: &mut JobCtx, items: Vec<T>, block: impl Fn(&T) -> u16, name: &str, class: DataClassId, kind: KindId, out_factor: u64) {
+        let mut by_block: Vec<Vec<T>> = (0..self.bounds.len()).map(|_| Vec::new()).collect();
+        for r in items {
+            let b = block(&r) as usize;
+            by_block[b].push(r);
+        }
+        for (b, rs) in by_block.into_iter().enumerate() {
+            if rs.is_empty() {
+                continue;
+            }
+            let size = Bytes(rs.len() as u64 * RAY_BYTES);
+            let info = DataInfo { name: format!("{name}{b}"), class, size, merge_key: b as u64, tag: None };
+            let q = ctx.create(info, Arc::new(rs));
+            ctx.spawn(SpawnReq { kind, inputs: vec![DataRef::Existing(self.blocks()[b]), q], after: vec![], output_estimate: Bytes(size.0 * out_factor) });
         }
     }
 

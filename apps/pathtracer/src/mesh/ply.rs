@@ -149,10 +149,33 @@ fn parse_header(path: &Path, header: &str) -> Result<(Format, Vec<Element>), Mes
 
 type Read2 = (Vec<Vec3>, Vec<Vec<u32>>);
 
+/// Collects one element's values, whatever the encoding: `x y z` of a vertex, the index
+/// list of a face; other properties are read past.
+#[derive(Default)]
+struct Record {
+    xyz: [f32; 3],
+    poly: Vec<u32>,
+}
+
+impl Record {
+    fn scalar(&mut self, name: &str, v: f64) {
+        if let Some(a) = ["x", "y", "z"].iter().position(|c| *c == name) {
+            self.xyz[a] = v as f32;
+        }
+    }
+    fn finish(self, element: &str, out: &mut Read2) {
+        match element {
+            "vertex" => out.0.push(Vec3::from(self.xyz)),
+            "face" => out.1.push(self.poly),
+            _ => {}
+        }
+    }
+}
+
 fn read_ascii(path: &Path, body: &[u8], elements: &[Element], first_line: usize) -> Result<Read2, MeshError> {
     let text = std::str::from_utf8(body).map_err(|_| MeshError::new(path, "body", "not text", "the header says ascii"))?;
     let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
-    let (mut positions, mut faces) = (Vec::new(), Vec::new());
+    let mut out: Read2 = (Vec::new(), Vec::new());
     for e in elements {
         for k in 0..e.count {
             let Some((i, line)) = lines.next() else {
@@ -164,16 +187,10 @@ fn read_ascii(path: &Path, body: &[u8], elements: &[Element], first_line: usize)
                 let w = nums.next().ok_or_else(|| MeshError::new(path, at(), format!("missing {what}"), "each line holds every property of its element"))?;
                 w.parse::<f64>().map_err(|_| MeshError::new(path, at(), format!("`{w}` is not a number"), "fix the value"))
             };
-            let mut xyz = [0.0f32; 3];
-            let mut poly = Vec::new();
+            let mut rec = Record::default();
             for p in &e.props {
                 match p {
-                    Property::Scalar(n, _) => {
-                        let v = next(n)?;
-                        if let Some(a) = ["x", "y", "z"].iter().position(|c| c == n) {
-                            xyz[a] = v as f32;
-                        }
-                    }
+                    Property::Scalar(n, _) => rec.scalar(n, next(n)?),
                     Property::List(n, _, _) => {
                         let c = next("list length")? as usize;
                         for _ in 0..c {
@@ -181,24 +198,20 @@ fn read_ascii(path: &Path, body: &[u8], elements: &[Element], first_line: usize)
                             if v < 0.0 || v.fract() != 0.0 {
                                 return Err(MeshError::new(path, at(), format!("vertex index {v} is not a non-negative integer"), "fix the face"));
                             }
-                            poly.push(v as u32);
+                            rec.poly.push(v as u32);
                         }
                     }
                 }
             }
-            match e.name.as_str() {
-                "vertex" => positions.push(Vec3::from(xyz)),
-                "face" => faces.push(poly),
-                _ => {}
-            }
+            rec.finish(&e.name, &mut out);
         }
     }
-    Ok((positions, faces))
+    Ok(out)
 }
 
 fn read_binary(path: &Path, body: &[u8], elements: &[Element], le: bool, offset: usize) -> Result<Read2, MeshError> {
     let mut pos = 0usize;
-    let (mut positions, mut faces) = (Vec::new(), Vec::new());
+    let mut out: Read2 = (Vec::new(), Vec::new());
     let take = |pos: &mut usize, t: Scalar, what: &str| -> Result<f64, MeshError> {
         let n = t.size();
         let b = body.get(*pos..*pos + n).ok_or_else(|| MeshError::new(path, format!("byte {}", offset + *pos), format!("the file ends inside {what}"), "the file is truncated, or the header's counts are wrong"))?;
@@ -222,16 +235,10 @@ fn read_binary(path: &Path, body: &[u8], elements: &[Element], le: bool, offset:
     for e in elements {
         for k in 0..e.count {
             let what = format!("{} {k}", e.name);
-            let mut xyz = [0.0f32; 3];
-            let mut poly = Vec::new();
+            let mut rec = Record::default();
             for p in &e.props {
                 match p {
-                    Property::Scalar(n, t) => {
-                        let v = take(&mut pos, *t, &what)?;
-                        if let Some(a) = ["x", "y", "z"].iter().position(|c| c == n) {
-                            xyz[a] = v as f32;
-                        }
-                    }
+                    Property::Scalar(n, t) => rec.scalar(n, take(&mut pos, *t, &what)?),
                     Property::List(_, ct, it) => {
                         let c = take(&mut pos, *ct, &what)?;
                         if !(0.0..=1e6).contains(&c) {
@@ -242,19 +249,15 @@ fn read_binary(path: &Path, body: &[u8], elements: &[Element], le: bool, offset:
                             if v < 0.0 {
                                 return Err(MeshError::new(path, what, format!("negative vertex index {v}"), "fix the face"));
                             }
-                            poly.push(v as u32);
+                            rec.poly.push(v as u32);
                         }
                     }
                 }
             }
-            match e.name.as_str() {
-                "vertex" => positions.push(Vec3::from(xyz)),
-                "face" => faces.push(poly),
-                _ => {}
-            }
+            rec.finish(&e.name, &mut out);
         }
     }
-    Ok((positions, faces))
+    Ok(out)
 }
 
 #[cfg(test)]
