@@ -79,15 +79,38 @@ struct Tile {
     pixels: u32,
 }
 
-/// Per-pixel sums of contributions (f64: summation order changes only the last bits).
+/// Per-pixel sums of contributions (f64: summation order changes only the last bits), and
+/// the count of paths that have ended, each exactly once, and of rays shot.
 #[derive(Clone, Debug)]
 pub struct Film {
     pub width: u32,
     pub height: u32,
     pub sum: Vec<[f64; 3]>,
+    pub finished: u64,
+    pub rays: u64,
 }
 
-type Splats = Vec<(u32, Vec3)>;
+/// What jobs send the film: contributions, paths that ended, rays shot.
+#[derive(Clone, Debug, Default)]
+struct Splats {
+    add: Vec<(u32, Vec3)>,
+    finished: u64,
+    rays: u64,
+}
+
+fn merge_splats(parts: Vec<Payload>) -> Payload {
+    let mut it = parts.into_iter();
+    let Some(first) = it.next() else { return Arc::new(Splats::default()) };
+    let first = first.downcast::<Splats>().expect("splats");
+    let mut all = Arc::try_unwrap(first).unwrap_or_else(|shared| (*shared).clone());
+    for p in it {
+        let s = p.downcast_ref::<Splats>().expect("splats");
+        all.add.extend_from_slice(&s.add);
+        all.finished += s.finished;
+        all.rays += s.rays;
+    }
+    Arc::new(all)
+}
 
 /// A rendered image, linear radiance, row 0 at the top.
 #[derive(Clone, Debug)]
@@ -169,8 +192,8 @@ impl Shared {
         let k = self.kinds();
         self.queue_by_block(ctx, rays, |r| r.route[r.at].1, "rays", self.classes.rays, k.intersect, 2);
         self.queue_by_block(ctx, shadows, |r| r.route[r.at].1, "shadows", self.classes.shadows, k.shadow, 1);
-        if !splats.is_empty() {
-            let size = Bytes(splats.len() as u64 * 16);
+        if !splats.add.is_empty() || splats.finished > 0 || splats.rays > 0 {
+            let size = Bytes(splats.add.len() as u64 * 16 + 16);
             let info = DataInfo { name: "splats".into(), class: self.classes.splats, size, merge_key: 0, tag: None };
             let s = ctx.create(info, Arc::new(splats));
             ctx.spawn(SpawnReq { kind: k.accumulate, inputs: vec![DataRef::Existing(FILM), s], after: vec![], output_estimate: Bytes::ZERO });
@@ -201,31 +224,35 @@ impl Shared {
         let tile = ctx.input::<Tile>(0).clone();
         let cam = &self.scene.camera;
         let mut rays = Vec::new();
+        let mut splats = Splats::default();
         for p in tile.first_pixel..tile.first_pixel + tile.pixels {
             let (x, y) = (p % cam.width, p / cam.width);
             for s in 0..self.settings.spp {
                 if self.max_depth() == 0 {
+                    splats.finished += 1;
                     continue;
                 }
                 let px = x as f32 + uniform(self.settings.seed, p, s, 0, 1);
                 let py = y as f32 + uniform(self.settings.seed, p, s, 0, 2);
                 let dir = cam.direction(px, py);
+                splats.rays += 1;
                 let route = route(&self.bounds, cam.origin, dir, f32::INFINITY);
                 if route.is_empty() {
+                    splats.finished += 1;
                     continue;
                 }
                 rays.push(PathRay { pixel: p, sample: s, depth: 1, origin: cam.origin, dir, throughput: Vec3::ONE, route, at: 0, best: None });
             }
         }
         ctx.consume(0);
-        self.emit(ctx, rays, Vec::new(), Vec::new());
+        self.emit(ctx, rays, Vec::new(), splats);
         Ok(())
     }
 
     fn intersect(&self, ctx: &mut JobCtx) -> Result<(), String> {
         let block = ctx.input::<ShadeBlock>(0);
         let rays = ctx.input::<Vec<PathRay>>(1).clone();
-        let (mut next, mut shadows, mut splats) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut next, mut shadows, mut splats) = (Vec::new(), Vec::new(), Splats::default());
         for mut r in rays {
             debug_assert_eq!(r.route[r.at].1 as usize, block.index);
             let tmax = r.best.map_or(f32::INFINITY, |b| b.0);
@@ -238,8 +265,12 @@ impl Shared {
                 next.push(r);
                 continue;
             }
-            if let Some((t, n, m)) = r.best {
-                self.shade(&r, t, n, m, &mut next, &mut shadows, &mut splats);
+            let goes_on = match r.best {
+                Some((t, n, m)) => self.shade(&r, t, n, m, &mut next, &mut shadows, &mut splats),
+                None => false,
+            };
+            if !goes_on {
+                splats.finished += 1;
             }
         }
         ctx.consume(1);
@@ -247,18 +278,19 @@ impl Shared {
         Ok(())
     }
 
+    /// Shades a final hit; returns whether the path goes on (a bounce was queued).
     #[allow(clippy::too_many_arguments)]
-    fn shade(&self, r: &PathRay, t: f32, n: Vec3, m: u16, next: &mut Vec<PathRay>, shadows: &mut Vec<ShadowRay>, splats: &mut Splats) {
+    fn shade(&self, r: &PathRay, t: f32, n: Vec3, m: u16, next: &mut Vec<PathRay>, shadows: &mut Vec<ShadowRay>, splats: &mut Splats) -> bool {
         let mat = self.scene.materials[m as usize];
         let x = r.origin + r.dir * t;
         let front = n.dot(r.dir) < 0.0;
         if r.depth == 1 && front && mat.emission.max_element() > 0.0 {
-            splats.push((r.pixel, r.throughput * mat.emission));
+            splats.add.push((r.pixel, r.throughput * mat.emission));
         }
         let ns = if front { n } else { -n };
         let max_depth = self.max_depth();
         if r.depth >= max_depth || mat.albedo.max_element() <= 0.0 {
-            return;
+            return false;
         }
         let seed = self.settings.seed;
         // Next-event estimation: one point on the lights, by area.
@@ -275,8 +307,9 @@ impl Shared {
                 let dir = (p - origin) / dist;
                 let tmax = dist * (1.0 - 1e-4);
                 let route = route(&self.bounds, origin, dir, tmax);
+                splats.rays += 1;
                 if route.is_empty() {
-                    splats.push((r.pixel, contribution));
+                    splats.add.push((r.pixel, contribution));
                 } else {
                     shadows.push(ShadowRay { pixel: r.pixel, origin, dir, tmax, contribution, route, at: 0 });
                 }
@@ -284,7 +317,7 @@ impl Shared {
         }
         // The bounce only matters if its hit can still connect to a light.
         if r.depth + 2 > max_depth {
-            return;
+            return false;
         }
         let dir = cosine_dir(ns, uniform(seed, r.pixel, r.sample, r.depth, 20), uniform(seed, r.pixel, r.sample, r.depth, 21));
         let mut throughput = r.throughput * mat.albedo;
@@ -292,24 +325,27 @@ impl Shared {
         if depth >= RR_DEPTH {
             let q = throughput.max_element().min(0.95);
             if uniform(seed, r.pixel, r.sample, r.depth, 30) >= q {
-                return;
+                return false;
             }
             throughput /= q;
         }
         if throughput.max_element() <= 0.0 {
-            return;
+            return false;
         }
         let origin = x + ns * EPS;
         let route = route(&self.bounds, origin, dir, f32::INFINITY);
-        if !route.is_empty() {
-            next.push(PathRay { pixel: r.pixel, sample: r.sample, depth, origin, dir, throughput, route, at: 0, best: None });
+        splats.rays += 1;
+        if route.is_empty() {
+            return false;
         }
+        next.push(PathRay { pixel: r.pixel, sample: r.sample, depth, origin, dir, throughput, route, at: 0, best: None });
+        true
     }
 
     fn shadow(&self, ctx: &mut JobCtx) -> Result<(), String> {
         let block = ctx.input::<ShadeBlock>(0);
         let rays = ctx.input::<Vec<ShadowRay>>(1).clone();
-        let (mut next, mut splats) = (Vec::new(), Vec::new());
+        let (mut next, mut splats) = (Vec::new(), Splats::default());
         for mut r in rays {
             if block.kernel.occluded(r.origin, r.dir, 0.0, r.tmax) {
                 continue;
@@ -318,7 +354,7 @@ impl Shared {
                 r.at += 1;
                 next.push(r);
             } else {
-                splats.push((r.pixel, r.contribution));
+                splats.add.push((r.pixel, r.contribution));
             }
         }
         ctx.consume(1);
@@ -332,12 +368,15 @@ const FILM: DataId = DataId(0);
 
 fn accumulate(ctx: &mut JobCtx) -> Result<(), String> {
     let mut film = ctx.input::<Film>(0).clone();
-    for &(p, c) in ctx.input::<Splats>(1).iter() {
+    let splats = ctx.input::<Splats>(1);
+    for &(p, c) in &splats.add {
         let s = &mut film.sum[p as usize];
         for k in 0..3 {
             s[k] += c[k] as f64;
         }
     }
+    film.finished += splats.finished;
+    film.rays += splats.rays;
     ctx.consume(1);
     // The film is updated in place: a new payload under the same id.
     ctx.replace(0, Arc::new(film));
@@ -359,13 +398,13 @@ pub fn render(scene: Scene, settings: RenderSettings, spec: &ClusterSpec, regist
     let (w, h) = (scene.camera.width, scene.camera.height);
     let film_class = rt.add_data_class(DataClass { name: "film".into(), semantics: Semantics::Movable, merge: None });
     let home = *rt.dcg().holders("scene").first().ok_or_else(|| RunError::Setup(format!("no memory of cluster `{}` holds data set `scene`: add `holds = [\"scene\"]` to one", spec.name)))?;
-    let film = Film { width: w, height: h, sum: vec![[0.0; 3]; (w * h) as usize] };
+    let film = Film { width: w, height: h, sum: vec![[0.0; 3]; (w * h) as usize], finished: 0, rays: 0 };
     let film_bytes = Bytes(w as u64 * h as u64 * 24);
     let film_id = rt.add_data(DataInfo { name: "film".into(), class: film_class, size: film_bytes, merge_key: 0, tag: None }, Arc::new(film), &[home]);
     assert_eq!(film_id, FILM, "the film is the first block");
     let rays = rt.add_data_class(DataClass { name: "rays".into(), semantics: Semantics::Mergeable, merge: Some(Arc::new(merge_vec::<PathRay>)) });
     let shadows = rt.add_data_class(DataClass { name: "shadow-rays".into(), semantics: Semantics::Mergeable, merge: Some(Arc::new(merge_vec::<ShadowRay>)) });
-    let splats = rt.add_data_class(DataClass { name: "splats".into(), semantics: Semantics::Mergeable, merge: Some(Arc::new(merge_vec::<(u32, Vec3)>)) });
+    let splats = rt.add_data_class(DataClass { name: "splats".into(), semantics: Semantics::Mergeable, merge: Some(Arc::new(merge_splats)) });
     let tiles = rt.add_data_class(DataClass { name: "tile".into(), semantics: Semantics::Movable, merge: None });
     let scene_class = rt.add_data_class(DataClass { name: "block".into(), semantics: Semantics::Replicable, merge: None });
 
@@ -422,6 +461,10 @@ pub fn render(scene: Scene, settings: RenderSettings, spec: &ClusterSpec, regist
     let mut report = out.report;
     let samples = w as u64 * h as u64 * settings.spp as u64;
     report.app.insert("samples_requested".into(), samples.into());
+    report.app.insert("samples_accumulated".into(), film.finished.into());
+    report.app.insert("rays".into(), film.rays.into());
+    let per_s = if report.makespan_s > 0.0 { film.rays as f64 / report.makespan_s } else { 0.0 };
+    report.app.insert("rays_per_s".into(), per_s.into());
     Ok(Rendered { image: Image { width: w, height: h, rgb }, report, trace })
 }
 

@@ -65,6 +65,8 @@ fn render_writes_the_image_it_names_and_a_report() {
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert_eq!(r["samples_requested"], 16 * 12 * 2);
+    assert_eq!(r["samples_accumulated"], 16 * 12 * 2);
+    assert!(r["rays_per_s"].as_f64().unwrap() > 0.0);
     assert_eq!(r["clock"], "real");
     let pfm = dir.join("img.pfm");
     let (code, _, err) = kairos(&["render", "--res", "8x8", "--spp", "1", "--out", pfm.to_str().unwrap()]);

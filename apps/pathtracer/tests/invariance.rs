@@ -18,6 +18,9 @@ fn image(blocks: usize, cluster: &str, scheduler: &str, clock: ClockKind) -> Ima
     let opts = RunOptions { clock, scheduler: scheduler.into(), validate, sched_time_scale: 0.0, ..RunOptions::default() };
     let r = render(scene, settings, &spec(cluster), &kairos_pathtracer::registry(), &opts).unwrap_or_else(|e| panic!("{blocks} blocks, {cluster}, {scheduler}: {e}"));
     assert_eq!(r.report.app["samples_requested"], 16 * 16 * 64);
+    // Every sample's path ended exactly once, whatever ran it.
+    assert_eq!(r.report.app["samples_accumulated"], r.report.app["samples_requested"], "{blocks} blocks, {cluster}, {scheduler}");
+    assert!(r.report.app["rays"].as_u64().unwrap() > 16 * 16 * 64);
     r.image
 }
 
