@@ -55,6 +55,9 @@ struct PathRay {
     origin: Vec3,
     dir: Vec3,
     throughput: Vec3,
+    /// Solid-angle density with which the last bounce chose this direction (0 for camera
+    /// rays), for weighting emission it hits against next-event estimation.
+    bsdf_pdf: f32,
     /// Blocks the ray crosses, by entry distance, and the one it is at.
     route: Vec<(f32, u16)>,
     at: usize,
@@ -140,6 +143,12 @@ fn route(blocks: &[(Vec3, Vec3)], origin: Vec3, dir: Vec3, tmax: f32) -> Vec<(f3
         .collect();
     r.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     r
+}
+
+/// Veach's power heuristic for a sample drawn with density `a` against one with `b`.
+fn power_heuristic(a: f32, b: f32) -> f32 {
+    let (a2, b2) = (a * a, b * b);
+    if a2 + b2 > 0.0 { a2 / (a2 + b2) } else { 0.0 }
 }
 
 /// Cosine-weighted direction around `n`.
@@ -241,7 +250,7 @@ impl Shared {
                     splats.finished += 1;
                     continue;
                 }
-                rays.push(PathRay { pixel: p, sample: s, depth: 1, origin: cam.origin, dir, throughput: Vec3::ONE, route, at: 0, best: None });
+                rays.push(PathRay { pixel: p, sample: s, depth: 1, origin: cam.origin, dir, throughput: Vec3::ONE, bsdf_pdf: 0.0, route, at: 0, best: None });
             }
         }
         ctx.consume(0);
@@ -284,8 +293,17 @@ impl Shared {
         let mat = self.scene.materials[m as usize];
         let x = r.origin + r.dir * t;
         let front = n.dot(r.dir) < 0.0;
-        if r.depth == 1 && front && mat.emission.max_element() > 0.0 {
-            splats.add.push((r.pixel, r.throughput * mat.emission));
+        let lights_area = self.scene.lights.area;
+        // Emission reached by the camera counts in full; reached by a bounce, it shares the
+        // estimate with next-event estimation (multiple importance sampling, power heuristic).
+        if front && mat.emission.max_element() > 0.0 {
+            let w = if r.depth == 1 {
+                1.0
+            } else {
+                let light_pdf = t * t / (lights_area * (-n.dot(r.dir)));
+                power_heuristic(r.bsdf_pdf, light_pdf)
+            };
+            splats.add.push((r.pixel, r.throughput * mat.emission * w));
         }
         let ns = if front { n } else { -n };
         let max_depth = self.max_depth();
@@ -301,7 +319,9 @@ impl Shared {
             let wi = to / d2.sqrt();
             let (cos_x, cos_l) = (ns.dot(wi), -nl.dot(wi));
             if cos_x > 0.0 && cos_l > 0.0 && d2 > 0.0 {
-                let contribution = r.throughput * mat.albedo * (1.0 / std::f32::consts::PI) * le * (cos_x * cos_l / d2 * self.scene.lights.area);
+                let light_pdf = d2 / (lights_area * cos_l);
+                let w = power_heuristic(light_pdf, cos_x / std::f32::consts::PI);
+                let contribution = r.throughput * mat.albedo * (1.0 / std::f32::consts::PI) * le * (cos_x / light_pdf * w);
                 let origin = x + ns * EPS;
                 let dist = (p - origin).length();
                 let dir = (p - origin) / dist;
@@ -315,8 +335,8 @@ impl Shared {
                 }
             }
         }
-        // The bounce only matters if its hit can still connect to a light.
-        if r.depth + 2 > max_depth {
+        // The bounce is one more segment: its hit's emission still counts.
+        if r.depth + 1 > max_depth {
             return false;
         }
         let dir = cosine_dir(ns, uniform(seed, r.pixel, r.sample, r.depth, 20), uniform(seed, r.pixel, r.sample, r.depth, 21));
@@ -338,7 +358,8 @@ impl Shared {
         if route.is_empty() {
             return false;
         }
-        next.push(PathRay { pixel: r.pixel, sample: r.sample, depth, origin, dir, throughput, route, at: 0, best: None });
+        let bsdf_pdf = ns.dot(dir).max(0.0) / std::f32::consts::PI;
+        next.push(PathRay { pixel: r.pixel, sample: r.sample, depth, origin, dir, throughput, bsdf_pdf, route, at: 0, best: None });
         true
     }
 
