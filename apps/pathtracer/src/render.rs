@@ -46,7 +46,7 @@ struct ShadeBlock {
     material: Vec<u16>,
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Copy, Debug)]
 struct PathRay {
     pixel: u32,
     sample: u32,
@@ -58,22 +58,21 @@ struct PathRay {
     /// Solid-angle density with which the last bounce chose this direction (0 for camera
     /// rays), for weighting emission it hits against next-event estimation.
     bsdf_pdf: f32,
-    /// Blocks the ray crosses, by entry distance, and the one it is at.
-    route: Vec<(f32, u16)>,
-    at: usize,
+    /// The block the ray is at, with its entry distance: blocks are visited in order of
+    /// (entry, index), the next one found from the bounds when needed.
+    at: (f32, u16),
     /// The nearest hit so far: distance, shading normal (unflipped), material.
     best: Option<(f32, Vec3, u16)>,
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Copy, Debug)]
 struct ShadowRay {
     pixel: u32,
     origin: Vec3,
     dir: Vec3,
     tmax: f32,
     contribution: Vec3,
-    route: Vec<(f32, u16)>,
-    at: usize,
+    at: (f32, u16),
 }
 
 #[derive(Clone, Debug)]
@@ -127,22 +126,23 @@ fn uniform(seed: u64, pixel: u32, sample: u32, depth: u32, purpose: u64) -> f32 
     rng::unit_f64(rng::hash(&[seed, pixel as u64, sample as u64, depth as u64, purpose])) as f32
 }
 
-/// Blocks the ray crosses before `tmax`, nearest entry first.
-fn route(blocks: &[(Vec3, Vec3)], origin: Vec3, dir: Vec3, tmax: f32) -> Vec<(f32, u16)> {
+/// The block the ray enters next after `after` (an (entry, index) pair; `None`: the first),
+/// in order of entry distance then index, among those it crosses before `tmax`.
+fn next_block(blocks: &[(Vec3, Vec3)], origin: Vec3, dir: Vec3, tmax: f32, after: Option<(f32, u16)>) -> Option<(f32, u16)> {
     let inv = dir.recip();
-    let mut r: Vec<(f32, u16)> = blocks
-        .iter()
-        .enumerate()
-        .filter_map(|(i, &(lo, hi))| {
-            let t0 = (lo - origin) * inv;
-            let t1 = (hi - origin) * inv;
-            let near = t0.min(t1).max_element().max(0.0);
-            let far = t0.max(t1).min_element().min(tmax);
-            (near <= far).then_some((near, i as u16))
-        })
-        .collect();
-    r.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    r
+    let later = |c: (f32, u16)| after.is_none_or(|a| c.0.total_cmp(&a.0).then(c.1.cmp(&a.1)).is_gt());
+    let mut best: Option<(f32, u16)> = None;
+    for (i, &(lo, hi)) in blocks.iter().enumerate() {
+        let t0 = (lo - origin) * inv;
+        let t1 = (hi - origin) * inv;
+        let near = t0.min(t1).max_element().max(0.0);
+        let far = t0.max(t1).min_element().min(tmax);
+        let c = (near, i as u16);
+        if near <= far && later(c) && best.is_none_or(|b| c.0.total_cmp(&b.0).then(c.1.cmp(&b.1)).is_lt()) {
+            best = Some(c);
+        }
+    }
+    best
 }
 
 /// Veach's power heuristic for a sample drawn with density `a` against one with `b`.
@@ -199,8 +199,8 @@ impl Shared {
     /// Sends rays to their blocks' queues and shadow rays to theirs, and splats to the film.
     fn emit(&self, ctx: &mut JobCtx, rays: Vec<PathRay>, shadows: Vec<ShadowRay>, splats: Splats) {
         let k = self.kinds();
-        self.queue_by_block(ctx, rays, |r| r.route[r.at].1, "rays", self.classes.rays, k.intersect, 2);
-        self.queue_by_block(ctx, shadows, |r| r.route[r.at].1, "shadows", self.classes.shadows, k.shadow, 1);
+        self.queue_by_block(ctx, rays, |r| r.at.1, "rays", self.classes.rays, k.intersect, 2);
+        self.queue_by_block(ctx, shadows, |r| r.at.1, "shadows", self.classes.shadows, k.shadow, 1);
         if !splats.add.is_empty() || splats.finished > 0 || splats.rays > 0 {
             let size = Bytes(splats.add.len() as u64 * 16 + 16);
             let info = DataInfo { name: "splats".into(), class: self.classes.splats, size, merge_key: 0, tag: None };
@@ -245,12 +245,11 @@ impl Shared {
                 let py = y as f32 + uniform(self.settings.seed, p, s, 0, 2);
                 let dir = cam.direction(px, py);
                 splats.rays += 1;
-                let route = route(&self.bounds, cam.origin, dir, f32::INFINITY);
-                if route.is_empty() {
+                let Some(at) = next_block(&self.bounds, cam.origin, dir, f32::INFINITY, None) else {
                     splats.finished += 1;
                     continue;
-                }
-                rays.push(PathRay { pixel: p, sample: s, depth: 1, origin: cam.origin, dir, throughput: Vec3::ONE, bsdf_pdf: 0.0, route, at: 0, best: None });
+                };
+                rays.push(PathRay { pixel: p, sample: s, depth: 1, origin: cam.origin, dir, throughput: Vec3::ONE, bsdf_pdf: 0.0, at, best: None });
             }
         }
         ctx.consume(0);
@@ -263,14 +262,14 @@ impl Shared {
         let rays = ctx.input::<Vec<PathRay>>(1).clone();
         let (mut next, mut shadows, mut splats) = (Vec::new(), Vec::new(), Splats::default());
         for mut r in rays {
-            debug_assert_eq!(r.route[r.at].1 as usize, block.index);
+            debug_assert_eq!(r.at.1 as usize, block.index);
             let tmax = r.best.map_or(f32::INFINITY, |b| b.0);
             if let Some(h) = block.kernel.closest(r.origin, r.dir, EPS, tmax) {
                 r.best = Some((h.t, block.normal[h.local as usize], block.material[h.local as usize]));
             }
             let best_t = r.best.map_or(f32::INFINITY, |b| b.0);
-            if r.at + 1 < r.route.len() && r.route[r.at + 1].0 < best_t {
-                r.at += 1;
+            if let Some(n) = next_block(&self.bounds, r.origin, r.dir, best_t, Some(r.at)).filter(|n| n.0 < best_t) {
+                r.at = n;
                 next.push(r);
                 continue;
             }
@@ -326,12 +325,10 @@ impl Shared {
                 let dist = (p - origin).length();
                 let dir = (p - origin) / dist;
                 let tmax = dist * (1.0 - 1e-4);
-                let route = route(&self.bounds, origin, dir, tmax);
                 splats.rays += 1;
-                if route.is_empty() {
-                    splats.add.push((r.pixel, contribution));
-                } else {
-                    shadows.push(ShadowRay { pixel: r.pixel, origin, dir, tmax, contribution, route, at: 0 });
+                match next_block(&self.bounds, origin, dir, tmax, None) {
+                    None => splats.add.push((r.pixel, contribution)),
+                    Some(at) => shadows.push(ShadowRay { pixel: r.pixel, origin, dir, tmax, contribution, at }),
                 }
             }
         }
@@ -353,13 +350,12 @@ impl Shared {
             return false;
         }
         let origin = x + ns * EPS;
-        let route = route(&self.bounds, origin, dir, f32::INFINITY);
         splats.rays += 1;
-        if route.is_empty() {
+        let Some(at) = next_block(&self.bounds, origin, dir, f32::INFINITY, None) else {
             return false;
-        }
+        };
         let bsdf_pdf = ns.dot(dir).max(0.0) / std::f32::consts::PI;
-        next.push(PathRay { pixel: r.pixel, sample: r.sample, depth, origin, dir, throughput, bsdf_pdf, route, at: 0, best: None });
+        next.push(PathRay { pixel: r.pixel, sample: r.sample, depth, origin, dir, throughput, bsdf_pdf, at, best: None });
         true
     }
 
@@ -371,11 +367,12 @@ impl Shared {
             if block.kernel.occluded(r.origin, r.dir, 0.0, r.tmax) {
                 continue;
             }
-            if r.at + 1 < r.route.len() {
-                r.at += 1;
-                next.push(r);
-            } else {
-                splats.add.push((r.pixel, r.contribution));
+            match next_block(&self.bounds, r.origin, r.dir, r.tmax, Some(r.at)) {
+                Some(n) => {
+                    r.at = n;
+                    next.push(r);
+                }
+                None => splats.add.push((r.pixel, r.contribution)),
             }
         }
         ctx.consume(1);
