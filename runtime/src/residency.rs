@@ -147,7 +147,7 @@ impl Residency {
         if !now_only {
             // Victims already leaving free their bytes first, as their readers finish.
             let mut leaving: Vec<&Copy> = self.doomed.values().collect();
-            leaving.sort_by(|a, b| a.release.cmp(&b.release));
+            leaving.sort_by_key(|a| a.release);
             for c in leaving {
                 t = t.max(c.release);
                 if c.size >= need {

@@ -376,7 +376,7 @@ impl Schedule {
                     Task::Transfer(i) => self.transfers[i as usize].actual.map(|a| (a, e.1)),
                 })
                 .collect();
-            actual.sort_by(|a, b| a.0.start.cmp(&b.0.start));
+            actual.sort_by_key(|a| a.0.start);
             for w in actual.windows(2) {
                 if w[0].0.end.0 > w[1].0.start.0 + EPS {
                     return Err(Violation::Overlap { timeline: format!("{name} (actual)"), a: w[0].1, b: w[1].1 });
@@ -498,7 +498,6 @@ impl Schedule {
                 return false;
             }
             self.residency[m.index()].unreserve(covered);
-        } else {
         }
         let r = &mut self.residency[m.index()];
         let mut c = r.get(d).cloned().expect("present");

@@ -12,9 +12,9 @@ use std::ops::{Add, AddAssign, Div, Mul, Sub, SubAssign};
 #[derive(Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
 pub struct Bytes(pub u64);
 
-/// A duration or a point on a timeline, in seconds. Totally ordered (`f64::total_cmp`);
-/// NaN never enters a schedule (constructors reject it).
-#[derive(Clone, Copy, PartialEq, PartialOrd, Default)]
+/// A duration or a point on a timeline, in seconds. Totally ordered (`f64::total_cmp`, for
+/// equality too); NaN never enters a schedule (constructors reject it).
+#[derive(Clone, Copy, Default)]
 pub struct Seconds(pub f64);
 
 /// A transfer rate.
@@ -45,7 +45,17 @@ impl Seconds {
     }
 }
 
+impl PartialEq for Seconds {
+    fn eq(&self, o: &Self) -> bool {
+        self.0.total_cmp(&o.0).is_eq()
+    }
+}
 impl Eq for Seconds {}
+impl PartialOrd for Seconds {
+    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
+    }
+}
 impl Ord for Seconds {
     fn cmp(&self, o: &Self) -> std::cmp::Ordering {
         self.0.total_cmp(&o.0)

@@ -37,7 +37,7 @@ fn run(depth: usize, fan: usize) -> (Report, Schedule) {
     b.compute("cpu1", "cpu", "core", ram);
     let mut rt = Runtime::from_dcg(b.build());
     let w = ray_workload(&mut rt, &[20_000_000; 8], &[disk; 8], 3000, 5, &["cpu"]);
-    let blocks: Vec<DataId> = (0..8).map(|i| DataId(i)).collect();
+    let blocks: Vec<DataId> = (0..8).map(DataId).collect();
     rt.set_predictor(Box::new(Neighbours { blocks, fan, observed: 0 }));
     let out = rt.run(&Registry::new(), &RunOptions { predict_depth: depth, validate: true, ..Default::default() }).unwrap();
     w.check().unwrap();

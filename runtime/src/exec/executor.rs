@@ -73,7 +73,7 @@ impl<'a> Executor<'a> {
     ) -> Executor<'a> {
         let runnable = kinds
             .iter()
-            .map(|k| dcg.computes().iter().map(|d| k.backends.iter().any(|b| *b == d.backend)).collect())
+            .map(|k| dcg.computes().iter().map(|d| k.backends.contains(&d.backend)).collect())
             .collect();
         let mut sched = sched;
         for (i, st) in stores.iter().enumerate() {
@@ -126,7 +126,7 @@ impl<'a> Executor<'a> {
         for j in self.jobs.queue().iter().copied().collect::<Vec<_>>() {
             self.index_for_merge(j);
         }
-        self.faults.sort_by(|a, b| a.0.cmp(&b.0));
+        self.faults.sort_by_key(|a| a.0);
         loop {
             self.apply_faults();
             if self.dirty && self.wants_plan() {

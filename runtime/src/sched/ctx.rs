@@ -374,11 +374,10 @@ impl<'a> PlanCtx<'a> {
             return Err(e);
         }
         for &a in &job.after {
-            if let Some(e) = self.jobs.exec_of(a) {
-                if self.sched.execs[e as usize].state != TaskState::Done {
+            if let Some(e) = self.jobs.exec_of(a)
+                && self.sched.execs[e as usize].state != TaskState::Done {
                     deps.push(Task::Exec(e));
                 }
-            }
         }
         deps.sort();
         deps.dedup();

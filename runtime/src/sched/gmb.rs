@@ -329,7 +329,7 @@ impl Scheduler for Gmb {
                     pending.push((if aged { Seconds(f64::NEG_INFINITY) } else { bound }, gi));
                 }
             }
-            pending.sort_by(|a, b| a.0.cmp(&b.0));
+            pending.sort_by_key(|a| a.0);
             for (bound, gi) in pending {
                 let g = &groups.list[gi];
                 let aged = ctx.now - g.oldest > aging;

@@ -102,8 +102,8 @@ impl<P: Clone> Learned<P> {
 /// scaled by the median ratio measured/predicted instead.
 fn refit(samples: &VecDeque<Sample>, dims: usize, prior: &[f64]) -> Vec<f64> {
     let v: Vec<Sample> = samples.iter().cloned().collect();
-    if let Some(c) = fit::robust_fit(&v, dims) {
-        if c.iter().all(|x| x.is_finite()) && fit::predict(&c, &v[0].x.iter().map(|_| 0.0).collect::<Vec<_>>()) >= 0.0 {
+    if let Some(c) = fit::robust_fit(&v, dims)
+        && c.iter().all(|x| x.is_finite()) && fit::predict(&c, &v[0].x.iter().map(|_| 0.0).collect::<Vec<_>>()) >= 0.0 {
             // A fit that explains the data worse than the scaled prior is not taken.
             let scaled = scale_prior(&v, prior);
             if median_rel_err(&v, &c) <= median_rel_err(&v, &scaled) * 1.05 {
@@ -111,7 +111,6 @@ fn refit(samples: &VecDeque<Sample>, dims: usize, prior: &[f64]) -> Vec<f64> {
             }
             return scaled;
         }
-    }
     scale_prior(&v, prior)
 }
 
