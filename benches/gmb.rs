@@ -2,10 +2,10 @@
 //! scene blocks and 10,000 queued jobs, and what planning a 2 s horizon costs against the
 //! horizon itself (goal: under 1%). Baseline in the same run: round-robin on the same problem.
 
-use criterion::{criterion_group, BatchSize, Criterion};
+use criterion::{BatchSize, Criterion, criterion_group};
 use kairos_benches::fig7_problem;
-use kairos_runtime::sched::{Gmb, GmbConfig, RoundRobin};
 use kairos_runtime::Seconds;
+use kairos_runtime::sched::{Gmb, GmbConfig, RoundRobin};
 use std::path::Path;
 use std::time::Instant;
 

@@ -23,7 +23,9 @@ pub const RAYS_PER_JOB: u64 = 65_536;
 
 pub fn fig7_problem(root: &std::path::Path, blocks: usize, jobs: usize, seed: u64) -> PlanningProblem {
     let mut reg = Registry::new();
-    for (role, names) in [(Role::Compute, &["cpu", "wgpu"][..]), (Role::Memory, &["host", "disk", "gpu"][..]), (Role::Channel, &["disk", "pcie", "tcp"][..])] {
+    for (role, names) in
+        [(Role::Compute, &["cpu", "wgpu"][..]), (Role::Memory, &["host", "disk", "gpu"][..]), (Role::Channel, &["disk", "pcie", "tcp"][..])]
+    {
         for n in names {
             reg.add_known(role, n, "bench");
         }
@@ -42,7 +44,8 @@ pub fn fig7_problem(root: &std::path::Path, blocks: usize, jobs: usize, seed: u6
     let model = rt.timing_model();
     let mut data = DataTable::default();
     let scene = data.add_class(DataClass { name: "scene".into(), semantics: Semantics::Replicable, merge: None });
-    let queue = data.add_class(DataClass { name: "rays".into(), semantics: Semantics::Mergeable, merge: Some(Arc::new(|mut v: Vec<Payload>| v.remove(0))) });
+    let queue =
+        data.add_class(DataClass { name: "rays".into(), semantics: Semantics::Mergeable, merge: Some(Arc::new(|mut v: Vec<Payload>| v.remove(0))) });
     let mut sched = Schedule::new(&dcg);
     // Boeing 777 in the paper: 26.5 GiB in 129 blocks, about 205 MiB each.
     let block_size = Bytes(26_500 * (1 << 20) / 129);
@@ -65,7 +68,12 @@ pub fn fig7_problem(root: &std::path::Path, blocks: usize, jobs: usize, seed: u6
         let size = Bytes(RAYS_PER_JOB * RAY_BYTES);
         let q = data.add(DataInfo { name: format!("q{i}"), class: queue, size, merge_key: b as u64, tag: None });
         sched.place_initial(at, q, size, false, Seconds::ZERO).expect("queue fits in RAM");
-        table.submit(JobSpec { kind: KindId(0), inputs: vec![block_ids[b], q], output_estimate: size, size_hint: None, after: vec![] }, None, false, Seconds::ZERO);
+        table.submit(
+            JobSpec { kind: KindId(0), inputs: vec![block_ids[b], q], output_estimate: size, size_hint: None, after: vec![] },
+            None,
+            false,
+            Seconds::ZERO,
+        );
     }
     let runnable = vec![dcg.computes().iter().map(|d| kinds[0].backends.contains(&d.backend)).collect()];
     PlanningProblem { dcg, model, kinds, data, jobs: table, sched, runnable }
@@ -74,7 +82,16 @@ pub fn fig7_problem(root: &std::path::Path, blocks: usize, jobs: usize, seed: u6
 impl PlanningProblem {
     /// Plans one round with `sched` at time 0; returns the number of E-jobs placed.
     pub fn plan(&mut self, sched: &mut dyn kairos_runtime::sched::Scheduler) -> usize {
-        let mut ctx = kairos_runtime::sched::PlanCtx::new(Seconds::ZERO, &self.dcg, &self.model, &self.kinds, &self.data, &mut self.jobs, &mut self.sched, &self.runnable);
+        let mut ctx = kairos_runtime::sched::PlanCtx::new(
+            Seconds::ZERO,
+            &self.dcg,
+            &self.model,
+            &self.kinds,
+            &self.data,
+            &mut self.jobs,
+            &mut self.sched,
+            &self.runnable,
+        );
         sched.plan(&mut ctx).expect("plannable");
         ctx.placed.len()
     }

@@ -1,7 +1,7 @@
 //! Whole runs on real backends (CPU workers, memcpy channels) and on the virtual clock:
 //! the same work is done exactly once whatever the clock, scheduler or device set.
 
-use kairos_runtime::testing::{ray_workload, Workload};
+use kairos_runtime::testing::{Workload, ray_workload};
 use kairos_runtime::*;
 use kairos_tests::cluster;
 

@@ -61,7 +61,8 @@ fn data_that_can_never_reach_a_device() {
     // Node R's RAM gets no channel from its disk and no LAN: R's devices can never see the scene.
     let mut t = fig7();
     let r_type = t.find("[node_types.R]").unwrap();
-    let rest = t[r_type..].replacen(r#"    { from = "disk", to = "ram", kind = "disk", latency = "8 ms",  bandwidth = "130 MB/s", duplex = true },"#, "", 1);
+    let rest =
+        t[r_type..].replacen(r#"    { from = "disk", to = "ram", kind = "disk", latency = "8 ms",  bandwidth = "130 MB/s", duplex = true },"#, "", 1);
     t.replace_range(r_type.., &rest);
     t = t.replace("[[network]]\nname = \"lan\"", "[[network]]\nname = \"lan\"\nnodes = [\"A1\", \"A2\", \"A3\", \"A4\", \"B\", \"C\", \"D\"]");
     let line = line_of(&t[r_type..], r#"{ name = "ram",  kind = "host""#) + t[..r_type].matches('\n').count();

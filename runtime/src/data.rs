@@ -69,11 +69,7 @@ pub struct DataTable {
 
 impl DataTable {
     pub fn add_class(&mut self, class: DataClass) -> DataClassId {
-        assert!(
-            class.semantics != Semantics::Mergeable || class.merge.is_some(),
-            "mergeable data class `{}` needs a merge function",
-            class.name
-        );
+        assert!(class.semantics != Semantics::Mergeable || class.merge.is_some(), "mergeable data class `{}` needs a merge function", class.name);
         self.classes.push(class);
         DataClassId(self.classes.len() as u16 - 1)
     }

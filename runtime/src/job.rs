@@ -122,9 +122,7 @@ impl JobCtx {
 
     /// Input `i` as its concrete type. A wrong type is a bug in the app: it panics.
     pub fn input<T: Any>(&self, i: usize) -> &T {
-        self.inputs[i].downcast_ref::<T>().unwrap_or_else(|| {
-            panic!("input {i} of job {:?} is not a {}", self.job, std::any::type_name::<T>())
-        })
+        self.inputs[i].downcast_ref::<T>().unwrap_or_else(|| panic!("input {i} of job {:?} is not a {}", self.job, std::any::type_name::<T>()))
     }
 
     /// Creates a block in this device's memory; `info.size` must be its real size.

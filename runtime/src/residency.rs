@@ -46,7 +46,14 @@ pub struct Residency {
 
 impl Residency {
     pub fn new(capacity: Bytes) -> Residency {
-        Residency { capacity, copies: HashMap::default(), doomed: HashMap::default(), used: Bytes::ZERO, doomed_bytes: Bytes::ZERO, reserved: Bytes::ZERO }
+        Residency {
+            capacity,
+            copies: HashMap::default(),
+            doomed: HashMap::default(),
+            used: Bytes::ZERO,
+            doomed_bytes: Bytes::ZERO,
+            reserved: Bytes::ZERO,
+        }
     }
 
     pub fn get(&self, d: DataId) -> Option<&Copy> {
@@ -176,5 +183,4 @@ impl Residency {
     pub fn space_from(&self, size: Bytes, keep: Option<DataId>) -> Option<Seconds> {
         self.plan_room(size, keep, false).map(|(t, _)| t)
     }
-
 }

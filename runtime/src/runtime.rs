@@ -230,7 +230,9 @@ impl Runtime {
                 if !kinds.iter().any(|k| k.name == e.kind) {
                     let names: Vec<&str> = kinds.iter().map(|k| k.name.as_str()).collect();
                     return Err(RunError::Setup(
-                        spec.source.error(&e.span, format!("exec entry for unknown job kind `{}`", e.kind), format!("use one of: {}", names.join(", "))).to_string(),
+                        spec.source
+                            .error(&e.span, format!("exec entry for unknown job kind `{}`", e.kind), format!("use one of: {}", names.join(", ")))
+                            .to_string(),
                     ));
                 }
             }

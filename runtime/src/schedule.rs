@@ -281,7 +281,12 @@ impl Schedule {
             let (from, to) = (ch.from, ch.to);
             let task = Task::Transfer(self.transfers.len() as u32);
             let room_at = self.make_room(to, size, Some(d), false).expect("the router only enters memories with room");
-            debug_assert!(room_at.0 <= hop.start.0 + EPS, "hop {i} of {route:?} into {} starts at {:?}, before its room is free at {room_at:?}", dcg.memory(to).name, hop.start);
+            debug_assert!(
+                room_at.0 <= hop.start.0 + EPS,
+                "hop {i} of {route:?} into {} starts at {:?}, before its room is free at {room_at:?}",
+                dcg.memory(to).name,
+                hop.start
+            );
             let at = Interval::new(hop.start, hop.end);
             self.channels[hop.chan.index()].push(at, task);
             for l in &ch.links {
@@ -291,7 +296,17 @@ impl Schedule {
             if i == 0 {
                 deps.extend(owner);
             }
-            self.transfers.push(PlannedTransfer { data: d, chan: hop.chan, size, at, deps, moves, planned_at: now, state: TaskState::Planned, actual: None });
+            self.transfers.push(PlannedTransfer {
+                data: d,
+                chan: hop.chan,
+                size,
+                at,
+                deps,
+                moves,
+                planned_at: now,
+                state: TaskState::Planned,
+                actual: None,
+            });
             if self.residency[from.index()].contains(d) {
                 self.residency[from.index()].pin(d, hop.end);
                 if moves {
@@ -427,7 +442,12 @@ impl Schedule {
                     })
                 });
                 if !resident {
-                    return Err(Violation::InputNotResident { exec: i as u32, device: dev.name.clone(), data: d, memory: dcg.memory(dev.memory).name.clone() });
+                    return Err(Violation::InputNotResident {
+                        exec: i as u32,
+                        device: dev.name.clone(),
+                        data: d,
+                        memory: dcg.memory(dev.memory).name.clone(),
+                    });
                 }
             }
         }
@@ -466,12 +486,22 @@ impl Schedule {
             let cap = dcg.memories()[i].capacity.0 as i64;
             let mut used = self.present[i] as i64;
             if used > cap {
-                return Err(Violation::OverCapacity { memory: dcg.memories()[i].name.clone(), used: Bytes(used as u64), capacity: Bytes(cap as u64), at: Seconds::ZERO });
+                return Err(Violation::OverCapacity {
+                    memory: dcg.memories()[i].name.clone(),
+                    used: Bytes(used as u64),
+                    capacity: Bytes(cap as u64),
+                    at: Seconds::ZERO,
+                });
             }
             for (at, delta) in evs {
                 used += delta;
                 if used > cap {
-                    return Err(Violation::OverCapacity { memory: dcg.memories()[i].name.clone(), used: Bytes(used as u64), capacity: Bytes(cap as u64), at });
+                    return Err(Violation::OverCapacity {
+                        memory: dcg.memories()[i].name.clone(),
+                        used: Bytes(used as u64),
+                        capacity: Bytes(cap as u64),
+                        at,
+                    });
                 }
             }
         }

@@ -57,7 +57,9 @@ pub fn ray_workload(rt: &mut Runtime, sizes: &[u64], homes: &[MemId], rays: u32,
     let block_ids: Vec<DataId> = sizes
         .iter()
         .enumerate()
-        .map(|(i, &s)| rt.add_data(DataInfo { name: format!("block{i}"), class: block, size: Bytes(s), merge_key: 0, tag: None }, Arc::new(i), &[homes[i]]))
+        .map(|(i, &s)| {
+            rt.add_data(DataInfo { name: format!("block{i}"), class: block, size: Bytes(s), merge_key: 0, tag: None }, Arc::new(i), &[homes[i]])
+        })
         .collect();
     let log = Arc::new(Mutex::new(Vec::new()));
     let log2 = log.clone();
@@ -132,4 +134,3 @@ impl Workload {
         Err(format!("processed {} (ray, hop) pairs, expected {} ({dup} duplicates)", got.len(), self.expected.len()))
     }
 }
-

@@ -44,11 +44,7 @@ impl Timeline {
     /// When the timeline is free for a new entry: the planned end of its last entry, or,
     /// when every entry has finished, the moment the last one actually did.
     pub fn end(&self) -> Seconds {
-        if self.done == self.entries.len() {
-            self.done_end
-        } else {
-            self.entries.last().map_or(Seconds::ZERO, |e| e.0.end)
-        }
+        if self.done == self.entries.len() { self.done_end } else { self.entries.last().map_or(Seconds::ZERO, |e| e.0.end) }
     }
 
     /// Whether every entry has finished.
@@ -146,7 +142,6 @@ impl Timeline {
     pub fn is_empty(&self) -> bool {
         self.entries.is_empty()
     }
-
 }
 
 #[cfg(test)]

@@ -3,7 +3,7 @@
 
 use crate::dcg::Dcg;
 use crate::schedule::{Schedule, TaskState};
-use serde_json::{json, Value};
+use serde_json::{Value, json};
 
 /// The trace as Chrome's JSON event format. `pid` 1 holds what happened, `pid` 2 the plan.
 pub fn chrome_trace(dcg: &Dcg, sched: &Schedule, kind_names: &[String]) -> Value {

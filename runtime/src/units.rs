@@ -151,38 +151,22 @@ const RATE_UNITS: &[(&str, f64)] = &[
     ("Gbit/s", 125e6),
 ];
 
-const TIME_UNITS: &[(&str, f64)] = &[
-    ("s", 1.0),
-    ("ms", 1e-3),
-    ("us", 1e-6),
-    ("µs", 1e-6),
-    ("ns", 1e-9),
-    ("min", 60.0),
-];
+const TIME_UNITS: &[(&str, f64)] = &[("s", 1.0), ("ms", 1e-3), ("us", 1e-6), ("µs", 1e-6), ("ns", 1e-9), ("min", 60.0)];
 
 /// Splits `"12.5 MB/s"` into its number and unit, and scales by the unit's factor.
 fn parse_with_units(s: &str, units: &[(&str, f64)], what: &str) -> Result<f64, String> {
     let s = s.trim();
-    let split = s
-        .find(|c: char| !(c.is_ascii_digit() || c == '.' || c == 'e' || c == 'E' || c == '-' || c == '+'))
-        .unwrap_or(s.len());
+    let split = s.find(|c: char| !(c.is_ascii_digit() || c == '.' || c == 'e' || c == 'E' || c == '-' || c == '+')).unwrap_or(s.len());
     let (num, unit) = s.split_at(split);
-    let value: f64 = num
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{s}` is not a {what}: expected a number and a unit, e.g. {}", example(units)))?;
+    let value: f64 = num.trim().parse().map_err(|_| format!("`{s}` is not a {what}: expected a number and a unit, e.g. {}", example(units)))?;
     let unit = unit.trim();
     if unit.is_empty() {
         return Ok(value);
     }
-    units
-        .iter()
-        .find(|(u, _)| *u == unit)
-        .map(|(_, k)| value * k)
-        .ok_or_else(|| {
-            let names: Vec<&str> = units.iter().map(|(u, _)| *u).collect();
-            format!("unknown unit `{unit}` in `{s}`; use one of {}", names.join(", "))
-        })
+    units.iter().find(|(u, _)| *u == unit).map(|(_, k)| value * k).ok_or_else(|| {
+        let names: Vec<&str> = units.iter().map(|(u, _)| *u).collect();
+        format!("unknown unit `{unit}` in `{s}`; use one of {}", names.join(", "))
+    })
 }
 
 fn example(units: &[(&str, f64)]) -> String {

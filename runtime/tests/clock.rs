@@ -47,7 +47,12 @@ fn planning_time_is_charged_to_the_virtual_clock() {
     let free = run(0.0, exact());
     let costly = run(0.0, RunOptions { sched_time_scale: 1000.0, ..Default::default() });
     assert!(costly.scheduler_s > 0.0);
-    assert!(costly.makespan_s > free.makespan_s + 0.5 * costly.scheduler_s * 1000.0 / costly.planning_rounds as f64, "{} vs {}", costly.makespan_s, free.makespan_s);
+    assert!(
+        costly.makespan_s > free.makespan_s + 0.5 * costly.scheduler_s * 1000.0 / costly.planning_rounds as f64,
+        "{} vs {}",
+        costly.makespan_s,
+        free.makespan_s
+    );
 }
 
 #[test]

@@ -2,10 +2,8 @@
 //! processed exactly once, kernels respected, starvation resolved by aging, oversized jobs
 //! refused.
 
-
-
-use kairos_runtime::testing::*;
 use kairos_runtime::sched::{Gmb, GmbConfig, PlanCtx, Scheduler};
+use kairos_runtime::testing::*;
 use kairos_runtime::*;
 use proptest::prelude::*;
 use std::sync::Arc;
@@ -35,7 +33,16 @@ fn cluster(n: usize, devs: &[usize], chords: &[(usize, usize)], cap: u64) -> Dcg
     b.build()
 }
 
-fn run_case(sched: &str, n: usize, devs: Vec<usize>, chords: Vec<(usize, usize)>, sizes: Vec<u64>, rays: u32, seed: u64, horizon: f64) -> Result<Report, String> {
+fn run_case(
+    sched: &str,
+    n: usize,
+    devs: Vec<usize>,
+    chords: Vec<(usize, usize)>,
+    sizes: Vec<u64>,
+    rays: u32,
+    seed: u64,
+    horizon: f64,
+) -> Result<Report, String> {
     let max_block = *sizes.iter().max().unwrap();
     // Room for every home block, two more blocks and the queues: forces eviction elsewhere.
     let homes: Vec<usize> = (0..sizes.len()).map(|i| (rng::hash(&[seed, i as u64]) % n as u64) as usize).collect();
@@ -117,7 +124,12 @@ fn a_job_whose_inputs_cannot_fit_together_is_refused() {
     let class = rt.add_data_class(DataClass { name: "block".into(), semantics: Semantics::Replicable, merge: None });
     let a = rt.add_data(DataInfo { name: "a".into(), class, size: Bytes(600 << 20), merge_key: 0, tag: None }, Arc::new(()), &[disk]);
     let c = rt.add_data(DataInfo { name: "c".into(), class, size: Bytes(600 << 20), merge_key: 0, tag: None }, Arc::new(()), &[disk]);
-    let kind = rt.add_kind(JobKind { name: "pair".into(), backends: vec!["cpu".into()], host: Arc::new(|_| Ok(())), cost: ExecParams { setup: Seconds(1e-3), per_byte: vec![] } });
+    let kind = rt.add_kind(JobKind {
+        name: "pair".into(),
+        backends: vec!["cpu".into()],
+        host: Arc::new(|_| Ok(())),
+        cost: ExecParams { setup: Seconds(1e-3), per_byte: vec![] },
+    });
     rt.submit(JobSpec { kind, inputs: vec![a, c], ..Default::default() });
     let err = rt.run(&Registry::new(), &RunOptions::default()).unwrap_err().to_string();
     assert!(err.contains("do not fit in the memory of any device"), "{err}");
@@ -192,7 +204,12 @@ fn gmb_prefers_fetch_free_then_coarse_work() {
     let small = mk(&mut data, "small", 1_000_000);
     let big = mk(&mut data, "big", 50_000_000);
     let remote = mk(&mut data, "remote", 50_000_000);
-    let kinds = vec![JobKind { name: "k".into(), backends: vec!["cpu".into()], host: Arc::new(|_| Ok(())), cost: ExecParams { setup: Seconds(1e-2), per_byte: vec![1e-9] } }];
+    let kinds = vec![JobKind {
+        name: "k".into(),
+        backends: vec!["cpu".into()],
+        host: Arc::new(|_| Ok(())),
+        cost: ExecParams { setup: Seconds(1e-2), per_byte: vec![1e-9] },
+    }];
     let model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
     let mut sched = Schedule::new(&dcg);
     for (d, m) in [(small, near), (big, near), (remote, far)] {
@@ -213,7 +230,17 @@ fn gmb_prefers_fetch_free_then_coarse_work() {
 /// Found by `random_streams_give_valid_schedules`: a multi-hop route whose room had moved.
 #[test]
 fn regression_room_on_the_way() {
-    run_case("gmb", 4, vec![3, 3, 2, 1], vec![(1, 3), (0, 2)], vec![13235140, 30582317, 12152600, 31609903, 28689926, 6256833], 285, 874514413456319355, 0.05).unwrap();
+    run_case(
+        "gmb",
+        4,
+        vec![3, 3, 2, 1],
+        vec![(1, 3), (0, 2)],
+        vec![13235140, 30582317, 12152600, 31609903, 28689926, 6256833],
+        285,
+        874514413456319355,
+        0.05,
+    )
+    .unwrap();
 }
 
 /// A movable block has one owner at a time: jobs that update it in place are serialised,

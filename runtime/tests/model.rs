@@ -11,7 +11,12 @@ fn two_classes() -> (Dcg, Vec<JobKind>) {
     let m = b.memory("ram", "host", Bytes(1 << 34));
     b.compute("a", "cpu", "class-a", m);
     b.compute("b", "cpu", "class-b", m);
-    let kinds = vec![JobKind { name: "k".into(), backends: vec!["cpu".into()], host: Arc::new(|_| Ok(())), cost: ExecParams { setup: Seconds(1e-3), per_byte: vec![1e-8] } }];
+    let kinds = vec![JobKind {
+        name: "k".into(),
+        backends: vec!["cpu".into()],
+        host: Arc::new(|_| Ok(())),
+        cost: ExecParams { setup: Seconds(1e-3), per_byte: vec![1e-8] },
+    }];
     (b.build(), kinds)
 }
 

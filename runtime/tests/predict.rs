@@ -20,7 +20,11 @@ impl Predictor for Neighbours {
             None => data.size(job.inputs[1]),
         };
         (1..=self.fan)
-            .map(|k| Prediction { kind: job.kind, inputs: vec![self.blocks[(b + k) % self.blocks.len()]], sizes: vec![data.size(self.blocks[0]), Bytes(rays.0 / self.fan as u64)] })
+            .map(|k| Prediction {
+                kind: job.kind,
+                inputs: vec![self.blocks[(b + k) % self.blocks.len()]],
+                sizes: vec![data.size(self.blocks[0]), Bytes(rays.0 / self.fan as u64)],
+            })
             .collect()
     }
     fn observe(&mut self, _job: &Job, _spawned: &[Job], _data: &DataTable) {

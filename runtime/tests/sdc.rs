@@ -58,31 +58,32 @@ fn brute_force(dcg: &Dcg, s: &Snapshot, size: Bytes, sources: &[(MemId, Seconds)
 }
 
 fn arb_case() -> impl Strategy<Value = (Dcg, Snapshot, Vec<(MemId, Seconds)>, MemId, Bytes)> {
-    (3usize..7).prop_flat_map(|n| {
-        let edges = prop::collection::vec((any::<bool>(), 0.0f64..0.01, 1e6f64..1e9, 0.0f64..2.0), n * n);
-        let room = prop::collection::vec(prop::option::weighted(0.85, 0.0f64..1.0), n);
-        let sources = prop::collection::vec((0..n, 0.0f64..1.0), 1..4);
-        (Just(n), edges, room, sources, 0..n, 1u64..50_000_000)
-    })
-    .prop_map(|(n, edges, room, sources, target, size)| {
-        let mut b = DcgBuilder::default();
-        let mems: Vec<MemId> = (0..n).map(|i| b.memory(&format!("m{i}"), "host", Bytes(1 << 40))).collect();
-        let (mut busy, mut params) = (Vec::new(), Vec::new());
-        for i in 0..n {
-            for j in 0..n {
-                let (on, lat, bw, busy_until) = edges[i * n + j];
-                if i != j && on {
-                    b.channel(mems[i], mems[j], Seconds(lat), BytesPerSec(bw));
-                    busy.push(Seconds(busy_until));
-                    params.push(ChannelParams { latency: Seconds(lat), bandwidth: BytesPerSec(bw) });
+    (3usize..7)
+        .prop_flat_map(|n| {
+            let edges = prop::collection::vec((any::<bool>(), 0.0f64..0.01, 1e6f64..1e9, 0.0f64..2.0), n * n);
+            let room = prop::collection::vec(prop::option::weighted(0.85, 0.0f64..1.0), n);
+            let sources = prop::collection::vec((0..n, 0.0f64..1.0), 1..4);
+            (Just(n), edges, room, sources, 0..n, 1u64..50_000_000)
+        })
+        .prop_map(|(n, edges, room, sources, target, size)| {
+            let mut b = DcgBuilder::default();
+            let mems: Vec<MemId> = (0..n).map(|i| b.memory(&format!("m{i}"), "host", Bytes(1 << 40))).collect();
+            let (mut busy, mut params) = (Vec::new(), Vec::new());
+            for i in 0..n {
+                for j in 0..n {
+                    let (on, lat, bw, busy_until) = edges[i * n + j];
+                    if i != j && on {
+                        b.channel(mems[i], mems[j], Seconds(lat), BytesPerSec(bw));
+                        busy.push(Seconds(busy_until));
+                        params.push(ChannelParams { latency: Seconds(lat), bandwidth: BytesPerSec(bw) });
+                    }
                 }
             }
-        }
-        b.compute("d", "cpu", "core", mems[target]);
-        let room = room.into_iter().map(|r| r.map(Seconds)).collect();
-        let sources = sources.into_iter().map(|(m, t)| (mems[m], Seconds(t))).collect();
-        (b.build(), Snapshot { busy, params, room }, sources, mems[target], Bytes(size))
-    })
+            b.compute("d", "cpu", "core", mems[target]);
+            let room = room.into_iter().map(|r| r.map(Seconds)).collect();
+            let sources = sources.into_iter().map(|(m, t)| (mems[m], Seconds(t))).collect();
+            (b.build(), Snapshot { busy, params, room }, sources, mems[target], Bytes(size))
+        })
 }
 
 proptest! {

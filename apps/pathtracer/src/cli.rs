@@ -1,6 +1,6 @@
 //! The `kairos` command line (DESIGN.md lists the whole contract).
 
-use crate::render::{render, RenderSettings};
+use crate::render::{RenderSettings, render};
 use clap::{Parser, Subcommand};
 use kairos_runtime::{ClockKind, ClusterSpec, RunOptions, Seconds};
 use std::path::PathBuf;

@@ -1,8 +1,8 @@
 //! kairos-pathtracer: the out-of-core path tracer on the kairos runtime, and the `kairos`
 //! command line.
 
-pub mod cli;
 pub mod camera;
+pub mod cli;
 pub mod image_io;
 pub mod kernel;
 pub mod mesh;

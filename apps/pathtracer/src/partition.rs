@@ -43,7 +43,13 @@ fn split(mesh: &Mesh, c: &[Vec3], ids: &mut [u32], n: usize, out: &mut Vec<Part>
         hi = hi.max(c[t as usize]);
     }
     let ext = hi - lo;
-    let axis = if ext.x >= ext.y && ext.x >= ext.z { 0 } else if ext.y >= ext.z { 1 } else { 2 };
+    let axis = if ext.x >= ext.y && ext.x >= ext.z {
+        0
+    } else if ext.y >= ext.z {
+        1
+    } else {
+        2
+    };
     let left_blocks = n / 2;
     let mid = ids.len() * left_blocks / n;
     ids.select_nth_unstable_by(mid, |a, b| c[*a as usize][axis].total_cmp(&c[*b as usize][axis]));

@@ -212,7 +212,16 @@ impl Shared {
     /// One queue per block for `items`, each the input of a `kind` job on that block, whose
     /// output is estimated at `out_factor` times the queue.
     #[allow(clippy::too_many_arguments)]
-    fn queue_by_block<T: Send + Sync + 'static>(&self, ctx: &mut JobCtx, items: Vec<T>, block: impl Fn(&T) -> u16, name: &str, class: DataClassId, kind: KindId, out_factor: u64) {
+    fn queue_by_block<T: Send + Sync + 'static>(
+        &self,
+        ctx: &mut JobCtx,
+        items: Vec<T>,
+        block: impl Fn(&T) -> u16,
+        name: &str,
+        class: DataClassId,
+        kind: KindId,
+        out_factor: u64,
+    ) {
         let mut by_block: Vec<Vec<T>> = (0..self.bounds.len()).map(|_| Vec::new()).collect();
         for r in items {
             let b = block(&r) as usize;
@@ -225,7 +234,12 @@ impl Shared {
             let size = Bytes(rs.len() as u64 * RAY_BYTES);
             let info = DataInfo { name: format!("{name}{b}"), class, size, merge_key: b as u64, tag: None };
             let q = ctx.create(info, Arc::new(rs));
-            ctx.spawn(SpawnReq { kind, inputs: vec![DataRef::Existing(self.blocks()[b]), q], after: vec![], output_estimate: Bytes(size.0 * out_factor) });
+            ctx.spawn(SpawnReq {
+                kind,
+                inputs: vec![DataRef::Existing(self.blocks()[b]), q],
+                after: vec![],
+                output_estimate: Bytes(size.0 * out_factor),
+            });
         }
     }
 
@@ -311,7 +325,11 @@ impl Shared {
         }
         let seed = self.settings.seed;
         // Next-event estimation: one point on the lights, by area.
-        let (u0, u1, u2) = (uniform(seed, r.pixel, r.sample, r.depth, 10), uniform(seed, r.pixel, r.sample, r.depth, 11), uniform(seed, r.pixel, r.sample, r.depth, 12));
+        let (u0, u1, u2) = (
+            uniform(seed, r.pixel, r.sample, r.depth, 10),
+            uniform(seed, r.pixel, r.sample, r.depth, 11),
+            uniform(seed, r.pixel, r.sample, r.depth, 12),
+        );
         if let Some((p, nl, le)) = self.scene.lights.sample(u0, u1, u2) {
             let to = p - x;
             let d2 = to.length_squared();
@@ -415,13 +433,18 @@ pub fn render(scene: Scene, settings: RenderSettings, spec: &ClusterSpec, regist
     let mut rt = Runtime::new(spec);
     let (w, h) = (scene.camera.width, scene.camera.height);
     let film_class = rt.add_data_class(DataClass { name: "film".into(), semantics: Semantics::Movable, merge: None });
-    let home = *rt.dcg().holders("scene").first().ok_or_else(|| RunError::Setup(format!("no memory of cluster `{}` holds data set `scene`: add `holds = [\"scene\"]` to one", spec.name)))?;
+    let home =
+        *rt.dcg().holders("scene").first().ok_or_else(|| {
+            RunError::Setup(format!("no memory of cluster `{}` holds data set `scene`: add `holds = [\"scene\"]` to one", spec.name))
+        })?;
     let film = Film { width: w, height: h, sum: vec![[0.0; 3]; (w * h) as usize], finished: 0, rays: 0 };
     let film_bytes = Bytes(w as u64 * h as u64 * 24);
-    let film_id = rt.add_data(DataInfo { name: "film".into(), class: film_class, size: film_bytes, merge_key: 0, tag: None }, Arc::new(film), &[home]);
+    let film_id =
+        rt.add_data(DataInfo { name: "film".into(), class: film_class, size: film_bytes, merge_key: 0, tag: None }, Arc::new(film), &[home]);
     assert_eq!(film_id, FILM, "the film is the first block");
     let rays = rt.add_data_class(DataClass { name: "rays".into(), semantics: Semantics::Mergeable, merge: Some(Arc::new(merge_vec::<PathRay>)) });
-    let shadows = rt.add_data_class(DataClass { name: "shadow-rays".into(), semantics: Semantics::Mergeable, merge: Some(Arc::new(merge_vec::<ShadowRay>)) });
+    let shadows =
+        rt.add_data_class(DataClass { name: "shadow-rays".into(), semantics: Semantics::Mergeable, merge: Some(Arc::new(merge_vec::<ShadowRay>)) });
     let splats = rt.add_data_class(DataClass { name: "splats".into(), semantics: Semantics::Mergeable, merge: Some(Arc::new(merge_splats)) });
     let tiles = rt.add_data_class(DataClass { name: "tile".into(), semantics: Semantics::Movable, merge: None });
     let scene_class = rt.add_data_class(DataClass { name: "block".into(), semantics: Semantics::Replicable, merge: None });
@@ -451,12 +474,32 @@ pub fn render(scene: Scene, settings: RenderSettings, spec: &ClusterSpec, regist
     // Costs on the reference core: ~1 µs per ray through a block, per shadow ray, per splat.
     let per_ray = 1e-6 / RAY_BYTES as f64;
     let s1 = shared.clone();
-    let generate = rt.add_kind(JobKind { name: "generate".into(), backends: backends.clone(), host: Arc::new(move |c: &mut JobCtx| s1.generate(c)), cost: ExecParams { setup: Seconds(2e-5), per_byte: vec![1e-6] } });
+    let generate = rt.add_kind(JobKind {
+        name: "generate".into(),
+        backends: backends.clone(),
+        host: Arc::new(move |c: &mut JobCtx| s1.generate(c)),
+        cost: ExecParams { setup: Seconds(2e-5), per_byte: vec![1e-6] },
+    });
     let s2 = shared.clone();
-    let intersect = rt.add_kind(JobKind { name: "intersect".into(), backends: backends.clone(), host: Arc::new(move |c: &mut JobCtx| s2.intersect(c)), cost: ExecParams { setup: Seconds(2e-5), per_byte: vec![0.0, per_ray] } });
+    let intersect = rt.add_kind(JobKind {
+        name: "intersect".into(),
+        backends: backends.clone(),
+        host: Arc::new(move |c: &mut JobCtx| s2.intersect(c)),
+        cost: ExecParams { setup: Seconds(2e-5), per_byte: vec![0.0, per_ray] },
+    });
     let s3 = shared.clone();
-    let shadow = rt.add_kind(JobKind { name: "shadow".into(), backends: backends.clone(), host: Arc::new(move |c: &mut JobCtx| s3.shadow(c)), cost: ExecParams { setup: Seconds(2e-5), per_byte: vec![0.0, per_ray * 0.5] } });
-    let accumulate = rt.add_kind(JobKind { name: "accumulate".into(), backends, host: Arc::new(accumulate), cost: ExecParams { setup: Seconds(1e-5), per_byte: vec![1e-10, 1e-8] } });
+    let shadow = rt.add_kind(JobKind {
+        name: "shadow".into(),
+        backends: backends.clone(),
+        host: Arc::new(move |c: &mut JobCtx| s3.shadow(c)),
+        cost: ExecParams { setup: Seconds(2e-5), per_byte: vec![0.0, per_ray * 0.5] },
+    });
+    let accumulate = rt.add_kind(JobKind {
+        name: "accumulate".into(),
+        backends,
+        host: Arc::new(accumulate),
+        cost: ExecParams { setup: Seconds(1e-5), per_byte: vec![1e-10, 1e-8] },
+    });
     let _ = shared.kinds.set(Kinds { intersect, shadow, accumulate });
 
     let tile = settings.tile.max(1);
@@ -464,7 +507,11 @@ pub fn render(scene: Scene, settings: RenderSettings, spec: &ClusterSpec, regist
     while first < w * h {
         let pixels = tile.min(w * h - first);
         let size = Bytes(pixels as u64 * settings.spp as u64);
-        let t = rt.add_data(DataInfo { name: format!("tile{first}"), class: tiles, size: Bytes(16), merge_key: 0, tag: None }, Arc::new(Tile { first_pixel: first, pixels }), &[home]);
+        let t = rt.add_data(
+            DataInfo { name: format!("tile{first}"), class: tiles, size: Bytes(16), merge_key: 0, tag: None },
+            Arc::new(Tile { first_pixel: first, pixels }),
+            &[home],
+        );
         rt.submit(JobSpec { kind: generate, inputs: vec![t], output_estimate: Bytes(size.0 * RAY_BYTES), ..Default::default() });
         first += pixels;
     }

@@ -141,7 +141,8 @@ mod tests {
         let n = 20_000;
         let mut left = 0;
         for i in 0..n {
-            let (p, _, _) = s.lights.sample((i as f32 + 0.5) / n as f32, ((i * 7919) % n) as f32 / n as f32, ((i * 104729) % n) as f32 / n as f32).unwrap();
+            let (p, _, _) =
+                s.lights.sample((i as f32 + 0.5) / n as f32, ((i * 7919) % n) as f32 / n as f32, ((i * 104729) % n) as f32 / n as f32).unwrap();
             assert!(p.x.abs() <= 0.25 + 1e-5 && p.z.abs() <= 0.25 + 1e-5);
             if p.x < 0.0 {
                 left += 1;

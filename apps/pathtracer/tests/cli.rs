@@ -58,7 +58,8 @@ fn render_writes_the_image_it_names_and_a_report() {
     let dir = std::env::temp_dir().join(format!("kairos-render-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let (out, report) = (dir.join("img.png"), dir.join("report.json"));
-    let (code, stdout, err) = kairos(&["render", "--res", "16x12", "--spp", "2", "--blocks", "4", "--out", out.to_str().unwrap(), "--report", report.to_str().unwrap()]);
+    let (code, stdout, err) =
+        kairos(&["render", "--res", "16x12", "--spp", "2", "--blocks", "4", "--out", out.to_str().unwrap(), "--report", report.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
     assert_eq!(stdout.trim(), out.to_str().unwrap());
     let png = std::fs::read(&out).unwrap();

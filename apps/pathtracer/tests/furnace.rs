@@ -5,7 +5,7 @@
 use glam::Vec3;
 use kairos_pathtracer::camera::{Camera, FovAxis};
 use kairos_pathtracer::mesh::Mesh;
-use kairos_pathtracer::render::{render, RenderSettings};
+use kairos_pathtracer::render::{RenderSettings, render};
 use kairos_pathtracer::scene::{Material, Scene};
 use kairos_runtime::{ClockKind, ClusterSpec, RunOptions};
 use std::path::PathBuf;
@@ -40,7 +40,9 @@ fn furnace(albedo: f32) -> Scene {
 }
 
 fn mean_radiance(albedo: f32, max_depth: i32, spp: u32, blocks: usize) -> f64 {
-    let spec = ClusterSpec::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../specs/clusters/workstation.toml"), &kairos_pathtracer::registry()).unwrap();
+    let spec =
+        ClusterSpec::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../specs/clusters/workstation.toml"), &kairos_pathtracer::registry())
+            .unwrap();
     let settings = RenderSettings { spp, max_depth, blocks, seed: 3, ..RenderSettings::default() };
     let opts = RunOptions { clock: ClockKind::Real, validate: true, ..RunOptions::default() };
     let r = render(furnace(albedo), settings, &spec, &kairos_pathtracer::registry(), &opts).unwrap();

@@ -1,6 +1,6 @@
 //! The image does not depend on how it was computed: blocks, scheduler, workers, clock.
 
-use kairos_pathtracer::render::{render, Image, RenderSettings};
+use kairos_pathtracer::render::{Image, RenderSettings, render};
 use kairos_pathtracer::scene::default_scene;
 use kairos_runtime::{ClockKind, ClusterSpec, RunOptions};
 use std::path::PathBuf;
@@ -16,7 +16,8 @@ fn image(blocks: usize, cluster: &str, scheduler: &str, clock: ClockKind) -> Ima
     // Validating every planning round of 84 devices costs minutes; the scheduler tests do that.
     let validate = !cluster.starts_with("hpg17");
     let opts = RunOptions { clock, scheduler: scheduler.into(), validate, sched_time_scale: 0.0, ..RunOptions::default() };
-    let r = render(scene, settings, &spec(cluster), &kairos_pathtracer::registry(), &opts).unwrap_or_else(|e| panic!("{blocks} blocks, {cluster}, {scheduler}: {e}"));
+    let r = render(scene, settings, &spec(cluster), &kairos_pathtracer::registry(), &opts)
+        .unwrap_or_else(|e| panic!("{blocks} blocks, {cluster}, {scheduler}: {e}"));
     assert_eq!(r.report.app["samples_requested"], 16 * 16 * 64);
     // Every sample's path ended exactly once, whatever ran it.
     assert_eq!(r.report.app["samples_accumulated"], r.report.app["samples_requested"], "{blocks} blocks, {cluster}, {scheduler}");
@@ -57,7 +58,21 @@ fn same_image_whatever_blocks_scheduler_workers_or_clock() {
 fn a_different_seed_gives_a_different_image() {
     let scene = default_scene(16, 16).unwrap();
     let opts = RunOptions { validate: true, ..RunOptions::default() };
-    let a = render(scene.clone(), RenderSettings { spp: 4, seed: 1, ..RenderSettings::default() }, &spec("single-core.toml"), &kairos_pathtracer::registry(), &RunOptions { clock: ClockKind::Real, ..opts.clone() }).unwrap();
-    let b = render(scene, RenderSettings { spp: 4, seed: 2, ..RenderSettings::default() }, &spec("single-core.toml"), &kairos_pathtracer::registry(), &RunOptions { clock: ClockKind::Real, ..opts }).unwrap();
+    let a = render(
+        scene.clone(),
+        RenderSettings { spp: 4, seed: 1, ..RenderSettings::default() },
+        &spec("single-core.toml"),
+        &kairos_pathtracer::registry(),
+        &RunOptions { clock: ClockKind::Real, ..opts.clone() },
+    )
+    .unwrap();
+    let b = render(
+        scene,
+        RenderSettings { spp: 4, seed: 2, ..RenderSettings::default() },
+        &spec("single-core.toml"),
+        &kairos_pathtracer::registry(),
+        &RunOptions { clock: ClockKind::Real, ..opts },
+    )
+    .unwrap();
     assert!(max_rel_diff(&a.image, &b.image) > 0.1);
 }

@@ -2,14 +2,15 @@
 //! its kernel, channels that hand blocks over at once, and memories that keep payloads by
 //! reference. For tests of scheduling and the executor where the work does not matter.
 
+use kairos_runtime::Registry;
 use kairos_runtime::backend::EventSender as Sender;
-use kairos_runtime::backend::{BackendError, ChannelBackend, ChannelUnit, ComputeBackend, ComputeUnit, Event, MemoryBackend, MemoryStore, TransferWork, Work};
+use kairos_runtime::backend::{
+    BackendError, ChannelBackend, ChannelUnit, ComputeBackend, ComputeUnit, Event, MemoryBackend, MemoryStore, TransferWork, Work,
+};
 use kairos_runtime::dcg::{Channel, ComputeDevice, MemoryDevice};
 use kairos_runtime::exec::store::HeapStore;
-use kairos_runtime::Registry;
 use std::sync::Arc;
 use std::time::Instant;
-
 
 #[derive(Debug)]
 pub struct Empty;

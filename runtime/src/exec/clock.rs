@@ -20,8 +20,19 @@ use std::time::{Duration, Instant};
 /// A finished task, as the executor consumes it.
 #[derive(Debug)]
 pub enum Done {
-    Exec { exec: u32, ctx: JobCtx, result: Result<(), String>, started: Seconds, ended: Seconds },
-    Transfer { transfer: u32, payload: Result<Payload, String>, started: Seconds, ended: Seconds },
+    Exec {
+        exec: u32,
+        ctx: JobCtx,
+        result: Result<(), String>,
+        started: Seconds,
+        ended: Seconds,
+    },
+    Transfer {
+        transfer: u32,
+        payload: Result<Payload, String>,
+        started: Seconds,
+        ended: Seconds,
+    },
     /// Nothing finished; the clock reached a wake-up time the executor asked for.
     Wake,
 }
@@ -66,8 +77,12 @@ impl RealClock {
     }
     fn convert(&self, e: Event) -> Done {
         match e {
-            Event::Exec { exec, ctx, result, started, ended } => Done::Exec { exec, ctx, result, started: self.secs(started), ended: self.secs(ended) },
-            Event::Transfer { transfer, payload, started, ended } => Done::Transfer { transfer, payload, started: self.secs(started), ended: self.secs(ended) },
+            Event::Exec { exec, ctx, result, started, ended } => {
+                Done::Exec { exec, ctx, result, started: self.secs(started), ended: self.secs(ended) }
+            }
+            Event::Transfer { transfer, payload, started, ended } => {
+                Done::Transfer { transfer, payload, started: self.secs(started), ended: self.secs(ended) }
+            }
         }
     }
 }
@@ -161,7 +176,7 @@ impl Clock for VirtualClock {
     }
     fn wait(&mut self, wake: Option<Seconds>) -> Result<Vec<Done>, String> {
         loop {
-            let next_exec = self.pending.peek().map(|r| r.0 .0);
+            let next_exec = self.pending.peek().map(|r| r.0.0);
             let next_flow = self.fluid.next_event(&self.dcg, self.now);
             let t = [next_exec, next_flow, wake].into_iter().flatten().min();
             let Some(t) = t else {

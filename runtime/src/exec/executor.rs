@@ -71,10 +71,7 @@ impl<'a> Executor<'a> {
         clock: Box<dyn Clock + 'a>,
         scheduler: Box<dyn Scheduler>,
     ) -> Executor<'a> {
-        let runnable = kinds
-            .iter()
-            .map(|k| dcg.computes().iter().map(|d| k.backends.contains(&d.backend)).collect())
-            .collect();
+        let runnable = kinds.iter().map(|k| dcg.computes().iter().map(|d| k.backends.contains(&d.backend)).collect()).collect();
         let mut sched = sched;
         for (i, st) in stores.iter().enumerate() {
             let b = st.bytes().0 as i64;
@@ -102,7 +99,12 @@ impl<'a> Executor<'a> {
             devs: dcg
                 .computes()
                 .iter()
-                .map(|d| DeviceReport { name: d.name.clone(), class: dcg.class_name(d.class).into(), backend: d.backend.clone(), ..Default::default() })
+                .map(|d| DeviceReport {
+                    name: d.name.clone(),
+                    class: dcg.class_name(d.class).into(),
+                    backend: d.backend.clone(),
+                    ..Default::default()
+                })
                 .collect(),
             chans: dcg.channels().iter().map(|c| ChannelReport { name: c.name.clone(), kind: c.kind.clone(), ..Default::default() }).collect(),
             link_bytes: vec![0; dcg.links().len()],
@@ -299,7 +301,11 @@ impl<'a> Executor<'a> {
             let mut inputs = Vec::with_capacity(ex.inputs.len());
             for &x in &ex.inputs {
                 let Some(p) = self.stores[m.index()].get(x) else {
-                    return Err(RunError::Internal(format!("E-job {e} on {} started without input {x:?} in {}", self.dcg.computes()[d].name, self.dcg.memory(m).name)));
+                    return Err(RunError::Internal(format!(
+                        "E-job {e} on {} started without input {x:?} in {}",
+                        self.dcg.computes()[d].name,
+                        self.dcg.memory(m).name
+                    )));
                 };
                 inputs.push(p);
             }
@@ -418,7 +424,10 @@ impl<'a> Executor<'a> {
         for (i, payload) in std::mem::take(&mut ctx.replaced) {
             let x = ex.inputs[i];
             if self.data.semantics(x) != Semantics::Movable {
-                return Err(RunError::Internal(format!("job kind `{}` replaced input {x:?}, which is not movable", self.kinds[ex.kind.index()].name)));
+                return Err(RunError::Internal(format!(
+                    "job kind `{}` replaced input {x:?}, which is not movable",
+                    self.kinds[ex.kind.index()].name
+                )));
             }
             let size = self.data.size(x);
             self.stores[m.index()].put(x, payload, size).map_err(|e| RunError::Backend { message: e.to_string() })?;
@@ -455,7 +464,11 @@ impl<'a> Executor<'a> {
                 self.sched.place_initial(m, id, info.size, false, ended).map_err(|over| RunError::Capacity {
                     memory: self.dcg.memory(m).name.clone(),
                     over,
-                    what: format!("job kind `{}` created {} beyond its output estimate, and more than fits", self.kinds[ex.kind.index()].name, info.size),
+                    what: format!(
+                        "job kind `{}` created {} beyond its output estimate, and more than fits",
+                        self.kinds[ex.kind.index()].name,
+                        info.size
+                    ),
                 })?;
             }
             self.drain_evictions();
@@ -463,7 +476,11 @@ impl<'a> Executor<'a> {
             self.add_used(m, info.size.0 as i64);
             let present = self.sched.present[m.index()];
             if present > self.dcg.memory(m).capacity.0 {
-                return Err(RunError::Capacity { memory: self.dcg.memory(m).name.clone(), over: Bytes(present - self.dcg.memory(m).capacity.0), what: "blocks created by jobs".into() });
+                return Err(RunError::Capacity {
+                    memory: self.dcg.memory(m).name.clone(),
+                    over: Bytes(present - self.dcg.memory(m).capacity.0),
+                    what: "blocks created by jobs".into(),
+                });
             }
             ids[ci] = Some(id);
         }
@@ -484,7 +501,11 @@ impl<'a> Executor<'a> {
                 .iter()
                 .map(|r| match *r {
                     DataRef::Existing(x) => Ok(x),
-                    DataRef::Created(i) => ids.get(i).copied().flatten().ok_or_else(|| RunError::Internal(format!("spawn refers to created block {i}, which was not created"))),
+                    DataRef::Created(i) => ids
+                        .get(i)
+                        .copied()
+                        .flatten()
+                        .ok_or_else(|| RunError::Internal(format!("spawn refers to created block {i}, which was not created"))),
                 })
                 .collect::<Result<Vec<_>, _>>()?;
             let spec = JobSpec { kind: req.kind, inputs, after: req.after, output_estimate: req.output_estimate, size_hint: None };
@@ -515,7 +536,13 @@ impl<'a> Executor<'a> {
             DataRef::Created(i) if self.data.class(created[i].0.class).semantics == Semantics::Mergeable => Some((p, i)),
             _ => None,
         })?;
-        let others: Option<Vec<DataId>> = req.inputs.iter().enumerate().filter(|(p, _)| *p != pos).map(|(_, r)| if let DataRef::Existing(x) = *r { Some(x) } else { None }).collect();
+        let others: Option<Vec<DataId>> = req
+            .inputs
+            .iter()
+            .enumerate()
+            .filter(|(p, _)| *p != pos)
+            .map(|(_, r)| if let DataRef::Existing(x) = *r { Some(x) } else { None })
+            .collect();
         let info = &created[ci].0;
         let key: MergeKey = (req.kind, others?, pos, info.class.0, info.merge_key, m);
         let target = *self.merge_index.get(&key)?;
@@ -566,7 +593,8 @@ impl<'a> Executor<'a> {
 
     /// The parent finished: confirm or drop each of its predicted children.
     fn check_predictions(&mut self, parent: JobId, spawned: &[JobId], shapes: &[(KindId, Vec<DataId>)]) {
-        let children: Vec<JobId> = self.jobs.iter().filter(|j| j.predicted && j.parent == Some(parent) && j.state != JobState::Discarded).map(|j| j.id).collect();
+        let children: Vec<JobId> =
+            self.jobs.iter().filter(|j| j.predicted && j.parent == Some(parent) && j.state != JobState::Discarded).map(|j| j.id).collect();
         if children.is_empty() && self.predictor.is_none() {
             return;
         }
@@ -586,7 +614,8 @@ impl<'a> Executor<'a> {
     }
 
     fn drop_prediction(&mut self, j: JobId) {
-        let grandchildren: Vec<JobId> = self.jobs.iter().filter(|x| x.predicted && x.parent == Some(j) && x.state != JobState::Discarded).map(|x| x.id).collect();
+        let grandchildren: Vec<JobId> =
+            self.jobs.iter().filter(|x| x.predicted && x.parent == Some(j) && x.state != JobState::Discarded).map(|x| x.id).collect();
         match self.jobs.get(j).state {
             JobState::Queued => self.jobs.discard_queued(j),
             JobState::Planned => {
@@ -661,7 +690,8 @@ impl<'a> Executor<'a> {
         for (d, tl) in self.sched.devices.iter().enumerate() {
             if let Some(Task::Exec(e)) = tl.next() {
                 let ex = &self.sched.execs[e as usize];
-                let waiting: Vec<String> = ex.deps.iter().filter(|&&t| self.sched.task_state(t) != TaskState::Done).map(|t| format!("{t:?}")).collect();
+                let waiting: Vec<String> =
+                    ex.deps.iter().filter(|&&t| self.sched.task_state(t) != TaskState::Done).map(|t| format!("{t:?}")).collect();
                 why.push(format!("{} waits for {}", self.dcg.computes()[d].name, waiting.join(", ")));
             }
         }
@@ -669,11 +699,19 @@ impl<'a> Executor<'a> {
             if let Some(Task::Transfer(x)) = tl.next() {
                 let t = &self.sched.transfers[x as usize];
                 let ch = self.dcg.channel(t.chan);
-                let waiting: Vec<String> = t.deps.iter().filter(|&&d| self.sched.task_state(d) != TaskState::Done).map(|d| format!("{d:?}")).collect();
+                let waiting: Vec<String> =
+                    t.deps.iter().filter(|&&d| self.sched.task_state(d) != TaskState::Done).map(|d| format!("{d:?}")).collect();
                 let to = self.dcg.memory(ch.to);
                 let present = self.sched.present[ch.to.index()];
                 let room = if present + t.size.0 > to.capacity.0 {
-                    format!(", and {} has {} of {} in use, {} short of room for {}", to.name, Bytes(present), to.capacity, Bytes(present + t.size.0 - to.capacity.0), t.size)
+                    format!(
+                        ", and {} has {} of {} in use, {} short of room for {}",
+                        to.name,
+                        Bytes(present),
+                        to.capacity,
+                        Bytes(present + t.size.0 - to.capacity.0),
+                        t.size
+                    )
                 } else {
                     String::new()
                 };
@@ -704,7 +742,11 @@ impl<'a> Executor<'a> {
             .enumerate()
             .map(|(i, l)| {
                 let cap = l.bandwidth.0 * makespan;
-                LinkReport { name: l.name.clone(), bytes: self.link_bytes[i], utilization: if cap > 0.0 { self.link_bytes[i] as f64 / cap } else { 0.0 } }
+                LinkReport {
+                    name: l.name.clone(),
+                    bytes: self.link_bytes[i],
+                    utilization: if cap > 0.0 { self.link_bytes[i] as f64 / cap } else { 0.0 },
+                }
             })
             .collect();
         let memories = self

@@ -155,7 +155,15 @@ impl Fluid {
         self.flows
             .iter()
             .zip(rates)
-            .map(|(f, r)| if f.latency_until > now { f.latency_until } else if f.remaining <= 0.0 { now } else { now + Seconds(f.remaining / r) })
+            .map(|(f, r)| {
+                if f.latency_until > now {
+                    f.latency_until
+                } else if f.remaining <= 0.0 {
+                    now
+                } else {
+                    now + Seconds(f.remaining / r)
+                }
+            })
             .min()
     }
 

@@ -3,7 +3,7 @@
 use crate::data::{DataId, DataTable};
 use crate::dcg::{ChanId, Dcg, DevId, LinkId, MemId};
 use crate::job::{JobId, JobKind, JobTable, KindId};
-use crate::route::{sdc, RoutePolicy, Route};
+use crate::route::{Route, RoutePolicy, sdc};
 use crate::schedule::{PlannedExec, Schedule, TaskState};
 use crate::timeline::{Interval, Task};
 use crate::timing::TimingModel;
@@ -153,7 +153,7 @@ impl<'a> PlanCtx<'a> {
         let size = self.data.size(d);
         let sdc = policy == RoutePolicy::Sdc;
         let sources = self.sched.sources(d);
-        let key = if doomed { RouteKey::Block(d) } else { RouteKey::Copies(sources.iter().map(|s| (s.0 .0, s.1 .0.to_bits())).collect()) };
+        let key = if doomed { RouteKey::Block(d) } else { RouteKey::Copies(sources.iter().map(|s| (s.0.0, s.1.0.to_bits())).collect()) };
         let bucket = self.cache.get(&h);
         let pos = bucket.and_then(|b| b.iter().position(|c| c.key == key && c.target == m && c.size == size && c.sdc == sdc));
         if let Some(i) = pos {
@@ -375,9 +375,10 @@ impl<'a> PlanCtx<'a> {
         }
         for &a in &job.after {
             if let Some(e) = self.jobs.exec_of(a)
-                && self.sched.execs[e as usize].state != TaskState::Done {
-                    deps.push(Task::Exec(e));
-                }
+                && self.sched.execs[e as usize].state != TaskState::Done
+            {
+                deps.push(Task::Exec(e));
+            }
         }
         deps.sort();
         deps.dedup();

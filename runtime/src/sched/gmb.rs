@@ -93,7 +93,16 @@ impl Groups {
         let key = Self::key(ctx, j);
         let job = ctx.jobs.get(j);
         let gi = *self.by_key.entry(key).or_insert_with(|| {
-            self.list.push(Group { kind: job.kind, members: Vec::new(), oldest: job.enqueued, sig: None, bound: HashMap::default(), exec: HashMap::default(), after: Seconds::ZERO, need: crate::units::Bytes::ZERO });
+            self.list.push(Group {
+                kind: job.kind,
+                members: Vec::new(),
+                oldest: job.enqueued,
+                sig: None,
+                bound: HashMap::default(),
+                exec: HashMap::default(),
+                after: Seconds::ZERO,
+                need: crate::units::Bytes::ZERO,
+            });
             self.list.len() - 1
         });
         let g = &mut self.list[gi];
@@ -255,7 +264,14 @@ impl Scheduler for Gmb {
         let limit = ctx.now + self.cfg.horizon;
         let aging = self.cfg.aging.unwrap_or(self.cfg.horizon * 2.0);
         let ndev = ctx.dcg.computes().len();
-        let mut groups = Groups { list: Vec::new(), by_key: HashMap::default(), arrival: HashMap::default(), by_chan: HashMap::default(), by_link: HashMap::default(), by_data: HashMap::default() };
+        let mut groups = Groups {
+            list: Vec::new(),
+            by_key: HashMap::default(),
+            arrival: HashMap::default(),
+            by_chan: HashMap::default(),
+            by_link: HashMap::default(),
+            by_data: HashMap::default(),
+        };
         for j in ctx.queue() {
             groups.add(ctx, j);
         }

@@ -214,11 +214,7 @@ impl ClusterSpec {
         }
         let _ = writeln!(s, "channels by kind:");
         for (k, (n, lo, hi)) in &chan_kinds {
-            let range = if lo == hi {
-                format!("{}", BytesPerSec(*lo))
-            } else {
-                format!("{} to {}", BytesPerSec(*lo), BytesPerSec(*hi))
-            };
+            let range = if lo == hi { format!("{}", BytesPerSec(*lo)) } else { format!("{} to {}", BytesPerSec(*lo), BytesPerSec(*hi)) };
             let _ = writeln!(s, "  {n:>4} × {k}, {range}{}", registry.availability_note(crate::backend::Role::Channel, k));
         }
         let mut holds: BTreeMap<&str, Vec<&str>> = BTreeMap::new();

@@ -150,7 +150,10 @@ pub(super) fn resolve(raw: RawSpec, source: SpecSource, registry: &Registry) -> 
                     cx.err(
                         &end.span(),
                         format!("channel end `{}` is not a memory of node `{name}`", end.get_ref()),
-                        format!("use one of: {} (channels between nodes go in a top-level [[channel]] or a [[network]])", mems.keys().cloned().collect::<Vec<_>>().join(", ")),
+                        format!(
+                            "use one of: {} (channels between nodes go in a top-level [[channel]] or a [[network]])",
+                            mems.keys().cloned().collect::<Vec<_>>().join(", ")
+                        ),
                     )
                 })
             };
@@ -170,7 +173,11 @@ pub(super) fn resolve(raw: RawSpec, source: SpecSource, registry: &Registry) -> 
                 let mut v = Vec::new();
                 for n in list {
                     let Some(&ni) = node_index.get(n.get_ref()) else {
-                        return Err(cx.err(&n.span(), format!("network `{}` names unknown node `{}`", net.name, n.get_ref()), "add the [[node]] or fix the name"));
+                        return Err(cx.err(
+                            &n.span(),
+                            format!("network `{}` names unknown node `{}`", net.name, n.get_ref()),
+                            "add the [[node]] or fix the name",
+                        ));
                     };
                     v.push((ni, n.span()));
                 }
@@ -182,10 +189,18 @@ pub(super) fn resolve(raw: RawSpec, source: SpecSource, registry: &Registry) -> 
         for (ni, span) in &members {
             let node = &nodes[*ni];
             let Some(&mi) = node_mems[*ni].get(net.attach.get_ref()) else {
-                return Err(cx.err(span, format!("network `{}` attaches to `{}`, which node `{}` does not have", net.name, net.attach.get_ref(), node.name), "give the node that memory or leave it out of `nodes`"));
+                return Err(cx.err(
+                    span,
+                    format!("network `{}` attaches to `{}`, which node `{}` does not have", net.name, net.attach.get_ref(), node.name),
+                    "give the node that memory or leave it out of `nodes`",
+                ));
             };
             let Some(nic) = node.nic else {
-                return Err(cx.err(span, format!("node `{}` is on network `{}` but has no `nic` rate", node.name, net.name), "set `nic = \"1 Gbit/s\"` on the node or its type"));
+                return Err(cx.err(
+                    span,
+                    format!("node `{}` is on network `{}` but has no `nic` rate", node.name, net.name),
+                    "set `nic = \"1 Gbit/s\"` on the node or its type",
+                ));
             };
             let out = links.len();
             links.push(LinkSpec { name: format!("{}.nic.out", node.name), bandwidth: nic });
@@ -197,7 +212,7 @@ pub(super) fn resolve(raw: RawSpec, source: SpecSource, registry: &Registry) -> 
                 if i == j {
                     continue;
                 }
-                let bw = if a.1 .0 < b.1 .0 { a.1 } else { b.1 };
+                let bw = if a.1.0 < b.1.0 { a.1 } else { b.1 };
                 channels.push(ChannelSpec {
                     name: format!("{}->{}", memories[a.0].name, memories[b.0].name),
                     from: a.0,
@@ -215,7 +230,11 @@ pub(super) fn resolve(raw: RawSpec, source: SpecSource, registry: &Registry) -> 
     for ch in &raw.channel {
         let lookup = |end: &Spanned<String>| {
             memories.iter().position(|m| &m.name == end.get_ref()).ok_or_else(|| {
-                cx.err(&end.span(), format!("channel end `{}` is not a memory device", end.get_ref()), "write it as `node.memory`, naming a memory the node has")
+                cx.err(
+                    &end.span(),
+                    format!("channel end `{}` is not a memory device", end.get_ref()),
+                    "write it as `node.memory`, naming a memory the node has",
+                )
             })
         };
         let (from, to) = (lookup(&ch.get_ref().from)?, lookup(&ch.get_ref().to)?);
@@ -230,7 +249,11 @@ pub(super) fn resolve(raw: RawSpec, source: SpecSource, registry: &Registry) -> 
     }
 
     if computes.is_empty() {
-        return Err(cx.err(&(0..0), "the cluster has no compute device", "add a [[node]] with a `compute` entry (see specs/clusters/workstation.toml)"));
+        return Err(cx.err(
+            &(0..0),
+            "the cluster has no compute device",
+            "add a [[node]] with a `compute` entry (see specs/clusters/workstation.toml)",
+        ));
     }
 
     let exec = raw.timing.exec.iter().map(|e| exec_spec(&cx, e)).collect::<Result<Vec<_>, _>>()?;
@@ -254,11 +277,19 @@ pub(super) fn resolve(raw: RawSpec, source: SpecSource, registry: &Registry) -> 
     for s in &raw.timing.speed {
         let v = s.get_ref();
         if !(v.factor.is_finite() && v.factor > 0.0) {
-            return Err(cx.err(&s.span(), format!("speed factor {} of class `{}` is not a positive number", v.factor, v.class), "use a factor such as 30 (thirty times the reference core)"));
+            return Err(cx.err(
+                &s.span(),
+                format!("speed factor {} of class `{}` is not a positive number", v.factor, v.class),
+                "use a factor such as 30 (thirty times the reference core)",
+            ));
         }
         if !computes.iter().any(|c| c.class == v.class) {
             let classes: std::collections::BTreeSet<&str> = computes.iter().map(|c| c.class.as_str()).collect();
-            return Err(cx.err(&s.span(), format!("speed for class `{}`, which no compute device has", v.class), format!("use one of: {}", classes.into_iter().collect::<Vec<_>>().join(", "))));
+            return Err(cx.err(
+                &s.span(),
+                format!("speed for class `{}`, which no compute device has", v.class),
+                format!("use one of: {}", classes.into_iter().collect::<Vec<_>>().join(", ")),
+            ));
         }
         speeds.push((v.class.clone(), v.factor));
     }
@@ -324,7 +355,13 @@ fn exec_spec(cx: &Ctx<'_>, e: &Spanned<RawExec>) -> Result<ExecSpec, SpecError> 
             RawRate::Text(t) if matches!(t.trim(), "0" | "inf" | "none") => 0.0,
             RawRate::Text(t) => match t.parse::<BytesPerSec>() {
                 Ok(bw) => 1.0 / bw.0,
-                Err(m) => return Err(cx.err(&span, format!("bad rate in exec entry for `{}`/`{}`: {m}", r.class, r.kind), "write rates like \"40 MB/s\", or \"0\" for an input that adds no time")),
+                Err(m) => {
+                    return Err(cx.err(
+                        &span,
+                        format!("bad rate in exec entry for `{}`/`{}`: {m}", r.class, r.kind),
+                        "write rates like \"40 MB/s\", or \"0\" for an input that adds no time",
+                    ));
+                }
             },
             RawRate::Number(x) => {
                 return Err(cx.err(&span, format!("bad rate {x} for `{}`/`{}`", r.class, r.kind), "rates are positive bytes per second, or 0"));

@@ -96,13 +96,7 @@ fn weighted_ls(samples: &[Sample], w: &[f64], active: &[bool]) -> Option<Vec<f64
     // Scale each regressor so that bytes (1e9) and the intercept (1) stay comparable.
     let scale: Vec<f64> = idx
         .iter()
-        .map(|&i| {
-            if i == 0 {
-                1.0
-            } else {
-                samples.iter().map(|s| s.x.get(i - 1).copied().unwrap_or(0.0).abs()).fold(0.0, f64::max).max(1e-300)
-            }
-        })
+        .map(|&i| if i == 0 { 1.0 } else { samples.iter().map(|s| s.x.get(i - 1).copied().unwrap_or(0.0).abs()).fold(0.0, f64::max).max(1e-300) })
         .collect();
     let reg = |s: &Sample, j: usize| -> f64 {
         let i = idx[j];

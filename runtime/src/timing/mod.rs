@@ -103,14 +103,16 @@ impl<P: Clone> Learned<P> {
 fn refit(samples: &VecDeque<Sample>, dims: usize, prior: &[f64]) -> Vec<f64> {
     let v: Vec<Sample> = samples.iter().cloned().collect();
     if let Some(c) = fit::robust_fit(&v, dims)
-        && c.iter().all(|x| x.is_finite()) && fit::predict(&c, &v[0].x.iter().map(|_| 0.0).collect::<Vec<_>>()) >= 0.0 {
-            // A fit that explains the data worse than the scaled prior is not taken.
-            let scaled = scale_prior(&v, prior);
-            if median_rel_err(&v, &c) <= median_rel_err(&v, &scaled) * 1.05 {
-                return c;
-            }
-            return scaled;
+        && c.iter().all(|x| x.is_finite())
+        && fit::predict(&c, &v[0].x.iter().map(|_| 0.0).collect::<Vec<_>>()) >= 0.0
+    {
+        // A fit that explains the data worse than the scaled prior is not taken.
+        let scaled = scale_prior(&v, prior);
+        if median_rel_err(&v, &c) <= median_rel_err(&v, &scaled) * 1.05 {
+            return c;
         }
+        return scaled;
+    }
     scale_prior(&v, prior)
 }
 
@@ -231,7 +233,8 @@ impl TimingModel {
             // this device differs from the class's median device.
             let mut own: Vec<f64> = r.iter().copied().collect();
             let mine = fit::median(&mut own);
-            let mut all: Vec<f64> = self.dev_ratios.iter().filter(|v| !v.is_empty()).map(|v| fit::median(&mut v.iter().copied().collect::<Vec<_>>())).collect();
+            let mut all: Vec<f64> =
+                self.dev_ratios.iter().filter(|v| !v.is_empty()).map(|v| fit::median(&mut v.iter().copied().collect::<Vec<_>>())).collect();
             let typical = fit::median(&mut all).max(f64::MIN_POSITIVE);
             self.dev_factor[d.index()] = (mine / typical).clamp(1e-3, 1e3);
         }

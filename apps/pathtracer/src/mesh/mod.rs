@@ -46,16 +46,31 @@ impl Mesh {
     /// Mitsuba does), checking the invariant. `path` and `place` name errors.
     pub(crate) fn from_polygons(path: &Path, positions: Vec<Vec3>, polygons: &[Vec<u32>]) -> Result<(Mesh, LoadNotes), MeshError> {
         if let Some(i) = positions.iter().position(|p| !p.is_finite()) {
-            return Err(MeshError::new(path, format!("vertex {i}"), format!("position {:?} is not finite", positions[i]), "remove or repair the vertex (NaN or infinite coordinates)"));
+            return Err(MeshError::new(
+                path,
+                format!("vertex {i}"),
+                format!("position {:?} is not finite", positions[i]),
+                "remove or repair the vertex (NaN or infinite coordinates)",
+            ));
         }
         let mut notes = LoadNotes::default();
         let mut triangles = Vec::with_capacity(polygons.len());
         for (f, poly) in polygons.iter().enumerate() {
             if poly.len() < 3 {
-                return Err(MeshError::new(path, format!("face {f}"), format!("a face with {} corners", poly.len()), "faces need at least three vertices"));
+                return Err(MeshError::new(
+                    path,
+                    format!("face {f}"),
+                    format!("a face with {} corners", poly.len()),
+                    "faces need at least three vertices",
+                ));
             }
             if let Some(&bad) = poly.iter().find(|&&i| i as usize >= positions.len()) {
-                return Err(MeshError::new(path, format!("face {f}"), format!("vertex index {bad} out of range (the mesh has {} vertices)", positions.len()), "fix the face's indices"));
+                return Err(MeshError::new(
+                    path,
+                    format!("face {f}"),
+                    format!("vertex index {bad} out of range (the mesh has {} vertices)", positions.len()),
+                    "fix the face's indices",
+                ));
             }
             if poly.len() > 3 {
                 notes.polygons_split += 1;
@@ -71,7 +86,12 @@ impl Mesh {
             }
         }
         if triangles.is_empty() {
-            return Err(MeshError::new(path, "whole file", "the mesh has no triangle with an area", "check that the file holds faces, not only vertices"));
+            return Err(MeshError::new(
+                path,
+                "whole file",
+                "the mesh has no triangle with an area",
+                "check that the file holds faces, not only vertices",
+            ));
         }
         Ok((Mesh { positions, triangles }, notes))
     }

@@ -72,7 +72,8 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<(Mesh, LoadNotes), MeshError> 
             .map_err(|e| MeshError::new(path, "gzip stream", format!("cannot decompress: {e}"), "the file is truncated or not gzip"))?;
         return parse(path, &out);
     }
-    let end = find(bytes, b"end_header").ok_or_else(|| MeshError::new(path, "header", "no `end_header` line", "a PLY file starts with a header that ends with `end_header`"))?;
+    let end = find(bytes, b"end_header")
+        .ok_or_else(|| MeshError::new(path, "header", "no `end_header` line", "a PLY file starts with a header that ends with `end_header`"))?;
     let header = std::str::from_utf8(&bytes[..end]).map_err(|_| MeshError::new(path, "header", "the header is not text", "is this a PLY file?"))?;
     let mut body = end + "end_header".len();
     // The body starts after the header line's newline (\n or \r\n).
@@ -112,30 +113,58 @@ fn parse_header(path: &Path, header: &str) -> Result<(Format, Vec<Element>), Mes
                     "ascii" => Format::Ascii,
                     "binary_little_endian" => Format::Le,
                     "binary_big_endian" => Format::Be,
-                    other => return Err(MeshError::new(path, at(), format!("unknown format `{other}`"), "use ascii, binary_little_endian or binary_big_endian")),
+                    other => {
+                        return Err(MeshError::new(
+                            path,
+                            at(),
+                            format!("unknown format `{other}`"),
+                            "use ascii, binary_little_endian or binary_big_endian",
+                        ));
+                    }
                 })
             }
             ["element", name, count] => {
-                let count = count.parse().map_err(|_| MeshError::new(path, at(), format!("element count `{count}` is not a number"), "write `element NAME COUNT`"))?;
+                let count = count
+                    .parse()
+                    .map_err(|_| MeshError::new(path, at(), format!("element count `{count}` is not a number"), "write `element NAME COUNT`"))?;
                 elements.push(Element { name: name.to_string(), count, props: Vec::new() });
             }
             ["property", "list", c, i_ty, name] => {
                 let (Some(c), Some(it)) = (Scalar::parse(c), Scalar::parse(i_ty)) else {
-                    return Err(MeshError::new(path, at(), format!("unknown list types in `{line}`"), "use e.g. `property list uchar int vertex_indices`"));
+                    return Err(MeshError::new(
+                        path,
+                        at(),
+                        format!("unknown list types in `{line}`"),
+                        "use e.g. `property list uchar int vertex_indices`",
+                    ));
                 };
-                let e = elements.last_mut().ok_or_else(|| MeshError::new(path, at(), "a property before any element", "declare the element first"))?;
+                let e =
+                    elements.last_mut().ok_or_else(|| MeshError::new(path, at(), "a property before any element", "declare the element first"))?;
                 e.props.push(Property::List(name.to_string(), c, it));
             }
             ["property", ty, name] => {
-                let t = Scalar::parse(ty).ok_or_else(|| MeshError::new(path, at(), format!("unknown property type `{ty}`"), "use char, uchar, short, ushort, int, uint, float or double"))?;
-                let e = elements.last_mut().ok_or_else(|| MeshError::new(path, at(), "a property before any element", "declare the element first"))?;
+                let t = Scalar::parse(ty).ok_or_else(|| {
+                    MeshError::new(path, at(), format!("unknown property type `{ty}`"), "use char, uchar, short, ushort, int, uint, float or double")
+                })?;
+                let e =
+                    elements.last_mut().ok_or_else(|| MeshError::new(path, at(), "a property before any element", "declare the element first"))?;
                 e.props.push(Property::Scalar(name.to_string(), t));
             }
-            _ => return Err(MeshError::new(path, at(), format!("cannot read header line `{line}`"), "see the PLY format: format / element / property / comment lines")),
+            _ => {
+                return Err(MeshError::new(
+                    path,
+                    at(),
+                    format!("cannot read header line `{line}`"),
+                    "see the PLY format: format / element / property / comment lines",
+                ));
+            }
         }
     }
     let format = format.ok_or_else(|| MeshError::new(path, "header", "no `format` line", "add `format binary_little_endian 1.0` (or ascii)"))?;
-    let vertex = elements.iter().find(|e| e.name == "vertex").ok_or_else(|| MeshError::new(path, "header", "no `vertex` element", "the mesh needs vertices"))?;
+    let vertex = elements
+        .iter()
+        .find(|e| e.name == "vertex")
+        .ok_or_else(|| MeshError::new(path, "header", "no `vertex` element", "the mesh needs vertices"))?;
     for axis in ["x", "y", "z"] {
         if !vertex.props.iter().any(|p| matches!(p, Property::Scalar(n, _) if n == axis)) {
             return Err(MeshError::new(path, "header", format!("the vertex element has no `{axis}`"), "vertices need x, y and z"));
@@ -179,12 +208,19 @@ fn read_ascii(path: &Path, body: &[u8], elements: &[Element], first_line: usize)
     for e in elements {
         for k in 0..e.count {
             let Some((i, line)) = lines.next() else {
-                return Err(MeshError::new(path, format!("{} {k}", e.name), format!("the file ends after {k} of {} {}s", e.count, e.name), "the file is truncated, or the header's count is wrong"));
+                return Err(MeshError::new(
+                    path,
+                    format!("{} {k}", e.name),
+                    format!("the file ends after {k} of {} {}s", e.count, e.name),
+                    "the file is truncated, or the header's count is wrong",
+                ));
             };
             let at = || format!("line {}", first_line + i);
             let mut nums = line.split_whitespace();
             let mut next = |what: &str| -> Result<f64, MeshError> {
-                let w = nums.next().ok_or_else(|| MeshError::new(path, at(), format!("missing {what}"), "each line holds every property of its element"))?;
+                let w = nums
+                    .next()
+                    .ok_or_else(|| MeshError::new(path, at(), format!("missing {what}"), "each line holds every property of its element"))?;
                 w.parse::<f64>().map_err(|_| MeshError::new(path, at(), format!("`{w}` is not a number"), "fix the value"))
             };
             let mut rec = Record::default();
@@ -214,7 +250,14 @@ fn read_binary(path: &Path, body: &[u8], elements: &[Element], le: bool, offset:
     let mut out: Read2 = (Vec::new(), Vec::new());
     let take = |pos: &mut usize, t: Scalar, what: &str| -> Result<f64, MeshError> {
         let n = t.size();
-        let b = body.get(*pos..*pos + n).ok_or_else(|| MeshError::new(path, format!("byte {}", offset + *pos), format!("the file ends inside {what}"), "the file is truncated, or the header's counts are wrong"))?;
+        let b = body.get(*pos..*pos + n).ok_or_else(|| {
+            MeshError::new(
+                path,
+                format!("byte {}", offset + *pos),
+                format!("the file ends inside {what}"),
+                "the file is truncated, or the header's counts are wrong",
+            )
+        })?;
         *pos += n;
         let mut a = [0u8; 8];
         a[..n].copy_from_slice(b);
@@ -242,7 +285,12 @@ fn read_binary(path: &Path, body: &[u8], elements: &[Element], le: bool, offset:
                     Property::List(_, ct, it) => {
                         let c = take(&mut pos, *ct, &what)?;
                         if !(0.0..=1e6).contains(&c) {
-                            return Err(MeshError::new(path, what, format!("a list of {c} entries"), "the file is corrupt, or the header's types do not match the data"));
+                            return Err(MeshError::new(
+                                path,
+                                what,
+                                format!("a list of {c} entries"),
+                                "the file is corrupt, or the header's types do not match the data",
+                            ));
                         }
                         for _ in 0..c as usize {
                             let v = take(&mut pos, *it, &what)?;
@@ -267,7 +315,9 @@ mod tests {
     const P: &str = "t.ply";
 
     fn ascii(body: &str, nv: usize, nf: usize) -> String {
-        format!("ply\nformat ascii 1.0\nelement vertex {nv}\nproperty float x\nproperty float y\nproperty float z\nelement face {nf}\nproperty list uchar int vertex_indices\nend_header\n{body}")
+        format!(
+            "ply\nformat ascii 1.0\nelement vertex {nv}\nproperty float x\nproperty float y\nproperty float z\nelement face {nf}\nproperty list uchar int vertex_indices\nend_header\n{body}"
+        )
     }
 
     #[test]
