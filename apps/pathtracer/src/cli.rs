@@ -62,6 +62,13 @@ fn parse_res(s: &str) -> Result<(u32, u32), String> {
 pub enum Command {
     /// Render a scene (the embedded default scene when none is given).
     Render(RenderArgs),
+    /// Compare two images (PFM): relMSE, MAE and per-channel means, B against reference A.
+    Compare {
+        a: PathBuf,
+        b: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
     /// Cluster specs.
     Spec {
         #[command(subcommand)]
@@ -92,6 +99,25 @@ pub fn main(cli: Cli) -> ExitCode {
                 ExitCode::FAILURE
             }
         },
+        Command::Compare { a, b, json } => {
+            let r = crate::image_io::read_pfm(&a).and_then(|ia| crate::image_io::read_pfm(&b).and_then(|ib| crate::image_io::compare(&ia, &ib)));
+            match r {
+                Ok(c) if json => {
+                    println!("{}", serde_json::to_string(&c).expect("serialisable"));
+                    ExitCode::SUCCESS
+                }
+                Ok(c) => {
+                    println!("relMSE {:.6e}  MAE {:.6e}", c.rel_mse, c.mae);
+                    println!("mean A {:.6} {:.6} {:.6}", c.mean_a[0], c.mean_a[1], c.mean_a[2]);
+                    println!("mean B {:.6} {:.6} {:.6}", c.mean_b[0], c.mean_b[1], c.mean_b[2]);
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
         Command::Spec { what: SpecCommand::Check { spec } } => match ClusterSpec::load(&spec, &registry) {
             Ok(s) => {
                 print!("{}", s.summary(&registry));

@@ -62,9 +62,122 @@ pub fn png(img: &Image) -> Result<Vec<u8>, String> {
     Ok(out)
 }
 
+/// Reads a PFM file (colour `PF` or grey `Pf`, either byte order) into row-0-at-top order.
+pub fn read_pfm(path: &Path) -> Result<Image, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+    parse_pfm(&bytes).map_err(|m| format!("{}: {m}", path.display()))
+}
+
+fn parse_pfm(bytes: &[u8]) -> Result<Image, String> {
+    // The header is three whitespace-separated tokens after the magic, then one byte.
+    let mut fields = Vec::new();
+    let mut i = 0;
+    while fields.len() < 4 {
+        while i < bytes.len() && bytes[i].is_ascii_whitespace() {
+            i += 1;
+        }
+        let start = i;
+        while i < bytes.len() && !bytes[i].is_ascii_whitespace() {
+            i += 1;
+        }
+        if start == i {
+            return Err("truncated PFM header".into());
+        }
+        fields.push(std::str::from_utf8(&bytes[start..i]).map_err(|_| "the PFM header is not text")?.to_string());
+    }
+    let body = &bytes[i + 1..];
+    let channels = match fields[0].as_str() {
+        "PF" => 3,
+        "Pf" => 1,
+        m => return Err(format!("not a PFM file (magic `{m}`)")),
+    };
+    let num = |s: &str, what: &str| s.parse::<u32>().map_err(|_| format!("bad {what} `{s}` in the PFM header"));
+    let (w, h) = (num(&fields[1], "width")?, num(&fields[2], "height")?);
+    let scale: f32 = fields[3].parse().map_err(|_| format!("bad scale `{}` in the PFM header", fields[3]))?;
+    let le = scale < 0.0;
+    let n = (w * h) as usize * channels;
+    if body.len() < n * 4 {
+        return Err(format!("{} bytes of pixels, {} expected for {w}x{h}", body.len(), n * 4));
+    }
+    let mut rgb = vec![[0.0f32; 3]; (w * h) as usize];
+    for (k, c) in body[..n * 4].chunks_exact(4).enumerate() {
+        let b = [c[0], c[1], c[2], c[3]];
+        let v = if le { f32::from_le_bytes(b) } else { f32::from_be_bytes(b) };
+        let (p, ch) = (k / channels, k % channels);
+        let (x, y) = (p as u32 % w, h - 1 - p as u32 / w);
+        let px = &mut rgb[(y * w + x) as usize];
+        if channels == 1 {
+            *px = [v; 3];
+        } else {
+            px[ch] = v;
+        }
+    }
+    Ok(Image { width: w, height: h, rgb })
+}
+
+/// How far `b` is from the reference `a`.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Comparison {
+    /// Mean over pixels and channels of (b − a)² / (a² + 0.01).
+    pub rel_mse: f64,
+    pub mae: f64,
+    pub mean_a: [f64; 3],
+    pub mean_b: [f64; 3],
+}
+
+pub fn compare(a: &Image, b: &Image) -> Result<Comparison, String> {
+    if (a.width, a.height) != (b.width, b.height) {
+        return Err(format!("sizes differ: {}x{} and {}x{}", a.width, a.height, b.width, b.height));
+    }
+    let n = a.rgb.len() as f64;
+    let (mut rel, mut mae, mut ma, mut mb) = (0.0, 0.0, [0.0; 3], [0.0; 3]);
+    for (p, q) in a.rgb.iter().zip(&b.rgb) {
+        for k in 0..3 {
+            let (x, y) = (p[k] as f64, q[k] as f64);
+            rel += (y - x).powi(2) / (x * x + 0.01);
+            mae += (y - x).abs();
+            ma[k] += x / n;
+            mb[k] += y / n;
+        }
+    }
+    Ok(Comparison { rel_mse: rel / (3.0 * n), mae: mae / (3.0 * n), mean_a: ma, mean_b: mb })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn pfm_round_trips_and_compares() {
+        let img = Image { width: 3, height: 2, rgb: (0..6).map(|i| [i as f32, 0.5, -1.0]).collect() };
+        let back = parse_pfm(&pfm(&img)).unwrap();
+        assert_eq!(back.rgb, img.rgb);
+        let c = compare(&img, &back).unwrap();
+        assert_eq!((c.rel_mse, c.mae), (0.0, 0.0));
+        let brighter = Image { rgb: img.rgb.iter().map(|p| p.map(|v| v * 1.01)).collect(), ..img.clone() };
+        let c = compare(&img, &brighter).unwrap();
+        assert!(c.rel_mse > 0.0 && c.mean_b[0] > c.mean_a[0]);
+        assert!(
+            parse_pfm(
+                b"P6
+1 1
+255
+"
+            )
+            .unwrap_err()
+            .contains("not a PFM")
+        );
+        assert!(
+            parse_pfm(
+                b"PF
+2 2
+-1
+\0\0"
+            )
+            .unwrap_err()
+            .contains("expected")
+        );
+    }
 
     #[test]
     fn pfm_rows_run_bottom_up() {

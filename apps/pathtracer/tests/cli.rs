@@ -87,3 +87,25 @@ fn render_refuses_bad_arguments_clearly() {
     assert_eq!(code, 1);
     assert!(err.contains("unknown clock"), "{err}");
 }
+
+#[test]
+fn compare_reports_how_far_two_renders_are() {
+    let dir = std::env::temp_dir().join(format!("kairos-compare-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (a, b) = (dir.join("a.pfm"), dir.join("b.pfm"));
+    for (p, seed) in [(&a, "1"), (&b, "2")] {
+        let (code, _, err) = kairos(&["render", "--res", "8x8", "--spp", "4", "--seed", seed, "--out", p.to_str().unwrap()]);
+        assert_eq!(code, 0, "{err}");
+    }
+    let (code, out, _) = kairos(&["compare", a.to_str().unwrap(), a.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 0);
+    let same: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(same["rel_mse"], 0.0);
+    let (code, out, _) = kairos(&["compare", a.to_str().unwrap(), b.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 0);
+    let diff: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(diff["rel_mse"].as_f64().unwrap() > 0.0);
+    let (code, _, err) = kairos(&["compare", a.to_str().unwrap(), "missing.pfm"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("missing.pfm"), "{err}");
+}
