@@ -160,12 +160,39 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
         None => ClusterSpec::parse(WORKSTATION, "specs/clusters/workstation.toml".as_ref(), registry).map_err(|e| e.to_string())?,
     };
     let scene = crate::scene::default_scene(a.res.0, a.res.1).map_err(|e| format!("camera: {e}"))?;
-    let settings = RenderSettings { spp: a.spp, max_depth: a.max_depth, blocks: a.blocks, seed: a.seed, ..RenderSettings::default() };
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let settings = RenderSettings {
+        spp: a.spp,
+        max_depth: a.max_depth,
+        blocks: a.blocks,
+        seed: a.seed,
+        progress: Some(done.clone()),
+        ..RenderSettings::default()
+    };
+    let total = a.res.0 as u64 * a.res.1 as u64 * a.spp as u64;
+    let bar = indicatif::ProgressBar::with_draw_target(Some(total), indicatif::ProgressDrawTarget::stderr());
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} samples").expect("a valid template").progress_chars("=> "),
+    );
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let ticker = {
+        let (bar, done, stop) = (bar.clone(), done.clone(), stop.clone());
+        std::thread::spawn(move || {
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                bar.set_position(done.load(std::sync::atomic::Ordering::Relaxed));
+                std::thread::sleep(std::time::Duration::from_millis(100));
+            }
+        })
+    };
     let mut opts = RunOptions { clock, scheduler: a.scheduler.clone(), ..RunOptions::default() };
     opts.sched.horizon = Seconds(2.0);
     opts.sched.seed = a.seed;
     let t = std::time::Instant::now();
-    let r = render(scene, settings, &spec, registry, &opts).map_err(|e| e.to_string())?;
+    let r = render(scene, settings, &spec, registry, &opts);
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let _ = ticker.join();
+    bar.finish_and_clear();
+    let r = r.map_err(|e| e.to_string())?;
     crate::image_io::write(&a.out, &r.image).map_err(|e| e.to_string())?;
     if let Some(p) = &a.report {
         let json = serde_json::to_string_pretty(&r.report).map_err(|e| e.to_string())?;

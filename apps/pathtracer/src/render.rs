@@ -30,11 +30,13 @@ pub struct RenderSettings {
     pub seed: u64,
     /// Pixels per `generate` job.
     pub tile: u32,
+    /// Counts samples whose paths have ended, as the film receives them (for progress bars).
+    pub progress: Option<Arc<std::sync::atomic::AtomicU64>>,
 }
 
 impl Default for RenderSettings {
     fn default() -> Self {
-        RenderSettings { spp: 16, max_depth: 5, blocks: 8, seed: 0, tile: 4096 }
+        RenderSettings { spp: 16, max_depth: 5, blocks: 8, seed: 0, tile: 4096, progress: None }
     }
 }
 
@@ -402,7 +404,7 @@ impl Shared {
 /// The film's data id: the first block added to a render's runtime.
 const FILM: DataId = DataId(0);
 
-fn accumulate(ctx: &mut JobCtx) -> Result<(), String> {
+fn accumulate(ctx: &mut JobCtx, progress: Option<&std::sync::atomic::AtomicU64>) -> Result<(), String> {
     let mut film = ctx.input::<Film>(0).clone();
     let splats = ctx.input::<Splats>(1);
     for &(p, c) in &splats.add {
@@ -413,6 +415,9 @@ fn accumulate(ctx: &mut JobCtx) -> Result<(), String> {
     }
     film.finished += splats.finished;
     film.rays += splats.rays;
+    if let Some(p) = progress {
+        p.fetch_add(splats.finished, std::sync::atomic::Ordering::Relaxed);
+    }
     ctx.consume(1);
     // The film is updated in place: a new payload under the same id.
     ctx.replace(0, Arc::new(film));
@@ -494,10 +499,11 @@ pub fn render(scene: Scene, settings: RenderSettings, spec: &ClusterSpec, regist
         host: Arc::new(move |c: &mut JobCtx| s3.shadow(c)),
         cost: ExecParams { setup: Seconds(2e-5), per_byte: vec![0.0, per_ray * 0.5] },
     });
+    let progress = settings.progress.clone();
     let accumulate = rt.add_kind(JobKind {
         name: "accumulate".into(),
         backends,
-        host: Arc::new(accumulate),
+        host: Arc::new(move |c: &mut JobCtx| accumulate(c, progress.as_deref())),
         cost: ExecParams { setup: Seconds(1e-5), per_byte: vec![1e-10, 1e-8] },
     });
     let _ = shared.kinds.set(Kinds { intersect, shadow, accumulate });
