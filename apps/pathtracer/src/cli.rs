@@ -69,10 +69,35 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Benchmarks.
+    Bench {
+        #[command(subcommand)]
+        what: BenchCommand,
+    },
     /// Cluster specs.
     Spec {
         #[command(subcommand)]
         what: SpecCommand,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+pub enum BenchCommand {
+    /// Closest-hit and any-hit rays/s of the CPU kernel on one mesh (.ply, .ply.gz).
+    Trace {
+        mesh: PathBuf,
+        /// A pinhole camera's primary rays instead of random ones.
+        #[arg(long, conflicts_with = "incoherent")]
+        coherent: bool,
+        /// Origins uniform in the bounds, directions uniform on the sphere (the default).
+        #[arg(long)]
+        incoherent: bool,
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
+        #[arg(long, default_value_t = 1_000_000)]
+        rays: usize,
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -118,6 +143,31 @@ pub fn main(cli: Cli) -> ExitCode {
                 }
             }
         }
+        Command::Bench { what: BenchCommand::Trace { mesh, coherent, incoherent: _, threads, rays, json } } => match crate::mesh::load(&mesh) {
+            Ok((m, _)) => {
+                let r = crate::bench_trace::run(&m, rays, coherent, threads);
+                if json {
+                    println!("{}", serde_json::to_string(&r).expect("serialisable"));
+                } else {
+                    println!(
+                        "{} triangles, {} {} rays, {} thread(s): build {:.3} s; closest hit {:.2} M rays/s ({:.1}% hit), any hit {:.2} M rays/s",
+                        r.triangles,
+                        r.rays,
+                        if r.coherent { "coherent" } else { "incoherent" },
+                        r.threads,
+                        r.build_s,
+                        r.closest_rays_per_s / 1e6,
+                        100.0 * r.hit_fraction,
+                        r.any_rays_per_s / 1e6
+                    );
+                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::FAILURE
+            }
+        },
         Command::Spec { what: SpecCommand::Check { spec } } => match ClusterSpec::load(&spec, &registry) {
             Ok(s) => {
                 print!("{}", s.summary(&registry));

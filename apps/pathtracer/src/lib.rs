@@ -1,6 +1,7 @@
 //! kairos-pathtracer: the out-of-core path tracer on the kairos runtime, and the `kairos`
 //! command line.
 
+pub mod bench_trace;
 pub mod camera;
 pub mod cli;
 pub mod image_io;

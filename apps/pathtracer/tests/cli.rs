@@ -109,3 +109,18 @@ fn compare_reports_how_far_two_renders_are() {
     assert_eq!(code, 1);
     assert!(err.contains("missing.pfm"), "{err}");
 }
+
+#[test]
+fn bench_trace_reports_rates_apart_from_the_build() {
+    let (code, out, err) = kairos(&["bench", "trace", "apps/pathtracer/assets/bunny.ply", "--rays", "20000", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let r: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(r["triangles"], 3674);
+    assert_eq!(r["rays"], 20000);
+    assert!(r["closest_rays_per_s"].as_f64().unwrap() > 0.0 && r["any_rays_per_s"].as_f64().unwrap() > 0.0);
+    let hit = r["hit_fraction"].as_f64().unwrap();
+    assert!(hit > 0.1 && hit < 0.9, "{hit}");
+    let (code, _, err) = kairos(&["bench", "trace", "nothing.obj"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("nothing.obj"), "{err}");
+}

@@ -1,0 +1,76 @@
+//! `kairos bench trace MESH`: closest-hit and any-hit rays per second of the CPU kernel on
+//! one block holding the whole mesh. BVH build time is reported apart from the rates.
+
+use crate::camera::{Camera, FovAxis};
+use crate::kernel::Block;
+use crate::mesh::Mesh;
+use crate::partition::partition;
+use glam::Vec3;
+use kairos_runtime::rng;
+use std::time::Instant;
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TraceBench {
+    pub triangles: usize,
+    pub rays: usize,
+    pub threads: usize,
+    pub coherent: bool,
+    pub build_s: f64,
+    pub closest_rays_per_s: f64,
+    pub any_rays_per_s: f64,
+    pub hit_fraction: f64,
+}
+
+/// Rays for the benchmark: incoherent (origins uniform in the bounds, directions uniform on
+/// the sphere, fixed seed) or coherent (a pinhole camera's primary rays framing the mesh).
+pub fn rays(mesh: &Mesh, n: usize, coherent: bool) -> Vec<(Vec3, Vec3)> {
+    let (lo, hi) = mesh.bounds();
+    if coherent {
+        let side = (n as f64).sqrt().ceil() as u32;
+        let centre = (lo + hi) * 0.5;
+        let eye = centre + Vec3::new(0.0, 0.0, (hi - lo).max_element() * 1.8);
+        let cam = Camera::look_at(eye, centre, Vec3::Y, 40.0, FovAxis::X, side, side).expect("a valid framing camera");
+        return (0..n as u32).map(|i| (eye, cam.direction((i % side) as f32 + 0.5, (i / side) as f32 + 0.5))).collect();
+    }
+    let mut s = 0x5EED;
+    let mut u = || rng::unit_f64(rng::splitmix64(&mut s)) as f32;
+    (0..n)
+        .map(|_| {
+            let o = lo + (hi - lo) * Vec3::new(u(), u(), u());
+            let z = 2.0 * u() - 1.0;
+            let phi = std::f32::consts::TAU * u();
+            let r = (1.0 - z * z).max(0.0).sqrt();
+            (o, Vec3::new(r * phi.cos(), r * phi.sin(), z))
+        })
+        .collect()
+}
+
+pub fn run(mesh: &Mesh, n: usize, coherent: bool, threads: usize) -> TraceBench {
+    let t = Instant::now();
+    let part = partition(mesh, 1).remove(0);
+    let block = Block::build(mesh, &part);
+    let build_s = t.elapsed().as_secs_f64();
+    let rays = rays(mesh, n, coherent);
+    let threads = threads.max(1);
+    let chunk = rays.len().div_ceil(threads);
+    let timed = |f: &(dyn Fn(&(Vec3, Vec3)) -> bool + Sync)| -> (f64, usize) {
+        let t = Instant::now();
+        let hits: usize = std::thread::scope(|s| {
+            let handles: Vec<_> = rays.chunks(chunk).map(|c| s.spawn(move || c.iter().filter(|r| f(r)).count())).collect();
+            handles.into_iter().map(|h| h.join().expect("bench thread")).sum()
+        });
+        (t.elapsed().as_secs_f64(), hits)
+    };
+    let (tc, hits) = timed(&|&(o, d)| block.closest(o, d, 0.0, f32::INFINITY).is_some());
+    let (ta, _) = timed(&|&(o, d)| block.occluded(o, d, 0.0, f32::INFINITY));
+    TraceBench {
+        triangles: mesh.triangles.len(),
+        rays: rays.len(),
+        threads,
+        coherent,
+        build_s,
+        closest_rays_per_s: rays.len() as f64 / tc,
+        any_rays_per_s: rays.len() as f64 / ta,
+        hit_fraction: hits as f64 / rays.len() as f64,
+    }
+}
