@@ -200,12 +200,8 @@ impl JobTable {
     /// Adds a job; it enters the queue at once unless it waits for unplanned jobs.
     pub fn submit(&mut self, spec: JobSpec, parent: Option<JobId>, predicted: bool, now: Seconds) -> JobId {
         let id = JobId(self.jobs.len() as u64);
-        let waiting: Vec<JobId> = spec
-            .after
-            .iter()
-            .copied()
-            .filter(|d| matches!(self.jobs[d.index()].state, JobState::Queued) || self.unplanned_deps.contains_key(d))
-            .collect();
+        // Blocked jobs are `Queued` too: both wait for planning.
+        let waiting: Vec<JobId> = spec.after.iter().copied().filter(|d| self.jobs[d.index()].state == JobState::Queued).collect();
         for d in &waiting {
             self.dependents.entry(*d).or_default().push(id);
         }

@@ -40,7 +40,6 @@ pub(super) fn resolve(raw: RawSpec, source: SpecSource, registry: &Registry) -> 
     let mut node_mems: Vec<BTreeMap<String, usize>> = Vec::new();
 
     for node in &raw.node {
-        let node_span = node.span();
         let node = node.get_ref();
         let name = node.name.get_ref().clone();
         if name.is_empty() || name.contains('.') || name.contains("->") {
@@ -160,7 +159,6 @@ pub(super) fn resolve(raw: RawSpec, source: SpecSource, registry: &Registry) -> 
             let (from, to) = (lookup(&ch.get_ref().from)?, lookup(&ch.get_ref().to)?);
             push_channel(&cx, &mut channels, &memories, ch, from, to, vec![])?;
         }
-        let _ = node_span;
         node_mems.push(mems);
     }
 
