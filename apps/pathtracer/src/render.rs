@@ -275,9 +275,8 @@ impl Shared {
 
     fn intersect(&self, ctx: &mut JobCtx) -> Result<(), String> {
         let block = ctx.input::<ShadeBlock>(0);
-        let rays = ctx.input::<Vec<PathRay>>(1).clone();
         let (mut next, mut shadows, mut splats) = (Vec::new(), Vec::new(), Splats::default());
-        for mut r in rays {
+        for mut r in ctx.input::<Vec<PathRay>>(1).iter().copied() {
             debug_assert_eq!(r.at.1 as usize, block.index);
             let tmax = r.best.map_or(f32::INFINITY, |b| b.0);
             if let Some(h) = block.kernel.closest(r.origin, r.dir, EPS, tmax) {
@@ -381,9 +380,8 @@ impl Shared {
 
     fn shadow(&self, ctx: &mut JobCtx) -> Result<(), String> {
         let block = ctx.input::<ShadeBlock>(0);
-        let rays = ctx.input::<Vec<ShadowRay>>(1).clone();
         let (mut next, mut splats) = (Vec::new(), Splats::default());
-        for mut r in rays {
+        for mut r in ctx.input::<Vec<ShadowRay>>(1).iter().copied() {
             if block.kernel.occluded(r.origin, r.dir, 0.0, r.tmax) {
                 continue;
             }
