@@ -219,10 +219,6 @@ impl Registry {
     pub fn scheduler(&self, name: &str, opts: &SchedOptions) -> Option<Box<dyn Scheduler>> {
         self.schedulers.get(name).map(|(_, f)| f(opts))
     }
-    pub fn scheduler_names(&self) -> Vec<String> {
-        self.schedulers.keys().cloned().collect()
-    }
-
     /// One line per scheduler: `--scheduler help`.
     pub fn scheduler_help(&self) -> String {
         self.schedulers.iter().map(|(n, (d, _))| format!("  {n:<22} {d}\n")).collect()

@@ -41,19 +41,11 @@ pub struct Residency {
     doomed: HashMap<DataId, Copy>,
     used: Bytes,
     doomed_bytes: Bytes,
-    reserved: Bytes,
 }
 
 impl Residency {
     pub fn new(capacity: Bytes) -> Residency {
-        Residency {
-            capacity,
-            copies: HashMap::default(),
-            doomed: HashMap::default(),
-            used: Bytes::ZERO,
-            doomed_bytes: Bytes::ZERO,
-            reserved: Bytes::ZERO,
-        }
+        Residency { capacity, copies: HashMap::default(), doomed: HashMap::default(), used: Bytes::ZERO, doomed_bytes: Bytes::ZERO }
     }
 
     pub fn get(&self, d: DataId) -> Option<&Copy> {
@@ -130,11 +122,9 @@ impl Residency {
     }
 
     pub fn reserve(&mut self, b: Bytes) {
-        self.reserved += b;
         self.used += b;
     }
     pub fn unreserve(&mut self, b: Bytes) {
-        self.reserved -= b;
         self.used -= b;
     }
 

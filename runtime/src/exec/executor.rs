@@ -54,6 +54,8 @@ pub(crate) struct Executor<'a> {
     merged: u64,
     merge_index: HashMap<MergeKey, JobId>,
     predicted_for: HashSet<JobId>,
+    /// Predicted jobs by the job they were predicted from.
+    predicted_children: HashMap<JobId, Vec<JobId>>,
     predictions: (u64, u64),
     dirty: bool,
 }
@@ -114,6 +116,7 @@ impl<'a> Executor<'a> {
             merged: 0,
             merge_index: HashMap::new(),
             predicted_for: HashSet::new(),
+            predicted_children: HashMap::new(),
             predictions: (0, 0),
             dirty: true,
         }
@@ -275,6 +278,7 @@ impl<'a> Executor<'a> {
             for pr in p.predict(&job, &self.data) {
                 let spec = JobSpec { kind: pr.kind, inputs: pr.inputs, after: vec![j], output_estimate: Bytes::ZERO, size_hint: Some(pr.sizes) };
                 let id = self.jobs.submit(spec, Some(j), true, now);
+                self.predicted_children.entry(j).or_default().push(id);
                 self.predictions.0 += 1;
                 frontier.push(id);
             }
@@ -593,8 +597,7 @@ impl<'a> Executor<'a> {
 
     /// The parent finished: confirm or drop each of its predicted children.
     fn check_predictions(&mut self, parent: JobId, spawned: &[JobId], shapes: &[(KindId, Vec<DataId>)]) {
-        let children: Vec<JobId> =
-            self.jobs.iter().filter(|j| j.predicted && j.parent == Some(parent) && j.state != JobState::Discarded).map(|j| j.id).collect();
+        let children = self.live_predictions_of(parent);
         if children.is_empty() && self.predictor.is_none() {
             return;
         }
@@ -613,9 +616,15 @@ impl<'a> Executor<'a> {
         }
     }
 
+    /// The not yet dropped predictions made from job `j` (taken out of the index).
+    fn live_predictions_of(&mut self, j: JobId) -> Vec<JobId> {
+        let mut v = self.predicted_children.remove(&j).unwrap_or_default();
+        v.retain(|&c| self.jobs.get(c).state != JobState::Discarded);
+        v
+    }
+
     fn drop_prediction(&mut self, j: JobId) {
-        let grandchildren: Vec<JobId> =
-            self.jobs.iter().filter(|x| x.predicted && x.parent == Some(j) && x.state != JobState::Discarded).map(|x| x.id).collect();
+        let grandchildren = self.live_predictions_of(j);
         match self.jobs.get(j).state {
             JobState::Queued => self.jobs.discard_queued(j),
             JobState::Planned => {

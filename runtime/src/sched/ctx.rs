@@ -29,18 +29,6 @@ pub enum PlaceError {
     Unplaceable { job: JobId, kind: String, why: String },
 }
 
-/// A scheduler's forecast of placing a job on a device.
-#[derive(Debug, Clone)]
-pub struct Estimate {
-    pub start: Seconds,
-    pub end: Seconds,
-    /// The device is free from `free`; the job is fetch-free when it can start then.
-    pub free: Seconds,
-    pub fetch_free: bool,
-    /// `T_setup / T_exec`: smaller means coarser work (the GMB tie-breaker).
-    pub setup_ratio: f64,
-}
-
 /// Routes depend on where the copies are and from when, the size and the target; blocks
 /// with equal copies share one. A block on its way out of some memory is routed alone.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
@@ -277,33 +265,6 @@ impl<'a> PlanCtx<'a> {
         let p = self.model.exec_params(class, self.jobs.get(j).kind);
         let t = p.time(&self.sizes(j));
         (t, if t.0 > 0.0 { p.setup.0 / t.0 } else { 1.0 })
-    }
-
-    /// Forecasts placing job `j` on device `d`, routing missing inputs by `policy`.
-    pub fn estimate(&mut self, j: JobId, d: DevId, policy: RoutePolicy) -> Result<Estimate, PlaceError> {
-        self.check_kernel(j, d)?;
-        self.check_fit(j, d)?;
-        let m = self.dcg.compute(d).memory;
-        let free = self.device_free(d);
-        let mut start = free.max(self.after_ready(j));
-        let inputs = self.jobs.get(j).inputs.clone();
-        for data in inputs {
-            let t = match self.sched.ready_in(data, m) {
-                Some(t) => t,
-                None => match self.route_cached(data, m, policy) {
-                    Some(r) => r.arrival,
-                    None => return Err(PlaceError::Unreachable { job: j, data, memory: self.dcg.memory(m).name.clone() }),
-                },
-            };
-            start = start.max(t);
-        }
-        let kind = self.jobs.get(j).kind;
-        let class = self.dcg.compute(d).class;
-        let p = self.model.exec_params(class, kind);
-        let exec = p.time(&self.sizes(j));
-        let setup_ratio = if exec.0 > 0.0 { p.setup.0 / exec.0 } else { 1.0 };
-        let exec = exec * self.model.device_factor(d);
-        Ok(Estimate { start, end: start + exec, free, fetch_free: start.0 <= free.0 + 1e-12, setup_ratio })
     }
 
     /// Places job `j` on device `d`: T-jobs for every missing input (routed by `policy`),

@@ -19,7 +19,7 @@ mod ctx;
 mod gmb;
 mod round_robin;
 
-pub use ctx::{Change, Estimate, PlaceError, PlanCtx};
+pub use ctx::{Change, PlaceError, PlanCtx};
 pub use gmb::{Gmb, GmbConfig};
 pub use round_robin::{RandomAssign, RoundRobin};
 
