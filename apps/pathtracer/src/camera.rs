@@ -20,6 +20,11 @@ pub struct Camera {
     tan_y: f32,
     pub width: u32,
     pub height: u32,
+    /// What it was built from, to build it again at another size.
+    target: Vec3,
+    up_hint: Vec3,
+    fov_deg: f32,
+    axis: FovAxis,
 }
 
 /// A camera that cannot be built from what was given.
@@ -60,7 +65,12 @@ impl Camera {
             FovAxis::X => (t, t * aspect),
             FovAxis::Y => (t / aspect, t),
         };
-        Ok(Camera { origin, forward: f, right: r, up: u, tan_x, tan_y, width, height })
+        Ok(Camera { origin, forward: f, right: r, up: u, tan_x, tan_y, width, height, target, up_hint: up, fov_deg, axis })
+    }
+
+    /// The same camera with an image of `width` × `height`.
+    pub fn resized(&self, width: u32, height: u32) -> Result<Camera, CameraError> {
+        Camera::look_at(self.origin, self.target, self.up_hint, self.fov_deg, self.axis, width, height)
     }
 
     /// The unit direction through film point (`px`, `py`) in pixels, (0, 0) the image's

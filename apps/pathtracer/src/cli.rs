@@ -20,14 +20,18 @@ pub struct Cli {
 pub struct RenderArgs {
     /// A scene file; none: the embedded Cornell box with the Stanford bunny.
     pub scene: Option<PathBuf>,
-    #[arg(long, default_value_t = 16)]
-    pub spp: u32,
-    /// Image size, WIDTHxHEIGHT.
-    #[arg(long, default_value = "256x256", value_parser = parse_res)]
-    pub res: (u32, u32),
-    /// Maximum path segments (Mitsuba's max_depth; -1: unlimited).
-    #[arg(long, default_value_t = 5, allow_hyphen_values = true)]
-    pub max_depth: i32,
+    /// Samples per pixel [default: the scene's, else 16].
+    #[arg(long)]
+    pub spp: Option<u32>,
+    /// Image size, WIDTHxHEIGHT [default: the scene's, else 256x256].
+    #[arg(long, value_parser = parse_res)]
+    pub res: Option<(u32, u32)>,
+    /// Maximum path segments (Mitsuba's max_depth; -1: unlimited) [default: the scene's, else 5].
+    #[arg(long, allow_hyphen_values = true)]
+    pub max_depth: Option<i32>,
+    /// Sets a Mitsuba scene's `<default name=NAME>` parameter, e.g. `-D spp=64`.
+    #[arg(short = 'D', long = "define", value_parser = parse_define)]
+    pub defines: Vec<(String, String)>,
     /// Scene blocks (median-split kd-tree).
     #[arg(long, default_value_t = 8)]
     pub blocks: usize,
@@ -56,6 +60,11 @@ fn parse_res(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("`{s}` is not WIDTHxHEIGHT, e.g. 256x256"))?;
     let p = |v: &str| v.trim().parse::<u32>().ok().filter(|&n| n > 0 && n <= 16384).ok_or_else(|| format!("`{v}` is not a size from 1 to 16384"));
     Ok((p(w)?, p(h)?))
+}
+
+fn parse_define(s: &str) -> Result<(String, String), String> {
+    let (k, v) = s.split_once('=').ok_or_else(|| format!("`{s}` is not NAME=VALUE"))?;
+    Ok((k.trim().to_string(), v.trim().to_string()))
 }
 
 #[derive(Subcommand, Debug)]
@@ -197,9 +206,6 @@ impl RenderArgs {
 }
 
 fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(), String> {
-    if let Some(scene) = &a.scene {
-        return Err(format!("{}: scene files are not read yet; `kairos render` with no scene renders the embedded one", scene.display()));
-    }
     let ext = a.out.extension().map(|e| e.to_string_lossy().to_lowercase()).unwrap_or_default();
     if !matches!(ext.as_str(), "png" | "pfm") {
         return Err(format!("{}: unknown image format; use .png or .pfm", a.out.display()));
@@ -209,17 +215,34 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
         Some(p) => ClusterSpec::load(p, registry).map_err(|e| e.to_string())?,
         None => ClusterSpec::parse(WORKSTATION, "specs/clusters/workstation.toml".as_ref(), registry).map_err(|e| e.to_string())?,
     };
-    let scene = crate::scene::default_scene(a.res.0, a.res.1).map_err(|e| format!("camera: {e}"))?;
+    let mut scene = match &a.scene {
+        Some(p) => crate::scene::load(p, &a.defines).map_err(|e| e.to_string())?,
+        None => crate::scene::default_scene(256, 256).map_err(|e| format!("camera: {e}"))?,
+    };
+    for w in &scene.warnings {
+        eprintln!("warning: {w}");
+    }
+    if scene.lights.triangles.is_empty() {
+        eprintln!("warning: the scene has no emitting surface; the image will be black");
+    }
+    let d = scene.defaults.clone();
+    let res = a.res.or(d.resolution).unwrap_or((256, 256));
+    let spp = a.spp.or(d.spp).unwrap_or(16);
+    let max_depth = a.max_depth.or(d.max_depth).unwrap_or(5);
+    if (res.0, res.1) != (scene.camera.width, scene.camera.height) {
+        scene.camera = scene.camera.resized(res.0, res.1).map_err(|e| format!("camera: {e}"))?;
+    }
     let done = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
     let settings = RenderSettings {
-        spp: a.spp,
-        max_depth: a.max_depth,
+        spp,
+        max_depth,
+        rr_depth: d.rr_depth.unwrap_or(5),
         blocks: a.blocks,
         seed: a.seed,
         progress: Some(done.clone()),
         ..RenderSettings::default()
     };
-    let total = a.res.0 as u64 * a.res.1 as u64 * a.spp as u64;
+    let total = res.0 as u64 * res.1 as u64 * spp as u64;
     let bar = indicatif::ProgressBar::with_draw_target(Some(total), indicatif::ProgressDrawTarget::stderr());
     bar.set_style(
         indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} samples").expect("a valid template").progress_chars("=> "),
@@ -253,9 +276,9 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
     }
     eprintln!(
         "rendered {}x{} at {} spp with `{}` on `{}` ({} clock): makespan {:.3} s, {} jobs, {:.2} s wall",
-        a.res.0,
-        a.res.1,
-        a.spp,
+        res.0,
+        res.1,
+        spp,
         r.report.scheduler,
         r.report.cluster,
         r.report.clock,

@@ -1,10 +1,12 @@
 //! kairos-pathtracer: the out-of-core path tracer on the kairos runtime, and the `kairos`
 //! command line.
 
+pub mod agreement;
 pub mod bench_trace;
 pub mod camera;
 pub mod cli;
 pub mod image_io;
+pub mod input_error;
 pub mod kernel;
 pub mod mesh;
 pub mod partition;

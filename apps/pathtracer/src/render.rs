@@ -18,14 +18,14 @@ use std::sync::Arc;
 
 /// Bytes a ray occupies in a queue (what the timing model sees).
 pub const RAY_BYTES: u64 = 96;
-/// Russian roulette starts at this path depth (Mitsuba's `rr_depth` default).
-pub const RR_DEPTH: u32 = 5;
 
 #[derive(Clone, Debug)]
 pub struct RenderSettings {
     pub spp: u32,
     /// Maximum path segments, Mitsuba's `max_depth` (-1: unlimited).
     pub max_depth: i32,
+    /// Russian roulette from this path depth on (Mitsuba's `rr_depth`, 5 by default).
+    pub rr_depth: u32,
     pub blocks: usize,
     pub seed: u64,
     /// Pixels per `generate` job.
@@ -36,7 +36,7 @@ pub struct RenderSettings {
 
 impl Default for RenderSettings {
     fn default() -> Self {
-        RenderSettings { spp: 16, max_depth: 5, blocks: 8, seed: 0, tile: 4096, progress: None }
+        RenderSettings { spp: 16, max_depth: 5, rr_depth: 5, blocks: 8, seed: 0, tile: 4096, progress: None }
     }
 }
 
@@ -321,7 +321,8 @@ impl Shared {
         }
         let ns = if front { n } else { -n };
         let max_depth = self.max_depth();
-        if r.depth >= max_depth || mat.albedo.max_element() <= 0.0 {
+        // A one-sided surface (Mitsuba's bare `diffuse`) reflects nothing from its back.
+        if r.depth >= max_depth || mat.albedo.max_element() <= 0.0 || !(front || mat.two_sided) {
             return false;
         }
         let seed = self.settings.seed;
@@ -358,7 +359,7 @@ impl Shared {
         let dir = cosine_dir(ns, uniform(seed, r.pixel, r.sample, r.depth, 20), uniform(seed, r.pixel, r.sample, r.depth, 21));
         let mut throughput = r.throughput * mat.albedo;
         let depth = r.depth + 1;
-        if depth >= RR_DEPTH {
+        if depth >= self.settings.rr_depth {
             let q = throughput.max_element().min(0.95);
             if uniform(seed, r.pixel, r.sample, r.depth, 30) >= q {
                 return false;

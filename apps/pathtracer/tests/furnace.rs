@@ -36,7 +36,7 @@ fn furnace(albedo: f32) -> Scene {
     }
     let n = mesh.triangles.len();
     let camera = Camera::look_at(Vec3::new(0.5, 0.5, 0.8), Vec3::new(0.5, 0.5, 0.0), Vec3::Y, 70.0, FovAxis::X, 16, 16).unwrap();
-    Scene::new(mesh, vec![0; n], vec![Material { albedo: Vec3::splat(albedo), emission: Vec3::ONE }], camera)
+    Scene::new(mesh, vec![0; n], vec![Material { albedo: Vec3::splat(albedo), emission: Vec3::ONE, two_sided: true }], camera)
 }
 
 fn mean_radiance(albedo: f32, max_depth: i32, spp: u32, blocks: usize) -> f64 {

@@ -1,10 +1,13 @@
 //! Triangle meshes and the loaders that read them. Every loader validates what it reads:
-//! a bad file gets a [`MeshError`] naming the file, the place and a fix, never a panic.
+//! a bad file gets an [`InputError`] naming the file, the place and a fix, never a panic.
 
+pub mod gltf;
+pub mod obj;
 pub mod ply;
 
+pub use crate::input_error::InputError;
 use glam::Vec3;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// An indexed triangle mesh. Invariant: every index is below `positions.len()`, every
 /// position is finite, and no triangle is degenerate (zero area).
@@ -14,24 +17,6 @@ pub struct Mesh {
     pub triangles: Vec<[u32; 3]>,
 }
 
-/// A mesh file that cannot be read.
-#[derive(Debug, Clone, thiserror::Error)]
-#[error("{path}: {place}: {message}\n  help: {help}", path = .path.display())]
-#[non_exhaustive]
-pub struct MeshError {
-    pub path: PathBuf,
-    /// "line 12", "vertex 40", "byte 1024", ...
-    pub place: String,
-    pub message: String,
-    pub help: String,
-}
-
-impl MeshError {
-    pub(crate) fn new(path: &Path, place: impl Into<String>, message: impl Into<String>, help: impl Into<String>) -> MeshError {
-        MeshError { path: path.to_owned(), place: place.into(), message: message.into(), help: help.into() }
-    }
-}
-
 /// What loading had to leave out, reported rather than hidden.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct LoadNotes {
@@ -39,14 +24,29 @@ pub struct LoadNotes {
     pub degenerate_dropped: usize,
     /// Polygons with more than three corners, fan-triangulated around their first corner.
     pub polygons_split: usize,
+    /// Lines and points (OBJ `l`, `p`), which have no area to render.
+    pub elements_skipped: usize,
 }
 
 impl Mesh {
     /// Builds a mesh from positions and polygons (fan-triangulated around corner 0, as
     /// Mitsuba does), checking the invariant. `path` and `place` name errors.
-    pub(crate) fn from_polygons(path: &Path, positions: Vec<Vec3>, polygons: &[Vec<u32>]) -> Result<(Mesh, LoadNotes), MeshError> {
+    pub(crate) fn from_polygons(path: &Path, positions: Vec<Vec3>, polygons: &[Vec<u32>]) -> Result<(Mesh, LoadNotes), InputError> {
+        Mesh::from_tagged_polygons(path, positions, polygons, &[]).map(|(m, _, n)| (m, n))
+    }
+
+    /// As [`Mesh::from_polygons`], carrying a tag per polygon (a material, say) to each of its
+    /// triangles; `tags` is empty or one per polygon.
+    pub(crate) fn from_tagged_polygons(
+        path: &Path,
+        positions: Vec<Vec3>,
+        polygons: &[Vec<u32>],
+        tags: &[u16],
+    ) -> Result<(Mesh, Vec<u16>, LoadNotes), InputError> {
+        debug_assert!(tags.is_empty() || tags.len() == polygons.len());
+        let mut tag_of = Vec::new();
         if let Some(i) = positions.iter().position(|p| !p.is_finite()) {
-            return Err(MeshError::new(
+            return Err(InputError::new(
                 path,
                 format!("vertex {i}"),
                 format!("position {:?} is not finite", positions[i]),
@@ -57,7 +57,7 @@ impl Mesh {
         let mut triangles = Vec::with_capacity(polygons.len());
         for (f, poly) in polygons.iter().enumerate() {
             if poly.len() < 3 {
-                return Err(MeshError::new(
+                return Err(InputError::new(
                     path,
                     format!("face {f}"),
                     format!("a face with {} corners", poly.len()),
@@ -65,7 +65,7 @@ impl Mesh {
                 ));
             }
             if let Some(&bad) = poly.iter().find(|&&i| i as usize >= positions.len()) {
-                return Err(MeshError::new(
+                return Err(InputError::new(
                     path,
                     format!("face {f}"),
                     format!("vertex index {bad} out of range (the mesh has {} vertices)", positions.len()),
@@ -82,18 +82,19 @@ impl Mesh {
                     notes.degenerate_dropped += 1;
                 } else {
                     triangles.push(t);
+                    tag_of.push(tags.get(f).copied().unwrap_or(0));
                 }
             }
         }
         if triangles.is_empty() {
-            return Err(MeshError::new(
+            return Err(InputError::new(
                 path,
                 "whole file",
                 "the mesh has no triangle with an area",
                 "check that the file holds faces, not only vertices",
             ));
         }
-        Ok((Mesh { positions, triangles }, notes))
+        Ok((Mesh { positions, triangles }, tag_of, notes))
     }
 
     /// Axis-aligned bounds.
@@ -116,12 +117,12 @@ impl Mesh {
 }
 
 /// Reads a mesh by its extension (`.ply`, `.ply.gz`).
-pub fn load(path: &Path) -> Result<(Mesh, LoadNotes), MeshError> {
+pub fn load(path: &Path) -> Result<(Mesh, LoadNotes), InputError> {
     let name = path.file_name().map(|n| n.to_string_lossy().to_lowercase()).unwrap_or_default();
     if name.ends_with(".ply") || name.ends_with(".ply.gz") {
-        let bytes = std::fs::read(path).map_err(|e| MeshError::new(path, "file", format!("cannot read: {e}"), "check the path"))?;
+        let bytes = std::fs::read(path).map_err(|e| InputError::new(path, "file", format!("cannot read: {e}"), "check the path"))?;
         ply::parse(path, &bytes)
     } else {
-        Err(MeshError::new(path, "file name", "unknown mesh format", "use a .ply or .ply.gz file"))
+        Err(InputError::new(path, "file name", "unknown mesh format", "use a .ply or .ply.gz file"))
     }
 }

@@ -2,7 +2,7 @@
 //! `x y z` and the `face` element's vertex index list. Other elements and properties are
 //! read past.
 
-use super::{LoadNotes, Mesh, MeshError};
+use super::{InputError, LoadNotes, Mesh};
 use glam::Vec3;
 use std::io::Read;
 use std::path::Path;
@@ -64,17 +64,17 @@ enum Format {
 }
 
 /// Parses PLY bytes (gzip is detected by its magic number).
-pub fn parse(path: &Path, bytes: &[u8]) -> Result<(Mesh, LoadNotes), MeshError> {
+pub fn parse(path: &Path, bytes: &[u8]) -> Result<(Mesh, LoadNotes), InputError> {
     if bytes.starts_with(&[0x1f, 0x8b]) {
         let mut out = Vec::new();
         flate2::read::GzDecoder::new(bytes)
             .read_to_end(&mut out)
-            .map_err(|e| MeshError::new(path, "gzip stream", format!("cannot decompress: {e}"), "the file is truncated or not gzip"))?;
+            .map_err(|e| InputError::new(path, "gzip stream", format!("cannot decompress: {e}"), "the file is truncated or not gzip"))?;
         return parse(path, &out);
     }
     let end = find(bytes, b"end_header")
-        .ok_or_else(|| MeshError::new(path, "header", "no `end_header` line", "a PLY file starts with a header that ends with `end_header`"))?;
-    let header = std::str::from_utf8(&bytes[..end]).map_err(|_| MeshError::new(path, "header", "the header is not text", "is this a PLY file?"))?;
+        .ok_or_else(|| InputError::new(path, "header", "no `end_header` line", "a PLY file starts with a header that ends with `end_header`"))?;
+    let header = std::str::from_utf8(&bytes[..end]).map_err(|_| InputError::new(path, "header", "the header is not text", "is this a PLY file?"))?;
     let mut body = end + "end_header".len();
     // The body starts after the header line's newline (\n or \r\n).
     if bytes.get(body) == Some(&b'\r') {
@@ -95,11 +95,11 @@ fn find(hay: &[u8], needle: &[u8]) -> Option<usize> {
     hay.windows(needle.len()).position(|w| w == needle)
 }
 
-fn parse_header(path: &Path, header: &str) -> Result<(Format, Vec<Element>), MeshError> {
+fn parse_header(path: &Path, header: &str) -> Result<(Format, Vec<Element>), InputError> {
     let mut lines = header.lines().enumerate();
     match lines.next() {
         Some((_, l)) if l.trim() == "ply" => {}
-        _ => return Err(MeshError::new(path, "line 1", "missing `ply` magic", "a PLY file's first line is `ply`")),
+        _ => return Err(InputError::new(path, "line 1", "missing `ply` magic", "a PLY file's first line is `ply`")),
     }
     let mut format = None;
     let mut elements: Vec<Element> = Vec::new();
@@ -114,7 +114,7 @@ fn parse_header(path: &Path, header: &str) -> Result<(Format, Vec<Element>), Mes
                     "binary_little_endian" => Format::Le,
                     "binary_big_endian" => Format::Be,
                     other => {
-                        return Err(MeshError::new(
+                        return Err(InputError::new(
                             path,
                             at(),
                             format!("unknown format `{other}`"),
@@ -126,12 +126,12 @@ fn parse_header(path: &Path, header: &str) -> Result<(Format, Vec<Element>), Mes
             ["element", name, count] => {
                 let count = count
                     .parse()
-                    .map_err(|_| MeshError::new(path, at(), format!("element count `{count}` is not a number"), "write `element NAME COUNT`"))?;
+                    .map_err(|_| InputError::new(path, at(), format!("element count `{count}` is not a number"), "write `element NAME COUNT`"))?;
                 elements.push(Element { name: name.to_string(), count, props: Vec::new() });
             }
             ["property", "list", c, i_ty, name] => {
                 let (Some(c), Some(it)) = (Scalar::parse(c), Scalar::parse(i_ty)) else {
-                    return Err(MeshError::new(
+                    return Err(InputError::new(
                         path,
                         at(),
                         format!("unknown list types in `{line}`"),
@@ -139,19 +139,19 @@ fn parse_header(path: &Path, header: &str) -> Result<(Format, Vec<Element>), Mes
                     ));
                 };
                 let e =
-                    elements.last_mut().ok_or_else(|| MeshError::new(path, at(), "a property before any element", "declare the element first"))?;
+                    elements.last_mut().ok_or_else(|| InputError::new(path, at(), "a property before any element", "declare the element first"))?;
                 e.props.push(Property::List(name.to_string(), c, it));
             }
             ["property", ty, name] => {
                 let t = Scalar::parse(ty).ok_or_else(|| {
-                    MeshError::new(path, at(), format!("unknown property type `{ty}`"), "use char, uchar, short, ushort, int, uint, float or double")
+                    InputError::new(path, at(), format!("unknown property type `{ty}`"), "use char, uchar, short, ushort, int, uint, float or double")
                 })?;
                 let e =
-                    elements.last_mut().ok_or_else(|| MeshError::new(path, at(), "a property before any element", "declare the element first"))?;
+                    elements.last_mut().ok_or_else(|| InputError::new(path, at(), "a property before any element", "declare the element first"))?;
                 e.props.push(Property::Scalar(name.to_string(), t));
             }
             _ => {
-                return Err(MeshError::new(
+                return Err(InputError::new(
                     path,
                     at(),
                     format!("cannot read header line `{line}`"),
@@ -160,18 +160,18 @@ fn parse_header(path: &Path, header: &str) -> Result<(Format, Vec<Element>), Mes
             }
         }
     }
-    let format = format.ok_or_else(|| MeshError::new(path, "header", "no `format` line", "add `format binary_little_endian 1.0` (or ascii)"))?;
+    let format = format.ok_or_else(|| InputError::new(path, "header", "no `format` line", "add `format binary_little_endian 1.0` (or ascii)"))?;
     let vertex = elements
         .iter()
         .find(|e| e.name == "vertex")
-        .ok_or_else(|| MeshError::new(path, "header", "no `vertex` element", "the mesh needs vertices"))?;
+        .ok_or_else(|| InputError::new(path, "header", "no `vertex` element", "the mesh needs vertices"))?;
     for axis in ["x", "y", "z"] {
         if !vertex.props.iter().any(|p| matches!(p, Property::Scalar(n, _) if n == axis)) {
-            return Err(MeshError::new(path, "header", format!("the vertex element has no `{axis}`"), "vertices need x, y and z"));
+            return Err(InputError::new(path, "header", format!("the vertex element has no `{axis}`"), "vertices need x, y and z"));
         }
     }
     if !elements.iter().any(|e| e.name == "face") {
-        return Err(MeshError::new(path, "header", "no `face` element", "the mesh needs faces (point clouds cannot be rendered)"));
+        return Err(InputError::new(path, "header", "no `face` element", "the mesh needs faces (point clouds cannot be rendered)"));
     }
     Ok((format, elements))
 }
@@ -201,14 +201,14 @@ impl Record {
     }
 }
 
-fn read_ascii(path: &Path, body: &[u8], elements: &[Element], first_line: usize) -> Result<Read2, MeshError> {
-    let text = std::str::from_utf8(body).map_err(|_| MeshError::new(path, "body", "not text", "the header says ascii"))?;
+fn read_ascii(path: &Path, body: &[u8], elements: &[Element], first_line: usize) -> Result<Read2, InputError> {
+    let text = std::str::from_utf8(body).map_err(|_| InputError::new(path, "body", "not text", "the header says ascii"))?;
     let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
     let mut out: Read2 = (Vec::new(), Vec::new());
     for e in elements {
         for k in 0..e.count {
             let Some((i, line)) = lines.next() else {
-                return Err(MeshError::new(
+                return Err(InputError::new(
                     path,
                     format!("{} {k}", e.name),
                     format!("the file ends after {k} of {} {}s", e.count, e.name),
@@ -217,11 +217,11 @@ fn read_ascii(path: &Path, body: &[u8], elements: &[Element], first_line: usize)
             };
             let at = || format!("line {}", first_line + i);
             let mut nums = line.split_whitespace();
-            let mut next = |what: &str| -> Result<f64, MeshError> {
+            let mut next = |what: &str| -> Result<f64, InputError> {
                 let w = nums
                     .next()
-                    .ok_or_else(|| MeshError::new(path, at(), format!("missing {what}"), "each line holds every property of its element"))?;
-                w.parse::<f64>().map_err(|_| MeshError::new(path, at(), format!("`{w}` is not a number"), "fix the value"))
+                    .ok_or_else(|| InputError::new(path, at(), format!("missing {what}"), "each line holds every property of its element"))?;
+                w.parse::<f64>().map_err(|_| InputError::new(path, at(), format!("`{w}` is not a number"), "fix the value"))
             };
             let mut rec = Record::default();
             for p in &e.props {
@@ -232,7 +232,7 @@ fn read_ascii(path: &Path, body: &[u8], elements: &[Element], first_line: usize)
                         for _ in 0..c {
                             let v = next(n)?;
                             if v < 0.0 || v.fract() != 0.0 {
-                                return Err(MeshError::new(path, at(), format!("vertex index {v} is not a non-negative integer"), "fix the face"));
+                                return Err(InputError::new(path, at(), format!("vertex index {v} is not a non-negative integer"), "fix the face"));
                             }
                             rec.poly.push(v as u32);
                         }
@@ -245,13 +245,13 @@ fn read_ascii(path: &Path, body: &[u8], elements: &[Element], first_line: usize)
     Ok(out)
 }
 
-fn read_binary(path: &Path, body: &[u8], elements: &[Element], le: bool, offset: usize) -> Result<Read2, MeshError> {
+fn read_binary(path: &Path, body: &[u8], elements: &[Element], le: bool, offset: usize) -> Result<Read2, InputError> {
     let mut pos = 0usize;
     let mut out: Read2 = (Vec::new(), Vec::new());
-    let take = |pos: &mut usize, t: Scalar, what: &str| -> Result<f64, MeshError> {
+    let take = |pos: &mut usize, t: Scalar, what: &str| -> Result<f64, InputError> {
         let n = t.size();
         let b = body.get(*pos..*pos + n).ok_or_else(|| {
-            MeshError::new(
+            InputError::new(
                 path,
                 format!("byte {}", offset + *pos),
                 format!("the file ends inside {what}"),
@@ -285,7 +285,7 @@ fn read_binary(path: &Path, body: &[u8], elements: &[Element], le: bool, offset:
                     Property::List(_, ct, it) => {
                         let c = take(&mut pos, *ct, &what)?;
                         if !(0.0..=1e6).contains(&c) {
-                            return Err(MeshError::new(
+                            return Err(InputError::new(
                                 path,
                                 what,
                                 format!("a list of {c} entries"),
@@ -295,7 +295,7 @@ fn read_binary(path: &Path, body: &[u8], elements: &[Element], le: bool, offset:
                         for _ in 0..c as usize {
                             let v = take(&mut pos, *it, &what)?;
                             if v < 0.0 {
-                                return Err(MeshError::new(path, what, format!("negative vertex index {v}"), "fix the face"));
+                                return Err(InputError::new(path, what, format!("negative vertex index {v}"), "fix the face"));
                             }
                             rec.poly.push(v as u32);
                         }

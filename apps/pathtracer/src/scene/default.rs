@@ -1,90 +1,19 @@
-//! Scenes: one triangle mesh, a Lambertian material per triangle (albedo, and emitted
-//! radiance for area lights), and a pinhole camera. The embedded default is a Cornell box
-//! holding the Stanford bunny (shipped in `assets/`, no download at run time).
+//! The embedded default scene: a Cornell box holding the Stanford bunny (shipped in
+//! `assets/`, no download at run time).
 
+use super::{Material, Scene};
 use crate::camera::{Camera, CameraError, FovAxis};
 use crate::mesh::Mesh;
 use glam::Vec3;
 
-/// Two-sided Lambert with `albedo`; emits `emission` from its front side (winding order).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Material {
-    pub albedo: Vec3,
-    pub emission: Vec3,
-}
-
-#[derive(Clone, Debug)]
-pub struct Scene {
-    pub mesh: Mesh,
-    /// Material index per triangle.
-    pub material_of: Vec<u16>,
-    pub materials: Vec<Material>,
-    pub camera: Camera,
-    pub lights: Lights,
-}
-
-/// The emitting triangles, for next-event estimation: chosen in proportion to area.
-#[derive(Clone, Debug, Default)]
-pub struct Lights {
-    pub triangles: Vec<[Vec3; 3]>,
-    pub radiance: Vec<Vec3>,
-    cdf: Vec<f32>,
-    pub area: f32,
-}
-
-impl Lights {
-    fn of(mesh: &Mesh, material_of: &[u16], materials: &[Material]) -> Lights {
-        let mut l = Lights::default();
-        for (t, &m) in material_of.iter().enumerate() {
-            let e = materials[m as usize].emission;
-            if e.max_element() > 0.0 {
-                let c = mesh.corners(t);
-                l.area += 0.5 * (c[1] - c[0]).cross(c[2] - c[0]).length();
-                l.cdf.push(l.area);
-                l.triangles.push(c);
-                l.radiance.push(e);
-            }
-        }
-        l
-    }
-
-    /// A light triangle (by area) and a uniform point on it, from two uniforms in [0, 1).
-    /// Returns the point, the light's unit front normal and its radiance.
-    pub fn sample(&self, u0: f32, u1: f32, u2: f32) -> Option<(Vec3, Vec3, Vec3)> {
-        if self.triangles.is_empty() {
-            return None;
-        }
-        let target = u0 * self.area;
-        let i = self.cdf.partition_point(|&c| c <= target).min(self.triangles.len() - 1);
-        let [a, b, c] = self.triangles[i];
-        let s = u1.sqrt();
-        let p = a * (1.0 - s) + b * (s * (1.0 - u2)) + c * (s * u2);
-        Some((p, (b - a).cross(c - a).normalize(), self.radiance[i]))
-    }
-}
-
-impl Scene {
-    pub fn new(mesh: Mesh, material_of: Vec<u16>, materials: Vec<Material>, camera: Camera) -> Scene {
-        assert_eq!(mesh.triangles.len(), material_of.len(), "one material per triangle");
-        let lights = Lights::of(&mesh, &material_of, &materials);
-        Scene { mesh, material_of, materials, camera, lights }
-    }
-
-    /// The unit geometric normal of triangle `t` (from its winding).
-    pub fn normal(&self, t: usize) -> Vec3 {
-        let [a, b, c] = self.mesh.corners(t);
-        (b - a).cross(c - a).normalize()
-    }
-}
-
 /// The Cornell box with the bunny: walls of Mitsuba's `cbox` reflectances, a ceiling light
 /// of radiance (17, 12, 4), the bunny on the floor; 40° horizontal field of view.
 pub fn default_scene(width: u32, height: u32) -> Result<Scene, CameraError> {
-    let white = Material { albedo: Vec3::new(0.725, 0.71, 0.68), emission: Vec3::ZERO };
-    let red = Material { albedo: Vec3::new(0.63, 0.065, 0.05), emission: Vec3::ZERO };
-    let green = Material { albedo: Vec3::new(0.14, 0.45, 0.091), emission: Vec3::ZERO };
-    let light = Material { albedo: Vec3::ZERO, emission: Vec3::new(17.0, 12.0, 4.0) };
-    let bunny_mat = Material { albedo: Vec3::new(0.6, 0.6, 0.55), emission: Vec3::ZERO };
+    let white = Material::diffuse(Vec3::new(0.725, 0.71, 0.68));
+    let red = Material::diffuse(Vec3::new(0.63, 0.065, 0.05));
+    let green = Material::diffuse(Vec3::new(0.14, 0.45, 0.091));
+    let light = Material::emitter(Vec3::new(17.0, 12.0, 4.0));
+    let bunny_mat = Material::diffuse(Vec3::new(0.6, 0.6, 0.55));
     let materials = vec![white, red, green, light, bunny_mat];
 
     let mut mesh = Mesh::default();
@@ -105,7 +34,8 @@ pub fn default_scene(width: u32, height: u32) -> Result<Scene, CameraError> {
     // The light faces down: its winding gives a -y normal.
     quad([v(-0.25, 1.98, -0.25), v(0.25, 1.98, -0.25), v(0.25, 1.98, 0.25), v(-0.25, 1.98, 0.25)], 3);
 
-    let (bunny, _) = crate::mesh::ply::parse("assets/bunny.ply".as_ref(), include_bytes!("../assets/bunny.ply")).expect("the shipped bunny is valid");
+    let (bunny, _) =
+        crate::mesh::ply::parse("assets/bunny.ply".as_ref(), include_bytes!("../../assets/bunny.ply")).expect("the shipped bunny is valid");
     let (lo, hi) = bunny.bounds();
     let scale = 1.1 / (hi - lo).max_element();
     let centre = Vec3::new((lo.x + hi.x) * 0.5, lo.y, (lo.z + hi.z) * 0.5);

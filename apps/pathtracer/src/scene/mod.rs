@@ -1,0 +1,134 @@
+//! Scenes: one triangle mesh, a Lambertian material per triangle (albedo, and emitted
+//! radiance for area lights), a pinhole camera and the render settings the file asks for.
+//! [`load`] reads a scene file by its extension: TOML (`.toml`, the format of
+//! `toml_scene`), Mitsuba 3 XML (`.xml`, the subset of `mitsuba`), or a bare mesh (`.obj`
+//! with its MTL, `.ply`, `.ply.gz`, `.gltf`, `.glb`), framed by a default camera.
+
+mod builder;
+pub mod default;
+pub mod mitsuba;
+pub mod shapes;
+pub mod toml_scene;
+
+pub use builder::SceneBuilder;
+pub use default::default_scene;
+
+use crate::camera::Camera;
+use crate::input_error::InputError;
+use crate::mesh::Mesh;
+use glam::Vec3;
+use std::path::Path;
+
+/// Lambert with `albedo`, on both faces or (Mitsuba's bare `diffuse`) on the front face
+/// only; emits `emission` from its front face (winding order) only.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Material {
+    pub albedo: Vec3,
+    pub emission: Vec3,
+    pub two_sided: bool,
+}
+
+impl Material {
+    pub fn diffuse(albedo: Vec3) -> Material {
+        Material { albedo, emission: Vec3::ZERO, two_sided: true }
+    }
+    /// A pure emitter: black, so it reflects nothing.
+    pub fn emitter(emission: Vec3) -> Material {
+        Material { albedo: Vec3::ZERO, emission, two_sided: true }
+    }
+}
+
+/// Render settings a scene file asks for; the command line overrides each.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RenderDefaults {
+    pub resolution: Option<(u32, u32)>,
+    pub spp: Option<u32>,
+    pub max_depth: Option<i32>,
+    pub rr_depth: Option<u32>,
+}
+
+#[derive(Clone, Debug)]
+pub struct Scene {
+    pub mesh: Mesh,
+    /// Material index per triangle.
+    pub material_of: Vec<u16>,
+    pub materials: Vec<Material>,
+    pub camera: Camera,
+    pub lights: Lights,
+    pub defaults: RenderDefaults,
+    /// What the reader rendered differently from what the file asks, for the user to see.
+    pub warnings: Vec<String>,
+}
+
+/// The emitting triangles, for next-event estimation: chosen in proportion to area.
+#[derive(Clone, Debug, Default)]
+pub struct Lights {
+    pub triangles: Vec<[Vec3; 3]>,
+    pub radiance: Vec<Vec3>,
+    cdf: Vec<f32>,
+    pub area: f32,
+}
+
+impl Lights {
+    fn of(mesh: &Mesh, material_of: &[u16], materials: &[Material]) -> Lights {
+        let mut l = Lights::default();
+        for (t, &m) in material_of.iter().enumerate() {
+            let e = materials[m as usize].emission;
+            if e.max_element() > 0.0 {
+                let c = mesh.corners(t);
+                l.area += 0.5 * (c[1] - c[0]).cross(c[2] - c[0]).length();
+                l.cdf.push(l.area);
+                l.triangles.push(c);
+                l.radiance.push(e);
+            }
+        }
+        l
+    }
+
+    /// A light triangle (by area) and a uniform point on it, from two uniforms in [0, 1).
+    /// Returns the point, the light's unit front normal and its radiance.
+    pub fn sample(&self, u0: f32, u1: f32, u2: f32) -> Option<(Vec3, Vec3, Vec3)> {
+        if self.triangles.is_empty() {
+            return None;
+        }
+        let target = u0 * self.area;
+        let i = self.cdf.partition_point(|&c| c <= target).min(self.triangles.len() - 1);
+        let [a, b, c] = self.triangles[i];
+        let s = u1.sqrt();
+        let p = a * (1.0 - s) + b * (s * (1.0 - u2)) + c * (s * u2);
+        Some((p, (b - a).cross(c - a).normalize(), self.radiance[i]))
+    }
+}
+
+impl Scene {
+    pub fn new(mesh: Mesh, material_of: Vec<u16>, materials: Vec<Material>, camera: Camera) -> Scene {
+        assert_eq!(mesh.triangles.len(), material_of.len(), "one material per triangle");
+        let lights = Lights::of(&mesh, &material_of, &materials);
+        Scene { mesh, material_of, materials, camera, lights, defaults: RenderDefaults::default(), warnings: Vec::new() }
+    }
+
+    /// The unit geometric normal of triangle `t` (from its winding).
+    pub fn normal(&self, t: usize) -> Vec3 {
+        let [a, b, c] = self.mesh.corners(t);
+        (b - a).cross(c - a).normalize()
+    }
+}
+
+/// Reads a scene file by its extension (see the module's documentation); `defines` override
+/// a Mitsuba file's `<default>` values.
+pub fn load(path: &Path, defines: &[(String, String)]) -> Result<Scene, InputError> {
+    let name = path.file_name().map(|n| n.to_string_lossy().to_lowercase()).unwrap_or_default();
+    let ext = |e: &str| name.ends_with(e);
+    if ext(".toml") {
+        toml_scene::load(path)
+    } else if ext(".xml") {
+        mitsuba::load(path, defines)
+    } else if ext(".obj") || ext(".ply") || ext(".ply.gz") || ext(".gltf") || ext(".glb") {
+        let mut b = SceneBuilder::default();
+        b.add_file(path, glam::Mat4::IDENTITY, None, path, "file")?;
+        let camera = b.framing_camera(path)?;
+        b.finish(path, camera, RenderDefaults::default())
+    } else {
+        Err(InputError::new(path, "file name", "unknown scene format", "use .toml, .xml (Mitsuba 3), .obj, .ply, .ply.gz, .gltf or .glb"))
+    }
+}

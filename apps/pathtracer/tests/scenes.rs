@@ -1,0 +1,117 @@
+//! Scene files as users write them: the same scene in two formats renders the same image,
+//! mesh files bring their materials and cameras, bad files are named, and a camera inside
+//! geometry sees its inside.
+
+use kairos_pathtracer::image_io::compare;
+use kairos_pathtracer::render::{Image, RenderSettings, render};
+use kairos_pathtracer::scene::{Scene, load};
+use kairos_runtime::{ClockKind, ClusterSpec, RunOptions};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn temp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("kairos-scenes-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn image(mut scene: Scene, res: u32, spp: u32) -> Image {
+    scene.camera = scene.camera.resized(res, res).unwrap();
+    let registry = kairos_pathtracer::registry();
+    let spec = ClusterSpec::load(&root().join("specs/clusters/workstation.toml"), &registry).unwrap();
+    let settings = RenderSettings { spp, blocks: 4, ..RenderSettings::default() };
+    let opts = RunOptions { clock: ClockKind::Real, ..RunOptions::default() };
+    let r = render(scene, settings, &spec, &registry, &opts).unwrap();
+    assert_eq!(r.report.app["samples_accumulated"], r.report.app["samples_requested"]);
+    r.image
+}
+
+#[test]
+fn the_toml_and_mitsuba_cornell_boxes_are_one_scene() {
+    let t = load(&root().join("scenes/cornell-box.toml"), &[]).unwrap();
+    let x = load(&root().join("scenes/cornell-box.xml"), &[]).unwrap();
+    assert_eq!(t.mesh.triangles.len(), x.mesh.triangles.len());
+    assert!((t.lights.area - x.lights.area).abs() < 1e-6 && (t.lights.area - 0.25).abs() < 1e-5);
+    assert_eq!((t.mesh.bounds().0 - x.mesh.bounds().0).max_element().abs() < 1e-6, true);
+    let c = compare(&image(x, 16, 8), &image(t, 16, 8)).unwrap();
+    assert!(c.rel_mse < 1e-8, "{c:?}");
+}
+
+#[test]
+fn an_obj_brings_its_mtl_and_a_framing_camera() {
+    let d = temp("obj");
+    std::fs::write(d.join("m.mtl"), "newmtl floor\nKd 0.5 0.5 0.5\nnewmtl lamp\nKd 0 0 0\nKe 10 10 10\n").unwrap();
+    let obj = "mtllib m.mtl\nv -1 0 -1\nv 1 0 -1\nv 1 0 1\nv -1 0 1\nv -0.2 1 -0.2\nv -0.2 1 0.2\nv 0.2 1 0.2\nv 0.2 1 -0.2\n\
+               usemtl floor\nf 4 3 2 1\nusemtl lamp\nf 8 7 6 5\nl 1 2\n";
+    std::fs::write(d.join("room.obj"), obj).unwrap();
+    let s = load(&d.join("room.obj"), &[]).unwrap();
+    assert_eq!(s.mesh.triangles.len(), 4);
+    assert_eq!(s.lights.triangles.len(), 2);
+    assert!(s.warnings.iter().any(|w| w.contains("1 lines")), "{:?}", s.warnings);
+    let img = image(s, 8, 4);
+    assert!(img.rgb.iter().any(|p| p[0] > 0.0), "the lamp lights the floor");
+    let toml = "[camera]\norigin = [0, 3, 3]\ntarget = [0, 0, 0]\nfov = 50\n[[shape]]\ntype = \"mesh\"\nfile = \"room.obj\"\n";
+    std::fs::write(d.join("room.toml"), toml).unwrap();
+    let s = load(&d.join("room.toml"), &[]).unwrap();
+    assert_eq!(s.lights.triangles.len(), 2, "materials of the OBJ's MTL");
+    std::fs::write(d.join("bad.obj"), "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl gold\nf 1 2 3\n").unwrap();
+    let e = load(&d.join("bad.obj"), &[]).unwrap_err();
+    assert!(e.to_string().contains("bad.obj: usemtl gold: material `gold` is defined in no MTL"), "{e}");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// Inside a closed cube whose walls reflect but do not emit, a lamp outside cannot be seen:
+/// the image is black. Put the lamp inside and the walls light up. kairos renders what the
+/// camera sees; camera rays start 1e-4 along their direction, as Mitsuba's near clip.
+#[test]
+fn a_camera_inside_geometry_sees_the_inside() {
+    let d = temp("inside");
+    let scene = |lamp_y: f32| {
+        format!(
+            "[camera]\norigin = [0, 0, 0]\ntarget = [0, 0, -1]\nfov = 90\n\
+             [materials]\nwall = {{ albedo = [0.5, 0.5, 0.5] }}\nlamp = {{ albedo = [0, 0, 0], emission = [5, 5, 5] }}\n\
+             [[shape]]\ntype = \"cube\"\nmaterial = \"wall\"\n\
+             [[shape]]\ntype = \"rectangle\"\nmaterial = \"lamp\"\ntransform = {{ scale = 0.2, rotate = {{ axis = [1, 0, 0], angle = 90 }}, translate = [0, {lamp_y}, 0] }}\n"
+        )
+    };
+    std::fs::write(d.join("outside.toml"), scene(3.0)).unwrap();
+    std::fs::write(d.join("inside.toml"), scene(0.9)).unwrap();
+    let dark = image(load(&d.join("outside.toml"), &[]).unwrap(), 8, 4);
+    assert!(dark.rgb.iter().all(|p| *p == [0.0; 3]), "light from outside a closed cube leaked in");
+    let lit = image(load(&d.join("inside.toml"), &[]).unwrap(), 8, 4);
+    assert!(lit.rgb.iter().all(|p| p[1] > 0.0), "walls inside the cube must be lit");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+fn kairos(args: &[&str], dir: &Path) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_kairos")).args(args).current_dir(dir).output().unwrap();
+    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+#[test]
+fn the_command_line_renders_scene_files_and_names_bad_ones() {
+    let d = temp("cli");
+    let out = d.join("box.pfm");
+    let (code, stdout, err) = kairos(&["render", "scenes/cornell-box.xml", "--res", "16x16", "-D", "spp=2", "--out", out.to_str().unwrap()], &root());
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("rendered 16x16 at 2 spp"), "the scene's spp comes through -D: {err}");
+    assert_eq!(stdout.trim(), out.to_str().unwrap());
+    for (name, text, want) in [
+        ("bad.obj", "v 0 0 0\nv 1 0 x\n", "bad.obj: line 2: `x` is not a number"),
+        ("bad.toml", "[camera]\norigin = 3\n", "bad.toml: 2:10:"),
+        ("bad.xml", "<scene><shape type=\"cube\"/></scene>", "bad.xml: scene: no <sensor>"),
+        ("empty.ply", "", "empty.ply: "),
+        ("bad.gltf", "{}", "bad.gltf: file: not valid glTF"),
+        ("scene.fbx", "", "unknown scene format"),
+    ] {
+        std::fs::write(d.join(name), text).unwrap();
+        let (code, _, err) = kairos(&["render", name, "--res", "8x8", "--spp", "1", "--out", out.to_str().unwrap()], &d);
+        assert_eq!(code, 1, "{name}: {err}");
+        assert!(err.contains(want) && !err.contains("panicked"), "{name}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
