@@ -4,7 +4,8 @@
 
 use glam::Vec3;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum FovAxis {
     X,
     Y,
@@ -25,6 +26,24 @@ pub struct Camera {
     up_hint: Vec3,
     fov_deg: f32,
     axis: FovAxis,
+}
+
+/// `Camera::look_at`'s arguments.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct CameraDesc {
+    pub origin: Vec3,
+    pub target: Vec3,
+    pub up: Vec3,
+    pub fov_deg: f32,
+    pub axis: FovAxis,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl CameraDesc {
+    pub fn build(&self) -> Result<Camera, CameraError> {
+        Camera::look_at(self.origin, self.target, self.up, self.fov_deg, self.axis, self.width, self.height)
+    }
 }
 
 /// A camera that cannot be built from what was given.
@@ -66,6 +85,19 @@ impl Camera {
             FovAxis::Y => (t / aspect, t),
         };
         Ok(Camera { origin, forward: f, right: r, up: u, tan_x, tan_y, width, height, target, up_hint: up, fov_deg, axis })
+    }
+
+    /// What the camera was built from, to build it again (`look_at`'s arguments).
+    pub fn describe(&self) -> CameraDesc {
+        CameraDesc {
+            origin: self.origin,
+            target: self.target,
+            up: self.up_hint,
+            fov_deg: self.fov_deg,
+            axis: self.axis,
+            width: self.width,
+            height: self.height,
+        }
     }
 
     /// The same camera with an image of `width` × `height`.

@@ -1,6 +1,8 @@
 //! The `kairos` command line (DESIGN.md lists the whole contract).
 
-use crate::render::{RenderSettings, render};
+use crate::block::SceneBlock;
+use crate::render::{RenderSettings, SceneView, render_blocks};
+use crate::scene::RenderDefaults;
 use clap::{Parser, Subcommand};
 use kairos_runtime::{ClockKind, ClusterSpec, RunOptions, Seconds};
 use std::path::PathBuf;
@@ -18,7 +20,8 @@ pub struct Cli {
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct RenderArgs {
-    /// A scene file; none: the embedded Cornell box with the Stanford bunny.
+    /// A scene file or a block store (`kairos scene build`); none: the embedded Cornell box
+    /// with the Stanford bunny.
     pub scene: Option<PathBuf>,
     /// Samples per pixel [default: the scene's, else 16].
     #[arg(long)]
@@ -32,9 +35,10 @@ pub struct RenderArgs {
     /// Sets a Mitsuba scene's `<default name=NAME>` parameter, e.g. `-D spp=64`.
     #[arg(short = 'D', long = "define", value_parser = parse_define)]
     pub defines: Vec<(String, String)>,
-    /// Scene blocks (median-split kd-tree).
-    #[arg(long, default_value_t = 8)]
-    pub blocks: usize,
+    /// Scene blocks (median-split kd-tree) for a scene partitioned in memory [default: 8];
+    /// a block store's are fixed when it is built.
+    #[arg(long)]
+    pub blocks: Option<usize>,
     /// Cluster spec; default: this machine (two CPU workers).
     #[arg(long)]
     pub cluster: Option<PathBuf>,
@@ -83,6 +87,11 @@ pub enum Command {
         #[command(subcommand)]
         what: BenchCommand,
     },
+    /// Scenes and block stores.
+    Scene {
+        #[command(subcommand)]
+        what: SceneCommand,
+    },
     /// Cluster specs.
     Spec {
         #[command(subcommand)]
@@ -108,6 +117,24 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+}
+
+#[derive(Subcommand, Debug)]
+pub enum SceneCommand {
+    /// Cut a scene into blocks on disk: a median-split kd-tree of about equal blocks, each
+    /// with its own BVH, and a manifest.
+    Build {
+        input: PathBuf,
+        #[arg(long, default_value_t = 8)]
+        blocks: usize,
+        #[arg(long)]
+        out: PathBuf,
+        /// Sets a Mitsuba scene's `<default name=NAME>` parameter.
+        #[arg(short = 'D', long = "define", value_parser = parse_define)]
+        defines: Vec<(String, String)>,
+    },
+    /// Describe a block store or a scene file.
+    Info { path: PathBuf },
 }
 
 #[derive(Subcommand, Debug)]
@@ -177,6 +204,13 @@ pub fn main(cli: Cli) -> ExitCode {
                 ExitCode::FAILURE
             }
         },
+        Command::Scene { what } => match scene_command(what) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::FAILURE
+            }
+        },
         Command::Spec { what: SpecCommand::Check { spec } } => match ClusterSpec::load(&spec, &registry) {
             Ok(s) => {
                 print!("{}", s.summary(&registry));
@@ -215,29 +249,22 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
         Some(p) => ClusterSpec::load(p, registry).map_err(|e| e.to_string())?,
         None => ClusterSpec::parse(WORKSTATION, "specs/clusters/workstation.toml".as_ref(), registry).map_err(|e| e.to_string())?,
     };
-    let mut scene = match &a.scene {
-        Some(p) => crate::scene::load(p, &a.defines).map_err(|e| e.to_string())?,
-        None => crate::scene::default_scene(256, 256).map_err(|e| format!("camera: {e}"))?,
-    };
-    for w in &scene.warnings {
-        eprintln!("warning: {w}");
-    }
-    if scene.lights.triangles.is_empty() {
+    let (mut view, blocks, d) = load_scene(a)?;
+    if view.lights.triangles.is_empty() {
         eprintln!("warning: the scene has no emitting surface; the image will be black");
     }
-    let d = scene.defaults.clone();
     let res = a.res.or(d.resolution).unwrap_or((256, 256));
     let spp = a.spp.or(d.spp).unwrap_or(16);
     let max_depth = a.max_depth.or(d.max_depth).unwrap_or(5);
-    if (res.0, res.1) != (scene.camera.width, scene.camera.height) {
-        scene.camera = scene.camera.resized(res.0, res.1).map_err(|e| format!("camera: {e}"))?;
+    if (res.0, res.1) != (view.camera.width, view.camera.height) {
+        view.camera = view.camera.resized(res.0, res.1).map_err(|e| format!("camera: {e}"))?;
     }
     let done = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
     let settings = RenderSettings {
         spp,
         max_depth,
         rr_depth: d.rr_depth.unwrap_or(5),
-        blocks: a.blocks,
+        blocks: blocks.len(),
         seed: a.seed,
         progress: Some(done.clone()),
         ..RenderSettings::default()
@@ -261,7 +288,7 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
     opts.sched.horizon = Seconds(2.0);
     opts.sched.seed = a.seed;
     let t = std::time::Instant::now();
-    let r = render(scene, settings, &spec, registry, &opts);
+    let r = render_blocks(view, blocks, settings, &spec, registry, &opts);
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let _ = ticker.join();
     bar.finish_and_clear();
@@ -288,4 +315,90 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
     );
     println!("{}", a.out.display());
     Ok(())
+}
+
+/// The scene to render, in blocks: read from a block store, or loaded (or the default) and
+/// partitioned in memory.
+fn load_scene(a: &RenderArgs) -> Result<(SceneView, Vec<SceneBlock>, RenderDefaults), String> {
+    if let Some(dir) = a.scene.as_deref().filter(|p| crate::store::is_store(p)) {
+        if a.blocks.is_some() {
+            return Err(format!("{}: a block store's blocks are fixed when it is built; drop --blocks or rebuild it", dir.display()));
+        }
+        let m = crate::store::open(dir).map_err(|e| e.to_string())?;
+        let blocks = (0..m.blocks.len()).map(|i| crate::store::load_block(dir, &m, i)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
+        return Ok((m.view()?, blocks, m.defaults.clone()));
+    }
+    let scene = match &a.scene {
+        Some(p) => crate::scene::load(p, &a.defines).map_err(|e| e.to_string())?,
+        None => crate::scene::default_scene(256, 256).map_err(|e| format!("camera: {e}"))?,
+    };
+    for w in &scene.warnings {
+        eprintln!("warning: {w}");
+    }
+    let n = a.blocks.unwrap_or(8);
+    if n == 0 {
+        return Err("--blocks 0: a scene needs at least one block".into());
+    }
+    let parts = crate::partition::partition(&scene.mesh, n);
+    let blocks = parts.iter().enumerate().map(|(i, p)| SceneBlock::build(&scene, i, p)).collect();
+    let d = scene.defaults.clone();
+    Ok((SceneView { materials: scene.materials, lights: scene.lights, camera: scene.camera }, blocks, d))
+}
+
+fn scene_command(what: SceneCommand) -> Result<(), String> {
+    match what {
+        SceneCommand::Build { input, blocks, out, defines } => {
+            let t = std::time::Instant::now();
+            let scene = crate::scene::load(&input, &defines).map_err(|e| e.to_string())?;
+            for w in &scene.warnings {
+                eprintln!("warning: {w}");
+            }
+            let loaded = t.elapsed().as_secs_f64();
+            let bar = indicatif::ProgressBar::with_draw_target(Some(blocks as u64), indicatif::ProgressDrawTarget::stderr());
+            bar.set_style(
+                indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} blocks")
+                    .expect("a valid template")
+                    .progress_chars("=> "),
+            );
+            let m = crate::store::build(&scene, &input, blocks, &out, &|done, total| {
+                bar.set_length(total as u64);
+                bar.set_position(done as u64);
+            })
+            .map_err(|e| e.to_string())?;
+            bar.finish_and_clear();
+            let bytes: u64 = m.blocks.iter().map(|b| b.file_bytes).sum();
+            eprintln!(
+                "{} triangles in {} blocks, {:.1} MiB; loaded in {loaded:.2} s, built in {:.2} s",
+                m.triangles,
+                m.blocks.len(),
+                bytes as f64 / (1 << 20) as f64,
+                t.elapsed().as_secs_f64() - loaded
+            );
+            println!("{}", out.display());
+            Ok(())
+        }
+        SceneCommand::Info { path } if crate::store::is_store(&path) => {
+            print!("{}", crate::store::open(&path).map_err(|e| e.to_string())?.summary());
+            Ok(())
+        }
+        SceneCommand::Info { path } => {
+            let s = crate::scene::load(&path, &[]).map_err(|e| e.to_string())?;
+            let (lo, hi) = s.mesh.bounds();
+            let c = s.camera.describe();
+            println!(
+                "{}: {} triangles, {} vertices, {} materials, {} emitting triangles",
+                path.display(),
+                s.mesh.triangles.len(),
+                s.mesh.positions.len(),
+                s.materials.len(),
+                s.lights.triangles.len()
+            );
+            println!("bounds [{:.3} {:.3} {:.3}] - [{:.3} {:.3} {:.3}]", lo.x, lo.y, lo.z, hi.x, hi.y, hi.z);
+            println!("camera at {} looking at {}, {}° along {:?}, {}x{}", c.origin, c.target, c.fov_deg, c.axis, c.width, c.height);
+            for w in &s.warnings {
+                println!("warning: {w}");
+            }
+            Ok(())
+        }
+    }
 }

@@ -57,6 +57,12 @@ impl Block {
         &self.ids
     }
 
+    /// The corners of the block's triangle `t` (BVH order).
+    pub fn corners(&self, t: usize) -> [Vec3; 3] {
+        let tr = &self.tris[t];
+        [tr.v0.into(), tr.v1.into(), tr.v2.into()]
+    }
+
     pub fn len(&self) -> usize {
         self.tris.len()
     }
@@ -85,6 +91,66 @@ impl Block {
             let t = tris[i].intersect(r);
             if t > tmin { t } else { f32::INFINITY }
         })
+    }
+
+    /// Appends the block in the block-store encoding (little-endian; `store` documents it).
+    pub fn encode(&self, out: &mut Vec<u8>) {
+        let put = |out: &mut Vec<u8>, v: u32| out.extend_from_slice(&v.to_le_bytes());
+        put(out, self.tris.len() as u32);
+        put(out, self.bvh.nodes.len() as u32);
+        put(out, self.bvh.primitive_indices.len() as u32);
+        for v in [self.lo, self.hi] {
+            out.extend_from_slice(bytemuck::cast_slice(&v.to_array()));
+        }
+        for t in &self.tris {
+            for v in [t.v0, t.v1, t.v2] {
+                out.extend_from_slice(bytemuck::cast_slice(&v.to_array()));
+            }
+        }
+        out.extend_from_slice(bytemuck::cast_slice(&self.ids));
+        out.extend_from_slice(bytemuck::cast_slice(&self.bvh.nodes));
+        out.extend_from_slice(bytemuck::cast_slice(&self.bvh.primitive_indices));
+        out.extend_from_slice(bytemuck::bytes_of(&self.bvh.total_aabb));
+    }
+
+    /// Reads what [`Block::encode`] wrote from the front of `bytes`, advancing it. Errors
+    /// say what is short or inconsistent.
+    pub fn decode(bytes: &mut &[u8]) -> Result<Block, String> {
+        fn take<'a>(bytes: &mut &'a [u8], n: usize, what: &str) -> Result<&'a [u8], String> {
+            if bytes.len() < n {
+                return Err(format!("truncated in the {what} ({} bytes left, {n} needed)", bytes.len()));
+            }
+            let (head, rest) = bytes.split_at(n);
+            *bytes = rest;
+            Ok(head)
+        }
+        let u32s = |n: usize, what: &str, b: &mut &[u8]| -> Result<Vec<u32>, String> { Ok(bytemuck::pod_collect_to_vec(take(b, n * 4, what)?)) };
+        let head = u32s(3, "header", bytes)?;
+        let (ntri, nnode, nprim) = (head[0] as usize, head[1] as usize, head[2] as usize);
+        if nprim != ntri {
+            return Err(format!("{nprim} primitive indices for {ntri} triangles"));
+        }
+        let f: Vec<f32> = bytemuck::pod_collect_to_vec(take(bytes, 24, "bounds")?);
+        let (lo, hi) = (Vec3::from_slice(&f[0..3]), Vec3::from_slice(&f[3..6]));
+        let p: Vec<f32> = bytemuck::pod_collect_to_vec(take(bytes, ntri * 36, "triangles")?);
+        if p.iter().any(|v| !v.is_finite()) {
+            return Err("a triangle has a non-finite corner".into());
+        }
+        let tris = p
+            .chunks_exact(9)
+            .map(|c| Triangle { v0: Vec3A::from_slice(&c[0..3]), v1: Vec3A::from_slice(&c[3..6]), v2: Vec3A::from_slice(&c[6..9]) })
+            .collect();
+        let ids = u32s(ntri, "triangle ids", bytes)?;
+        let nodes: Vec<obvhs::cwbvh::node::CwBvhNode> = bytemuck::pod_collect_to_vec(take(bytes, nnode * 80, "BVH nodes")?);
+        let primitive_indices = u32s(nprim, "primitive indices", bytes)?;
+        if primitive_indices.iter().any(|&i| i as usize >= ntri)
+            || nodes.iter().any(|n| n.child_base_idx as usize > nnode || n.primitive_base_idx as usize > nprim)
+        {
+            return Err("the BVH refers past its nodes or triangles".into());
+        }
+        let total_aabb = bytemuck::pod_read_unaligned(take(bytes, std::mem::size_of::<obvhs::aabb::Aabb>(), "BVH bounds")?);
+        let bvh = CwBvh { nodes, primitive_indices, total_aabb, exact_node_aabbs: None, uses_spatial_splits: false };
+        Ok(Block { tris, ids, bvh, lo, hi })
     }
 
     /// Where the ray enters and leaves the block's bounds (`None` if it misses them).

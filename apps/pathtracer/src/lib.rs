@@ -3,6 +3,7 @@
 
 pub mod agreement;
 pub mod bench_trace;
+pub mod block;
 pub mod camera;
 pub mod cli;
 pub mod image_io;
@@ -12,6 +13,7 @@ pub mod mesh;
 pub mod partition;
 pub mod render;
 pub mod scene;
+pub mod store;
 
 use kairos_runtime::{Registry, Role};
 

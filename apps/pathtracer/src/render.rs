@@ -9,9 +9,10 @@
 //! no later block can be entered before it. Random numbers are keyed by (pixel, sample,
 //! depth, purpose), so the image does not depend on scheduling, blocks or devices.
 
-use crate::kernel::Block;
+use crate::block::SceneBlock;
+use crate::camera::Camera;
 use crate::partition::partition;
-use crate::scene::Scene;
+use crate::scene::{Lights, Material, Scene};
 use glam::Vec3;
 use kairos_runtime::*;
 use std::sync::Arc;
@@ -38,14 +39,6 @@ impl Default for RenderSettings {
     fn default() -> Self {
         RenderSettings { spp: 16, max_depth: 5, rr_depth: 5, blocks: 8, seed: 0, tile: 4096, progress: None }
     }
-}
-
-/// A block as a data payload: the kernel and the shading data of its triangles (BVH order).
-struct ShadeBlock {
-    index: usize,
-    kernel: Block,
-    normal: Vec<Vec3>,
-    material: Vec<u16>,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -163,7 +156,7 @@ fn cosine_dir(n: Vec3, u1: f32, u2: f32) -> Vec3 {
 
 /// What kernels share: the scene-wide small data (materials, lights, camera, block bounds).
 struct Shared {
-    scene: Scene,
+    scene: SceneView,
     bounds: Vec<(Vec3, Vec3)>,
     settings: RenderSettings,
     classes: Classes,
@@ -274,7 +267,7 @@ impl Shared {
     }
 
     fn intersect(&self, ctx: &mut JobCtx) -> Result<(), String> {
-        let block = ctx.input::<ShadeBlock>(0);
+        let block = ctx.input::<SceneBlock>(0);
         let (mut next, mut shadows, mut splats) = (Vec::new(), Vec::new(), Splats::default());
         for mut r in ctx.input::<Vec<PathRay>>(1).iter().copied() {
             debug_assert_eq!(r.at.1 as usize, block.index);
@@ -380,7 +373,7 @@ impl Shared {
     }
 
     fn shadow(&self, ctx: &mut JobCtx) -> Result<(), String> {
-        let block = ctx.input::<ShadeBlock>(0);
+        let block = ctx.input::<SceneBlock>(0);
         let (mut next, mut splats) = (Vec::new(), Splats::default());
         for mut r in ctx.input::<Vec<ShadowRay>>(1).iter().copied() {
             if block.kernel.occluded(r.origin, r.dir, 0.0, r.tmax) {
@@ -432,8 +425,32 @@ pub struct Rendered {
     pub trace: serde_json::Value,
 }
 
-/// Renders `scene` on the cluster `spec` with `opts`.
+/// What kernels need of a scene besides its blocks.
+#[derive(Clone, Debug)]
+pub struct SceneView {
+    pub materials: Vec<Material>,
+    pub lights: Lights,
+    pub camera: Camera,
+}
+
+/// Renders `scene`, partitioned into `settings.blocks` blocks in memory, on the cluster
+/// `spec` with `opts`.
 pub fn render(scene: Scene, settings: RenderSettings, spec: &ClusterSpec, registry: &Registry, opts: &RunOptions) -> Result<Rendered, RunError> {
+    let parts = partition(&scene.mesh, settings.blocks.max(1));
+    let blocks = parts.iter().enumerate().map(|(i, p)| SceneBlock::build(&scene, i, p)).collect();
+    let view = SceneView { materials: scene.materials, lights: scene.lights, camera: scene.camera };
+    render_blocks(view, blocks, settings, spec, registry, opts)
+}
+
+/// Renders a scene already in blocks (built in memory or read from a block store).
+pub fn render_blocks(
+    scene: SceneView,
+    blocks: Vec<SceneBlock>,
+    settings: RenderSettings,
+    spec: &ClusterSpec,
+    registry: &Registry,
+    opts: &RunOptions,
+) -> Result<Rendered, RunError> {
     let mut rt = Runtime::new(spec);
     let (w, h) = (scene.camera.width, scene.camera.height);
     let film_class = rt.add_data_class(DataClass { name: "film".into(), semantics: Semantics::Movable, merge: None });
@@ -453,10 +470,9 @@ pub fn render(scene: Scene, settings: RenderSettings, spec: &ClusterSpec, regist
     let tiles = rt.add_data_class(DataClass { name: "tile".into(), semantics: Semantics::Movable, merge: None });
     let scene_class = rt.add_data_class(DataClass { name: "block".into(), semantics: Semantics::Replicable, merge: None });
 
-    let parts = partition(&scene.mesh, settings.blocks.max(1));
-    let bounds: Vec<(Vec3, Vec3)> = parts.iter().map(|p| (p.lo, p.hi)).collect();
+    let bounds: Vec<(Vec3, Vec3)> = blocks.iter().map(|b| (b.kernel.lo, b.kernel.hi)).collect();
     let shared = Arc::new(Shared {
-        scene: scene.clone(),
+        scene,
         bounds,
         settings: settings.clone(),
         classes: Classes { rays, shadows, splats },
@@ -464,14 +480,10 @@ pub fn render(scene: Scene, settings: RenderSettings, spec: &ClusterSpec, regist
         block_ids: Default::default(),
     });
     let mut ids = Vec::new();
-    for (i, p) in parts.iter().enumerate() {
-        let kernel = Block::build(&scene.mesh, p);
-        let normal = kernel.ids().iter().map(|&t| scene.normal(t as usize)).collect();
-        let material = kernel.ids().iter().map(|&t| scene.material_of[t as usize]).collect();
-        // What the block costs to hold: triangles, BVH and shading data.
-        let size = Bytes(p.triangles.len() as u64 * 96);
-        let info = DataInfo { name: format!("block{i}"), class: scene_class, size, merge_key: 0, tag: Some("scene".into()) };
-        ids.push(rt.add_tagged(info, Arc::new(ShadeBlock { index: i, kernel, normal, material }))?);
+    for (i, b) in blocks.into_iter().enumerate() {
+        debug_assert_eq!(b.index, i);
+        let info = DataInfo { name: format!("block{i}"), class: scene_class, size: Bytes(b.bytes()), merge_key: 0, tag: Some("scene".into()) };
+        ids.push(rt.add_tagged(info, Arc::new(b))?);
     }
     let _ = shared.block_ids.set(ids);
     let backends: Vec<String> = vec!["cpu".into(), "empty".into()];

@@ -115,3 +115,26 @@ fn the_command_line_renders_scene_files_and_names_bad_ones() {
     }
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn a_block_store_renders_the_image_the_scene_file_does() {
+    let d = temp("store");
+    let store = d.join("box.store");
+    let (code, _, err) = kairos(&["scene", "build", "scenes/cornell-box.xml", "--blocks", "6", "--out", store.to_str().unwrap()], &root());
+    assert_eq!(code, 0, "{err}");
+    let (code, info, err) = kairos(&["scene", "info", store.to_str().unwrap()], &root());
+    assert_eq!(code, 0, "{err}");
+    assert!(info.contains("3698 triangles in 6 blocks") && info.contains("2 emitting triangles"), "{info}");
+    let (a, b) = (d.join("store.pfm"), d.join("file.pfm"));
+    let common = ["--res", "16x16", "--spp", "4"];
+    let (code, _, err) = kairos(&[&["render", store.to_str().unwrap(), "--out", a.to_str().unwrap()][..], &common].concat(), &root());
+    assert_eq!(code, 0, "{err}");
+    let (code, _, err) =
+        kairos(&[&["render", "scenes/cornell-box.xml", "--blocks", "6", "--out", b.to_str().unwrap()][..], &common].concat(), &root());
+    assert_eq!(code, 0, "{err}");
+    let (ia, ib) = (kairos_pathtracer::image_io::read_pfm(&a).unwrap(), kairos_pathtracer::image_io::read_pfm(&b).unwrap());
+    assert_eq!(ia.rgb, ib.rgb, "the store's blocks are the in-memory partition's");
+    let (code, _, err) = kairos(&["render", store.to_str().unwrap(), "--blocks", "3"], &root());
+    assert!(code == 1 && err.contains("fixed when it is built"), "{err}");
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -21,7 +21,7 @@ use std::path::Path;
 
 /// Lambert with `albedo`, on both faces or (Mitsuba's bare `diffuse`) on the front face
 /// only; emits `emission` from its front face (winding order) only.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Material {
     pub albedo: Vec3,
     pub emission: Vec3,
@@ -39,7 +39,7 @@ impl Material {
 }
 
 /// Render settings a scene file asks for; the command line overrides each.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RenderDefaults {
     pub resolution: Option<(u32, u32)>,
     pub spp: Option<u32>,
@@ -71,16 +71,20 @@ pub struct Lights {
 
 impl Lights {
     fn of(mesh: &Mesh, material_of: &[u16], materials: &[Material]) -> Lights {
-        let mut l = Lights::default();
-        for (t, &m) in material_of.iter().enumerate() {
+        Lights::from_emitters(material_of.iter().enumerate().filter_map(|(t, &m)| {
             let e = materials[m as usize].emission;
-            if e.max_element() > 0.0 {
-                let c = mesh.corners(t);
-                l.area += 0.5 * (c[1] - c[0]).cross(c[2] - c[0]).length();
-                l.cdf.push(l.area);
-                l.triangles.push(c);
-                l.radiance.push(e);
-            }
+            (e.max_element() > 0.0).then(|| (mesh.corners(t), e))
+        }))
+    }
+
+    /// The lights of emitting triangles given as (corners, radiance).
+    pub fn from_emitters(emitters: impl IntoIterator<Item = ([Vec3; 3], Vec3)>) -> Lights {
+        let mut l = Lights::default();
+        for (c, e) in emitters {
+            l.area += 0.5 * (c[1] - c[0]).cross(c[2] - c[0]).length();
+            l.cdf.push(l.area);
+            l.triangles.push(c);
+            l.radiance.push(e);
         }
         l
     }

@@ -1,0 +1,63 @@
+//! A scene block as the renderer holds it: the kernel (triangles in BVH order, their BVH) and
+//! the shading data of each triangle in the same order. One block is one data block of the
+//! runtime, replicable, homed wherever the cluster spec's memories `hold` the scene.
+
+use crate::kernel::Block;
+use crate::partition::Part;
+use crate::scene::Scene;
+use glam::Vec3;
+
+#[derive(Debug)]
+pub struct SceneBlock {
+    pub index: usize,
+    pub kernel: Block,
+    /// Unit geometric normal per triangle (winding order), BVH order.
+    pub normal: Vec<Vec3>,
+    /// Material per triangle, BVH order.
+    pub material: Vec<u16>,
+}
+
+impl SceneBlock {
+    pub fn build(scene: &Scene, index: usize, part: &Part) -> SceneBlock {
+        let kernel = Block::build(&scene.mesh, part);
+        let normal = kernel.ids().iter().map(|&t| scene.normal(t as usize)).collect();
+        let material = kernel.ids().iter().map(|&t| scene.material_of[t as usize]).collect();
+        SceneBlock { index, kernel, normal, material }
+    }
+
+    /// What the block costs to hold in memory: triangles, BVH, ids and shading data.
+    pub fn bytes(&self) -> u64 {
+        self.kernel.len() as u64 * BYTES_PER_TRIANGLE
+    }
+
+    /// The block-store encoding: the kernel's, then one u16 material per triangle.
+    pub fn encode(&self) -> Vec<u8> {
+        let mut out = Vec::with_capacity(self.bytes() as usize);
+        self.kernel.encode(&mut out);
+        out.extend_from_slice(bytemuck::cast_slice(&self.material));
+        out
+    }
+
+    pub fn decode(index: usize, mut bytes: &[u8], materials: usize) -> Result<SceneBlock, String> {
+        let kernel = Block::decode(&mut bytes)?;
+        let n = kernel.len();
+        if bytes.len() != n * 2 {
+            return Err(format!("{} bytes of materials for {n} triangles", bytes.len()));
+        }
+        let material: Vec<u16> = bytemuck::pod_collect_to_vec(bytes);
+        if let Some(m) = material.iter().find(|&&m| m as usize >= materials) {
+            return Err(format!("material {m} does not exist ({materials} in the manifest)"));
+        }
+        let normal = (0..n)
+            .map(|t| {
+                let [a, b, c] = kernel.corners(t);
+                (b - a).cross(c - a).normalize()
+            })
+            .collect();
+        Ok(SceneBlock { index, kernel, normal, material })
+    }
+}
+
+/// Bytes per triangle in memory: corners (48 in SIMD layout), BVH share (~24), id, normal,
+/// material.
+pub const BYTES_PER_TRIANGLE: u64 = 96;

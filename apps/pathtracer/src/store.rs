@@ -1,0 +1,300 @@
+//! Block stores: a scene cut into blocks on disk, written by `kairos scene build` and read by
+//! `kairos render DIR` (and, in time, by the disk backend).
+//!
+//! A store is a directory holding `manifest.json` and one `block-NNNNN.kblk` per block.
+//! The manifest carries the format name and version, the source, the scene-wide small data
+//! (materials, emitting triangles, camera, render defaults) and per block its file, triangle
+//! count, byte size, bounds and CRC-32. A block file is little-endian: the magic
+//! `KAIROSBK`, the format version (u32), then the kernel's encoding (counts, bounds,
+//! triangles in BVH order as 9 f32, mesh ids, CWBVH nodes of 80 bytes, primitive indices,
+//! BVH bounds) and one u16 material per triangle.
+//!
+//! Invariants: each triangle of the source is in exactly one block; block bounds may overlap;
+//! a store being rebuilt is written beside the old one and swapped in only when complete, so
+//! a failed build never damages a store that was there.
+
+use crate::block::SceneBlock;
+use crate::camera::CameraDesc;
+use crate::input_error::InputError;
+use crate::partition::partition;
+use crate::render::SceneView;
+use crate::scene::{Lights, Material, RenderDefaults, Scene};
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+pub const FORMAT: &str = "kairos-block-store";
+pub const VERSION: u32 = 1;
+const MAGIC: &[u8; 8] = b"KAIROSBK";
+const MANIFEST: &str = "manifest.json";
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Manifest {
+    pub format: String,
+    pub version: u32,
+    /// The scene file the store was built from.
+    pub source: String,
+    pub triangles: u64,
+    pub materials: Vec<Material>,
+    pub emitters: Vec<Emitter>,
+    pub camera: CameraDesc,
+    pub defaults: RenderDefaults,
+    pub blocks: Vec<BlockEntry>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Emitter {
+    pub corners: [Vec3; 3],
+    pub radiance: Vec3,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BlockEntry {
+    pub file: String,
+    pub triangles: u64,
+    /// Size of the block file.
+    pub file_bytes: u64,
+    /// What the block costs to hold in memory (the runtime's view of its size).
+    pub bytes: u64,
+    pub lo: Vec3,
+    pub hi: Vec3,
+    pub crc32: u32,
+}
+
+impl Manifest {
+    pub fn view(&self) -> Result<SceneView, String> {
+        let camera = self.camera.build().map_err(|e| format!("camera: {e}"))?;
+        let lights = Lights::from_emitters(self.emitters.iter().map(|e| (e.corners, e.radiance)));
+        Ok(SceneView { materials: self.materials.clone(), lights, camera })
+    }
+
+    /// A human summary (`kairos scene info`).
+    pub fn summary(&self) -> String {
+        let total: u64 = self.blocks.iter().map(|b| b.file_bytes).sum();
+        let mut s = format!(
+            "{FORMAT} v{}: {} triangles in {} blocks, {:.1} MiB on disk, {} materials, {} emitting triangles\nsource: {}\n",
+            self.version,
+            self.triangles,
+            self.blocks.len(),
+            total as f64 / (1 << 20) as f64,
+            self.materials.len(),
+            self.emitters.len(),
+            self.source
+        );
+        s += "block  triangles   MiB (mem)  bounds\n";
+        for (i, b) in self.blocks.iter().enumerate() {
+            s += &format!(
+                "{i:>5} {:>10} {:>10.2}  [{:.3} {:.3} {:.3}] - [{:.3} {:.3} {:.3}]\n",
+                b.triangles,
+                b.bytes as f64 / (1 << 20) as f64,
+                b.lo.x,
+                b.lo.y,
+                b.lo.z,
+                b.hi.x,
+                b.hi.y,
+                b.hi.z
+            );
+        }
+        s
+    }
+}
+
+fn io(path: &Path, what: &str, e: std::io::Error) -> InputError {
+    InputError::new(path, "file", format!("cannot {what}: {e}"), "check the path and its permissions")
+}
+
+/// Cuts `scene` into `n` blocks and writes the store to `dir`. `progress(done, total)` is
+/// called after each block. A `dir` that exists must be empty or a block store (which is
+/// replaced only once the new one is complete).
+pub fn build(scene: &Scene, source: &Path, n: usize, dir: &Path, progress: &dyn Fn(usize, usize)) -> Result<Manifest, InputError> {
+    if n == 0 {
+        return Err(InputError::new(dir, "--blocks", "zero blocks", "ask for at least one block"));
+    }
+    if dir.exists() {
+        let empty = std::fs::read_dir(dir).map_err(|e| io(dir, "list", e))?.next().is_none();
+        if !empty && !dir.join(MANIFEST).exists() {
+            return Err(InputError::new(dir, "directory", "exists and is not a block store", "choose a new or empty directory; nothing was written"));
+        }
+    }
+    let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "store".into());
+    let staging = dir.with_file_name(format!(".{name}.building-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&staging);
+    std::fs::create_dir_all(&staging).map_err(|e| io(&staging, "create", e))?;
+    let result = write_all(scene, source, n, &staging, progress);
+    let manifest = match result {
+        Ok(m) => m,
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&staging);
+            return Err(e);
+        }
+    };
+    if dir.exists() {
+        let old = dir.with_file_name(format!(".{name}.old-{}", std::process::id()));
+        std::fs::rename(dir, &old).map_err(|e| io(dir, "move aside", e))?;
+        std::fs::rename(&staging, dir).map_err(|e| io(dir, "move into place", e))?;
+        let _ = std::fs::remove_dir_all(&old);
+    } else {
+        if let Some(parent) = dir.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(|e| io(parent, "create", e))?;
+        }
+        std::fs::rename(&staging, dir).map_err(|e| io(dir, "move into place", e))?;
+    }
+    Ok(manifest)
+}
+
+fn write_all(scene: &Scene, source: &Path, n: usize, dir: &Path, progress: &dyn Fn(usize, usize)) -> Result<Manifest, InputError> {
+    let parts = partition(&scene.mesh, n);
+    let mut blocks = Vec::with_capacity(parts.len());
+    for (i, p) in parts.iter().enumerate() {
+        let b = SceneBlock::build(scene, i, p);
+        let mut bytes = Vec::with_capacity(b.bytes() as usize + 16);
+        bytes.extend_from_slice(MAGIC);
+        bytes.extend_from_slice(&VERSION.to_le_bytes());
+        bytes.extend_from_slice(&b.encode());
+        let file = format!("block-{i:05}.kblk");
+        let path = dir.join(&file);
+        std::fs::write(&path, &bytes).map_err(|e| io(&path, "write", e))?;
+        blocks.push(BlockEntry {
+            file,
+            triangles: b.kernel.len() as u64,
+            file_bytes: bytes.len() as u64,
+            bytes: b.bytes(),
+            lo: b.kernel.lo,
+            hi: b.kernel.hi,
+            crc32: crc32fast::hash(&bytes),
+        });
+        progress(i + 1, parts.len());
+    }
+    let manifest = Manifest {
+        format: FORMAT.into(),
+        version: VERSION,
+        source: source.display().to_string(),
+        triangles: scene.mesh.triangles.len() as u64,
+        materials: scene.materials.clone(),
+        emitters: scene.lights.triangles.iter().zip(&scene.lights.radiance).map(|(&corners, &radiance)| Emitter { corners, radiance }).collect(),
+        camera: scene.camera.describe(),
+        defaults: scene.defaults.clone(),
+        blocks,
+    };
+    let path = dir.join(MANIFEST);
+    let json = serde_json::to_string_pretty(&manifest).expect("a manifest serialises");
+    std::fs::write(&path, json).map_err(|e| io(&path, "write", e))?;
+    Ok(manifest)
+}
+
+/// Whether `path` is a block store (a directory with a manifest).
+pub fn is_store(path: &Path) -> bool {
+    path.is_dir() && path.join(MANIFEST).is_file()
+}
+
+/// Reads and checks a store's manifest.
+pub fn open(dir: &Path) -> Result<Manifest, InputError> {
+    let path = dir.join(MANIFEST);
+    let text = std::fs::read_to_string(&path).map_err(|e| io(&path, "read", e))?;
+    let m: Manifest = serde_json::from_str(&text)
+        .map_err(|e| InputError::new(&path, format!("{}:{}", e.line(), e.column()), e.to_string(), "rebuild the store with `kairos scene build`"))?;
+    if m.format != FORMAT || m.version != VERSION {
+        return Err(InputError::new(
+            &path,
+            "format",
+            format!("`{}` version {}; this build reads `{FORMAT}` version {VERSION}", m.format, m.version),
+            "rebuild the store with this kairos's `kairos scene build`",
+        ));
+    }
+    if m.blocks.is_empty() || m.blocks.iter().map(|b| b.triangles).sum::<u64>() != m.triangles {
+        return Err(InputError::new(&path, "blocks", "the blocks do not hold the scene's triangles", "rebuild the store"));
+    }
+    Ok(m)
+}
+
+/// Reads block `i`, checking its size, checksum and contents against the manifest.
+pub fn load_block(dir: &Path, m: &Manifest, i: usize) -> Result<SceneBlock, InputError> {
+    let e = &m.blocks[i];
+    let path: PathBuf = dir.join(&e.file);
+    let bytes = std::fs::read(&path).map_err(|err| io(&path, "read", err))?;
+    let bad = |what: String| InputError::new(&path, "block", what, "the store is damaged; rebuild it with `kairos scene build`");
+    if bytes.len() as u64 != e.file_bytes || crc32fast::hash(&bytes) != e.crc32 {
+        return Err(bad(format!(
+            "{} bytes with CRC-32 {:08x}; the manifest says {} bytes, {:08x}",
+            bytes.len(),
+            crc32fast::hash(&bytes),
+            e.file_bytes,
+            e.crc32
+        )));
+    }
+    if bytes.len() < 12 || &bytes[..8] != MAGIC || u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes")) != VERSION {
+        return Err(bad("not a kairos block file of this version".into()));
+    }
+    let b = SceneBlock::decode(i, &bytes[12..], m.materials.len()).map_err(bad)?;
+    if b.kernel.len() as u64 != e.triangles {
+        return Err(bad(format!("{} triangles; the manifest says {}", b.kernel.len(), e.triangles)));
+    }
+    Ok(b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dir(name: &str) -> PathBuf {
+        std::env::temp_dir().join(format!("kairos-store-{}-{name}", std::process::id()))
+    }
+
+    #[test]
+    fn a_store_holds_every_triangle_once_and_reads_back() {
+        let scene = crate::scene::default_scene(32, 32).unwrap();
+        let d = dir("roundtrip");
+        let _ = std::fs::remove_dir_all(&d);
+        let m = build(&scene, Path::new("default"), 8, &d, &|_, _| {}).unwrap();
+        assert_eq!(open(&d).unwrap(), m);
+        let mut seen = vec![0u32; scene.mesh.triangles.len()];
+        for i in 0..m.blocks.len() {
+            let b = load_block(&d, &m, i).unwrap();
+            let fresh = SceneBlock::build(&scene, i, &partition(&scene.mesh, 8)[i]);
+            assert_eq!(b.kernel.ids(), fresh.kernel.ids());
+            assert_eq!(b.material, fresh.material);
+            for &t in b.kernel.ids() {
+                seen[t as usize] += 1;
+            }
+            let (o, dir) = ((b.kernel.lo + b.kernel.hi) * 0.5 + Vec3::new(0.0, 0.0, 5.0), Vec3::NEG_Z);
+            assert_eq!(b.kernel.closest(o, dir, 0.0, f32::INFINITY), fresh.kernel.closest(o, dir, 0.0, f32::INFINITY));
+        }
+        assert!(seen.iter().all(|&c| c == 1), "each triangle in exactly one block");
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn damage_is_reported_and_a_rebuild_never_harms_what_was_there() {
+        let scene = crate::scene::default_scene(8, 8).unwrap();
+        let d = dir("damage");
+        let _ = std::fs::remove_dir_all(&d);
+        let m = build(&scene, Path::new("default"), 4, &d, &|_, _| {}).unwrap();
+        let f = d.join(&m.blocks[2].file);
+        let mut bytes = std::fs::read(&f).unwrap();
+        bytes[100] ^= 0xff;
+        std::fs::write(&f, &bytes).unwrap();
+        let e = load_block(&d, &m, 2).unwrap_err();
+        assert!(e.to_string().contains("CRC-32") && e.to_string().contains("block-00002.kblk"), "{e}");
+        std::fs::write(&f, &bytes[..50]).unwrap();
+        assert!(load_block(&d, &m, 2).unwrap_err().to_string().contains("50 bytes"));
+        let text = std::fs::read_to_string(d.join(MANIFEST)).unwrap().replace("\"version\": 1", "\"version\": 99");
+        std::fs::write(d.join(MANIFEST), text).unwrap();
+        assert!(open(&d).unwrap_err().to_string().contains("version 99"));
+        // Rebuilding over it replaces it whole.
+        build(&scene, Path::new("default"), 3, &d, &|_, _| {}).unwrap();
+        assert_eq!(open(&d).unwrap().blocks.len(), 3);
+        assert!(!d.join("block-00003.kblk").exists());
+        // A directory that is not a store is never written into.
+        let other = dir("other");
+        std::fs::create_dir_all(&other).unwrap();
+        std::fs::write(other.join("notes.txt"), "mine").unwrap();
+        let e = build(&scene, Path::new("default"), 2, &other, &|_, _| {}).unwrap_err();
+        assert!(e.to_string().contains("not a block store"), "{e}");
+        assert_eq!(std::fs::read_dir(&other).unwrap().count(), 1);
+        let _ = std::fs::remove_dir_all(&d);
+        let _ = std::fs::remove_dir_all(&other);
+    }
+}
