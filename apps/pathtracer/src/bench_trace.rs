@@ -74,3 +74,26 @@ pub fn run(mesh: &Mesh, n: usize, coherent: bool, threads: usize) -> TraceBench 
         hit_fraction: hits as f64 / rays.len() as f64,
     }
 }
+
+/// Writes the mesh's triangles and the benchmark's rays for another tracer
+/// (`scripts/embree-bench.c` reads it): "KRTRACE1", u32 triangles, u32 rays, then 9 f32 per
+/// triangle and 6 f32 per ray (origin, direction), little-endian.
+pub fn dump(mesh: &Mesh, rays: &[(Vec3, Vec3)], path: &std::path::Path) -> std::io::Result<()> {
+    let mut out = Vec::with_capacity(16 + mesh.triangles.len() * 36 + rays.len() * 24);
+    out.extend_from_slice(b"KRTRACE1");
+    out.extend_from_slice(&(mesh.triangles.len() as u32).to_le_bytes());
+    out.extend_from_slice(&(rays.len() as u32).to_le_bytes());
+    for t in 0..mesh.triangles.len() {
+        for c in mesh.corners(t) {
+            for v in c.to_array() {
+                out.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+    }
+    for (o, d) in rays {
+        for v in o.to_array().into_iter().chain(d.to_array()) {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    std::fs::write(path, out)
+}

@@ -116,6 +116,9 @@ pub enum BenchCommand {
         rays: usize,
         #[arg(long)]
         json: bool,
+        /// Also write the triangles and rays here, for `scripts/embree-bench.sh`.
+        #[arg(long)]
+        dump: Option<PathBuf>,
     },
 }
 
@@ -179,8 +182,14 @@ pub fn main(cli: Cli) -> ExitCode {
                 }
             }
         }
-        Command::Bench { what: BenchCommand::Trace { mesh, coherent, incoherent: _, threads, rays, json } } => match crate::mesh::load(&mesh) {
+        Command::Bench { what: BenchCommand::Trace { mesh, coherent, incoherent: _, threads, rays, json, dump } } => match crate::mesh::load(&mesh) {
             Ok((m, _)) => {
+                if let Some(p) = &dump
+                    && let Err(e) = crate::bench_trace::dump(&m, &crate::bench_trace::rays(&m, rays, coherent), p)
+                {
+                    eprintln!("error: {}: {e}", p.display());
+                    return ExitCode::FAILURE;
+                }
                 let r = crate::bench_trace::run(&m, rays, coherent, threads);
                 if json {
                     println!("{}", serde_json::to_string(&r).expect("serialisable"));
