@@ -100,7 +100,7 @@ pub use backend::{Availability, Registry, Role};
 pub use data::{DataClass, DataClassId, DataId, DataInfo, DataTable, Payload, Semantics};
 pub use dcg::{ChanId, ClassId, Dcg, DcgBuilder, DevId, MemId};
 pub use job::{DataRef, HostKernel, Job, JobCtx, JobId, JobKind, JobSpec, KindId, SpawnReq};
-pub use predict::{Prediction, Predictor};
+pub use predict::{Prediction, Predictor, Spawned};
 pub use report::Report;
 pub use runtime::{ClockKind, Fault, RunError, RunOptions, RunOutcome, Runtime};
 pub use schedule::{Schedule, Violation};

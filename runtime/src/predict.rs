@@ -23,9 +23,21 @@ pub struct Prediction {
     pub sizes: Vec<Bytes>,
 }
 
+/// One job a finished job asked for, whether it became a job of its own or merged into a
+/// queued one: what predictions are checked and learnt against.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Spawned {
+    pub kind: KindId,
+    /// Its inputs that existed before the parent ran (the blocks a prediction can name).
+    pub existing: Vec<DataId>,
+    /// The sizes of all its inputs, those the parent created included.
+    pub sizes: Vec<Bytes>,
+}
+
 pub trait Predictor: Send {
     /// Jobs `job` is expected to spawn when it runs.
     fn predict(&mut self, job: &Job, data: &DataTable) -> Vec<Prediction>;
-    /// What `job` really spawned, to learn from.
-    fn observe(&mut self, job: &Job, spawned: &[Job], data: &DataTable);
+    /// What `job` really spawned, to learn from. `predicted` are the predictions made for it
+    /// (empty when none were), in the order `predict` returned them.
+    fn observe(&mut self, job: &Job, spawned: &[Spawned], predicted: &[Prediction], data: &DataTable);
 }

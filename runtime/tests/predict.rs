@@ -27,7 +27,7 @@ impl Predictor for Neighbours {
             })
             .collect()
     }
-    fn observe(&mut self, _job: &Job, _spawned: &[Job], _data: &DataTable) {
+    fn observe(&mut self, _job: &Job, _spawned: &[Spawned], _predicted: &[Prediction], _data: &DataTable) {
         self.observed += 1;
     }
 }

@@ -100,6 +100,14 @@ impl Camera {
         }
     }
 
+    /// The camera moved on a circle about its target: rotated by `degrees` about the `up`
+    /// axis through the target.
+    pub fn orbited(&self, degrees: f32) -> Result<Camera, CameraError> {
+        let r = glam::Quat::from_axis_angle(self.up_hint.normalize_or_zero(), degrees.to_radians());
+        let origin = self.target + r * (self.origin - self.target);
+        Camera::look_at(origin, self.target, self.up_hint, self.fov_deg, self.axis, self.width, self.height)
+    }
+
     /// The same camera with an image of `width` × `height`.
     pub fn resized(&self, width: u32, height: u32) -> Result<Camera, CameraError> {
         Camera::look_at(self.origin, self.target, self.up_hint, self.fov_deg, self.axis, width, height)

@@ -1,7 +1,7 @@
 //! The `kairos` command line (DESIGN.md lists the whole contract).
 
 use crate::block::SceneBlock;
-use crate::render::{RenderSettings, SceneView, render_blocks};
+use crate::render::{RenderSettings, Request, SceneView, render_requests};
 use crate::scene::RenderDefaults;
 use clap::{Parser, Subcommand};
 use kairos_runtime::{ClockKind, ClusterSpec, RunOptions, Seconds};
@@ -49,7 +49,7 @@ pub struct RenderArgs {
     pub clock: String,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Output image, .png (sRGB) or .pfm (linear radiance).
+    /// Output image: .exr or .pfm (linear radiance), .png (sRGB).
     #[arg(long, default_value = "kairos.png")]
     pub out: PathBuf,
     /// Write the run's JSON report here.
@@ -58,6 +58,13 @@ pub struct RenderArgs {
     /// Write a Chrome/Perfetto trace here.
     #[arg(long)]
     pub trace: Option<PathBuf>,
+    /// Depth of job prediction (Sec. 5.2; 0: off).
+    #[arg(long, default_value_t = 0)]
+    pub predict_depth: usize,
+    /// Image requests in flight at once: client k sees the scene from its camera orbited by
+    /// 5·k degrees about the target, with seed SEED + k; its image goes to OUT-k.EXT.
+    #[arg(long, default_value_t = 1)]
+    pub clients: u16,
 }
 
 fn parse_res(s: &str) -> Result<(u32, u32), String> {
@@ -75,7 +82,7 @@ fn parse_define(s: &str) -> Result<(String, String), String> {
 pub enum Command {
     /// Render a scene (the embedded default scene when none is given).
     Render(RenderArgs),
-    /// Compare two images (PFM): relMSE, MAE and per-channel means, B against reference A.
+    /// Compare two images (EXR or PFM): relMSE, MAE and per-channel means, B against reference A.
     Compare {
         a: PathBuf,
         b: PathBuf,
@@ -164,7 +171,7 @@ pub fn main(cli: Cli) -> ExitCode {
             }
         },
         Command::Compare { a, b, json } => {
-            let r = crate::image_io::read_pfm(&a).and_then(|ia| crate::image_io::read_pfm(&b).and_then(|ib| crate::image_io::compare(&ia, &ib)));
+            let r = crate::image_io::read(&a).and_then(|ia| crate::image_io::read(&b).and_then(|ib| crate::image_io::compare(&ia, &ib)));
             match r {
                 Ok(c) if json => {
                     println!("{}", serde_json::to_string(&c).expect("serialisable"));
@@ -250,8 +257,8 @@ impl RenderArgs {
 
 fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(), String> {
     let ext = a.out.extension().map(|e| e.to_string_lossy().to_lowercase()).unwrap_or_default();
-    if !matches!(ext.as_str(), "png" | "pfm") {
-        return Err(format!("{}: unknown image format; use .png or .pfm", a.out.display()));
+    if !matches!(ext.as_str(), "png" | "pfm" | "exr") {
+        return Err(format!("{}: unknown image format; use .exr, .pfm (linear radiance) or .png (sRGB)", a.out.display()));
     }
     let clock: ClockKind = a.clock.parse()?;
     let spec = match &a.cluster {
@@ -278,7 +285,14 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
         progress: Some(done.clone()),
         ..RenderSettings::default()
     };
-    let total = res.0 as u64 * res.1 as u64 * spp as u64;
+    let clients = a.clients.max(1);
+    let requests = (0..clients)
+        .map(|k| {
+            let camera = if k == 0 { Ok(view.camera.clone()) } else { view.camera.orbited(5.0 * k as f32) };
+            camera.map(|camera| Request { camera, spp, seed: a.seed + k as u64 }).map_err(|e| format!("camera of client {k}: {e}"))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let total = res.0 as u64 * res.1 as u64 * spp as u64 * clients as u64;
     let bar = indicatif::ProgressBar::with_draw_target(Some(total), indicatif::ProgressDrawTarget::stderr());
     bar.set_style(
         indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} samples").expect("a valid template").progress_chars("=> "),
@@ -293,16 +307,19 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
             }
         })
     };
-    let mut opts = RunOptions { clock, scheduler: a.scheduler.clone(), ..RunOptions::default() };
+    let mut opts = RunOptions { clock, scheduler: a.scheduler.clone(), predict_depth: a.predict_depth, ..RunOptions::default() };
     opts.sched.horizon = Seconds(2.0);
     opts.sched.seed = a.seed;
     let t = std::time::Instant::now();
-    let r = render_blocks(view, blocks, settings, &spec, registry, &opts);
+    let r = render_requests(view, blocks, requests, settings, &spec, registry, &opts);
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let _ = ticker.join();
     bar.finish_and_clear();
     let r = r.map_err(|e| e.to_string())?;
-    crate::image_io::write(&a.out, &r.image).map_err(|e| e.to_string())?;
+    let outs: Vec<PathBuf> = (0..r.images.len()).map(|k| client_path(&a.out, k)).collect();
+    for (p, img) in outs.iter().zip(&r.images) {
+        crate::image_io::write(p, img).map_err(|e| e.to_string())?;
+    }
     if let Some(p) = &a.report {
         let json = serde_json::to_string_pretty(&r.report).map_err(|e| e.to_string())?;
         std::fs::write(p, json).map_err(|e| format!("{}: {e}", p.display()))?;
@@ -322,8 +339,20 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
         r.report.jobs_run,
         t.elapsed().as_secs_f64()
     );
-    println!("{}", a.out.display());
+    for p in &outs {
+        println!("{}", p.display());
+    }
     Ok(())
+}
+
+/// Where client `k`'s image goes: OUT itself for the first, OUT-k.EXT for the others.
+fn client_path(out: &std::path::Path, k: usize) -> PathBuf {
+    if k == 0 {
+        return out.to_owned();
+    }
+    let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let ext = out.extension().map(|e| format!(".{}", e.to_string_lossy())).unwrap_or_default();
+    out.with_file_name(format!("{stem}-{k}{ext}"))
 }
 
 /// The scene to render, in blocks: read from a block store, or loaded (or the default) and

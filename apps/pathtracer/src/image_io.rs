@@ -1,5 +1,6 @@
-//! Writing images: PFM (linear radiance, rows bottom to top as the format says) and PNG
-//! (clamped and encoded to sRGB, for looking at).
+//! Writing images: OpenEXR and PFM (linear radiance, 32-bit float RGB; PFM rows bottom to
+//! top as the format says) and PNG (clamped and encoded to sRGB, for looking at); reading
+//! EXR and PFM back for comparisons.
 
 use crate::render::Image;
 use std::io::Write;
@@ -9,7 +10,7 @@ use std::path::Path;
 pub enum ImageError {
     #[error("{path}: {message}", path = .path.display())]
     Write { path: std::path::PathBuf, message: String },
-    #[error("{0}: unknown image format; use .pfm or .png")]
+    #[error("{0}: unknown image format; use .exr, .pfm or .png")]
     Format(std::path::PathBuf),
 }
 
@@ -19,6 +20,7 @@ pub fn write(path: &Path, img: &Image) -> Result<(), ImageError> {
     let ext = path.extension().map(|e| e.to_string_lossy().to_lowercase()).unwrap_or_default();
     let bytes = match ext.as_str() {
         "pfm" => pfm(img),
+        "exr" => exr(img).map_err(|m| ImageError::Write { path: path.to_owned(), message: m })?,
         "png" => png(img).map_err(|m| ImageError::Write { path: path.to_owned(), message: m })?,
         _ => return Err(ImageError::Format(path.to_owned())),
     };
@@ -41,6 +43,44 @@ pub fn pfm(img: &Image) -> Vec<u8> {
         }
     }
     out
+}
+
+/// OpenEXR: one layer of R, G, B as 32-bit floats.
+pub fn exr(img: &Image) -> Result<Vec<u8>, String> {
+    use exr::prelude::*;
+    let w = img.width as usize;
+    let channels = SpecificChannels::rgb(|Vec2(x, y): Vec2<usize>| {
+        let p = img.rgb[y * w + x];
+        (p[0], p[1], p[2])
+    });
+    let mut bytes = Vec::new();
+    exr::image::Image::from_channels((w, img.height as usize), channels)
+        .write()
+        .non_parallel()
+        .to_buffered(std::io::Cursor::new(&mut bytes))
+        .map_err(|e| e.to_string())?;
+    Ok(bytes)
+}
+
+/// Reads a linear image by extension: `.exr` (its first RGB(A) layer) or `.pfm`.
+pub fn read(path: &Path) -> Result<Image, String> {
+    let ext = path.extension().map(|e| e.to_string_lossy().to_lowercase()).unwrap_or_default();
+    match ext.as_str() {
+        "pfm" => read_pfm(path),
+        "exr" => {
+            use exr::prelude::*;
+            let img = read_first_rgba_layer_from_file(
+                path,
+                |res: Vec2<usize>, _: &RgbaChannels| (res.0, vec![[0.0f32; 3]; res.0 * res.1]),
+                |(w, px): &mut (usize, Vec<[f32; 3]>), Vec2(x, y), (r, g, b, _a): (f32, f32, f32, f32)| px[y * *w + x] = [r, g, b],
+            )
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+            let size = img.layer_data.size;
+            let (_, rgb) = img.layer_data.channel_data.pixels;
+            Ok(crate::render::Image { width: size.0 as u32, height: size.1 as u32, rgb })
+        }
+        _ => Err(format!("{}: unknown image format; use .exr or .pfm (linear radiance)", path.display())),
+    }
 }
 
 fn srgb(v: f32) -> u8 {
@@ -177,6 +217,22 @@ mod tests {
             .unwrap_err()
             .contains("expected")
         );
+    }
+
+    #[test]
+    fn exr_round_trips_exactly_and_bad_names_are_refused() {
+        let img = Image { width: 3, height: 2, rgb: (0..6).map(|i| [i as f32 * 0.25, 1e-7, 17.5]).collect() };
+        let dir = std::env::temp_dir().join(format!("kairos-exr-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("x.exr");
+        write(&p, &img).unwrap();
+        let back = read(&p).unwrap();
+        assert_eq!((back.width, back.height), (3, 2));
+        assert_eq!(back.rgb, img.rgb);
+        assert!(matches!(write(&dir.join("x.jpg"), &img), Err(ImageError::Format(_))));
+        std::fs::write(dir.join("bad.exr"), b"not an exr").unwrap();
+        assert!(read(&dir.join("bad.exr")).unwrap_err().contains("bad.exr"));
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -47,8 +47,8 @@ fn mean_radiance(albedo: f32, max_depth: i32, spp: u32, blocks: usize) -> f64 {
     let opts = RunOptions { clock: ClockKind::Real, validate: true, ..RunOptions::default() };
     let r = render(furnace(albedo), settings, &spec, &kairos_pathtracer::registry(), &opts).unwrap();
     assert_eq!(r.report.app["samples_accumulated"], r.report.app["samples_requested"]);
-    let sum: f64 = r.image.rgb.iter().map(|p| (p[0] + p[1] + p[2]) as f64 / 3.0).sum();
-    sum / r.image.rgb.len() as f64
+    let sum: f64 = r.image().rgb.iter().map(|p| (p[0] + p[1] + p[2]) as f64 / 3.0).sum();
+    sum / r.image().rgb.len() as f64
 }
 
 #[test]

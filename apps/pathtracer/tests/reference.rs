@@ -64,9 +64,9 @@ fn kairos(max_depth: i32) -> Vec<Image> {
                 ..RenderSettings::default()
             };
             let opts = RunOptions { clock: ClockKind::Real, ..RunOptions::default() };
-            let r = render(scene, settings, &spec, &registry, &opts).unwrap();
+            let mut r = render(scene, settings, &spec, &registry, &opts).unwrap();
             assert_eq!(r.report.app["samples_accumulated"], r.report.app["samples_requested"]);
-            r.image
+            r.images.swap_remove(0)
         })
         .collect()
 }

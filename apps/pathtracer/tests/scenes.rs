@@ -25,9 +25,9 @@ fn image(mut scene: Scene, res: u32, spp: u32) -> Image {
     let spec = ClusterSpec::load(&root().join("specs/clusters/workstation.toml"), &registry).unwrap();
     let settings = RenderSettings { spp, blocks: 4, ..RenderSettings::default() };
     let opts = RunOptions { clock: ClockKind::Real, ..RunOptions::default() };
-    let r = render(scene, settings, &spec, &registry, &opts).unwrap();
+    let mut r = render(scene, settings, &spec, &registry, &opts).unwrap();
     assert_eq!(r.report.app["samples_accumulated"], r.report.app["samples_requested"]);
-    r.image
+    r.images.swap_remove(0)
 }
 
 #[test]
@@ -36,7 +36,7 @@ fn the_toml_and_mitsuba_cornell_boxes_are_one_scene() {
     let x = load(&root().join("scenes/cornell-box.xml"), &[]).unwrap();
     assert_eq!(t.mesh.triangles.len(), x.mesh.triangles.len());
     assert!((t.lights.area - x.lights.area).abs() < 1e-6 && (t.lights.area - 0.25).abs() < 1e-5);
-    assert_eq!((t.mesh.bounds().0 - x.mesh.bounds().0).max_element().abs() < 1e-6, true);
+    assert!((t.mesh.bounds().0 - x.mesh.bounds().0).abs().max_element() < 1e-6);
     let c = compare(&image(x, 16, 8), &image(t, 16, 8)).unwrap();
     assert!(c.rel_mse < 1e-8, "{c:?}");
 }

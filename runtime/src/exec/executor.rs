@@ -7,8 +7,8 @@ use super::clock::{Clock, Done};
 use crate::backend::{MemoryStore, TransferWork, Work};
 use crate::data::{DataId, DataTable, Payload, Semantics};
 use crate::dcg::{Dcg, DevId, MemId};
-use crate::job::{DataRef, Job, JobCtx, JobId, JobKind, JobSpec, JobState, JobTable, KindId};
-use crate::predict::Predictor;
+use crate::job::{DataRef, JobCtx, JobId, JobKind, JobSpec, JobState, JobTable, KindId};
+use crate::predict::{Prediction, Predictor, Spawned};
 use crate::report::{ChannelReport, DeviceReport, LinkReport, MemoryReport, PredictionReport, Report};
 use crate::runtime::RunError;
 use crate::sched::{Finished, PlanCtx, Scheduler};
@@ -490,12 +490,19 @@ impl<'a> Executor<'a> {
         }
         self.sched.residency[m.index()].unreserve(budget);
         let parent = ex.jobs[0];
-        let mut spawned_jobs = Vec::new();
         // What each spawn asked for, merged or not: the shapes predictions are checked against.
-        let mut shapes: Vec<(KindId, Vec<DataId>)> = Vec::new();
+        let mut shapes: Vec<Spawned> = Vec::new();
         for (si, req) in spawned.into_iter().enumerate() {
             let existing = req.inputs.iter().filter_map(|r| if let DataRef::Existing(x) = *r { Some(x) } else { None }).collect();
-            shapes.push((req.kind, existing));
+            let sizes = req
+                .inputs
+                .iter()
+                .map(|r| match *r {
+                    DataRef::Existing(x) => self.data.size(x),
+                    DataRef::Created(i) => created.get(i).map_or(Bytes::ZERO, |c| c.0.size),
+                })
+                .collect();
+            shapes.push(Spawned { kind: req.kind, existing, sizes });
             if absorbed[si] {
                 self.merged += 1;
                 continue;
@@ -515,12 +522,11 @@ impl<'a> Executor<'a> {
             let spec = JobSpec { kind: req.kind, inputs, after: req.after, output_estimate: req.output_estimate, size_hint: None };
             let id = self.jobs.submit(spec, Some(parent), false, ended);
             self.index_for_merge(id);
-            spawned_jobs.push(id);
         }
         for &j in &ex.jobs {
             self.jobs.set_state(j, JobState::Done);
         }
-        self.check_predictions(parent, &spawned_jobs, &shapes);
+        self.check_predictions(parent, &shapes);
         self.scheduler.on_finish(&Finished { device: d, jobs: &ex.jobs, started, ended });
         self.dirty = true;
         Ok(())
@@ -596,19 +602,25 @@ impl<'a> Executor<'a> {
     }
 
     /// The parent finished: confirm or drop each of its predicted children.
-    fn check_predictions(&mut self, parent: JobId, spawned: &[JobId], shapes: &[(KindId, Vec<DataId>)]) {
+    fn check_predictions(&mut self, parent: JobId, shapes: &[Spawned]) {
         let children = self.live_predictions_of(parent);
         if children.is_empty() && self.predictor.is_none() {
             return;
         }
-        let real: Vec<Job> = spawned.iter().map(|&s| self.jobs.get(s).clone()).collect();
         if let Some(p) = self.predictor.as_mut() {
             let pj = self.jobs.get(parent).clone();
-            p.observe(&pj, &real, &self.data);
+            let predicted: Vec<Prediction> = children
+                .iter()
+                .map(|&c| {
+                    let j = self.jobs.get(c);
+                    Prediction { kind: j.kind, inputs: j.inputs.clone(), sizes: j.size_hint.clone().unwrap_or_default() }
+                })
+                .collect();
+            p.observe(&pj, shapes, &predicted, &self.data);
         }
         for c in children {
             let pc = self.jobs.get(c).clone();
-            let confirmed = shapes.iter().any(|(k, inputs)| *k == pc.kind && pc.inputs.iter().all(|x| inputs.contains(x)));
+            let confirmed = shapes.iter().any(|s| s.kind == pc.kind && pc.inputs.iter().all(|x| s.existing.contains(x)));
             if confirmed {
                 self.predictions.1 += 1;
             }

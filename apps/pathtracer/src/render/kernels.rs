@@ -1,0 +1,440 @@
+//! The jobs of Fig. 3 and their CPU kernels. Inputs by position:
+//!
+//! | kind | inputs | spawns |
+//! |---|---|---|
+//! | `image-request` | request (movable) | `generate` per tile |
+//! | `generate` | tile (movable) | `intersect` per first block, `accumulate` |
+//! | `intersect` | block, ray queue | `intersect` (rays going on), `shade` (final hits), `accumulate` |
+//! | `shade` | hit queue | `intersect` (bounces), `shadow` (next-event estimation), `accumulate` |
+//! | `shadow` | block, shadow queue | `shadow` (rays going on), `accumulate` |
+//! | `accumulate` | film (movable), splats | `compose` once the film has every token |
+//! | `compose` | film | nothing: writes the client's frame |
+//!
+//! Queues are merged per (kind, block) where they wait; hit queues and splats per client film.
+
+use super::queues::{PathRay, Rays, ShadowRay, Shadows, Splats, TOKENS_PER_SAMPLE};
+use super::sampling::{cosine_dir, next_block, power_heuristic, uniform};
+use super::{Film, RenderSettings, Request};
+use crate::block::SceneBlock;
+use crate::scene::{Lights, Material};
+use glam::Vec3;
+use kairos_runtime::*;
+use std::f32::consts::PI;
+use std::sync::{Arc, OnceLock};
+
+/// Bytes a ray occupies in a queue (what the timing model and the predictor see).
+pub const RAY_BYTES: u64 = 96;
+/// Offset of secondary ray origins along the normal, and camera rays' near clip.
+const EPS: f32 = 1e-4;
+
+/// A tile of one client's pixels for `generate`.
+#[derive(Clone, Debug)]
+pub struct Tile {
+    pub client: u16,
+    pub first_pixel: u32,
+    pub pixels: u32,
+}
+
+#[derive(Clone, Copy, Debug)]
+pub struct Classes {
+    pub rays: DataClassId,
+    pub hits: DataClassId,
+    pub shadows: DataClassId,
+    pub splats: DataClassId,
+    pub tiles: DataClassId,
+}
+
+#[derive(Clone, Copy, Debug)]
+pub struct Kinds {
+    pub generate: KindId,
+    pub intersect: KindId,
+    pub shade: KindId,
+    pub shadow: KindId,
+    pub accumulate: KindId,
+    pub compose: KindId,
+}
+
+/// What every kernel shares: the scene's small data, the requests, the block bounds.
+pub struct Shared {
+    pub materials: Vec<Material>,
+    pub lights: Lights,
+    pub requests: Vec<Request>,
+    pub bounds: Vec<(Vec3, Vec3)>,
+    pub settings: RenderSettings,
+    pub classes: Classes,
+    pub kinds: OnceLock<Kinds>,
+    pub block_ids: OnceLock<Vec<DataId>>,
+    pub film_ids: Vec<DataId>,
+}
+
+impl std::fmt::Debug for Shared {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Shared").field("blocks", &self.bounds.len()).field("clients", &self.requests.len()).finish()
+    }
+}
+
+/// Splats per client, made as kernels need them.
+struct SplatSet(Vec<Splats>);
+
+impl SplatSet {
+    fn new(clients: usize) -> SplatSet {
+        SplatSet(vec![Splats::default(); clients])
+    }
+    fn of(&mut self, client: u16) -> &mut Splats {
+        &mut self.0[client as usize]
+    }
+}
+
+impl Shared {
+    fn kinds(&self) -> Kinds {
+        *self.kinds.get().expect("kinds registered before the run")
+    }
+    fn blocks(&self) -> &[DataId] {
+        self.block_ids.get().expect("blocks added before the run")
+    }
+    fn max_depth(&self) -> u32 {
+        if self.settings.max_depth < 0 { u32::MAX } else { self.settings.max_depth as u32 }
+    }
+
+    /// Sends rays to their blocks' queues, hits to shading, shadow rays to their blocks, and
+    /// splats to their films.
+    fn emit(&self, ctx: &mut JobCtx, rays: Rays, hits: Rays, shadows: Shadows, splats: SplatSet) {
+        let k = self.kinds();
+        let nb = self.bounds.len();
+        let mut by_block: Vec<Rays> = vec![Rays::default(); nb];
+        for r in rays.iter() {
+            by_block[r.at_block as usize].push(r);
+        }
+        for (b, q) in by_block.into_iter().enumerate().filter(|(_, q)| !q.is_empty()) {
+            let size = Bytes(q.len() as u64 * RAY_BYTES);
+            let info = DataInfo { name: format!("rays{b}"), class: self.classes.rays, size, merge_key: b as u64, tag: None };
+            let q = ctx.create(info, Arc::new(q));
+            ctx.spawn(SpawnReq {
+                kind: k.intersect,
+                inputs: vec![DataRef::Existing(self.blocks()[b]), q],
+                after: vec![],
+                output_estimate: Bytes(size.0 * 2),
+            });
+        }
+        if !hits.is_empty() {
+            let size = Bytes(hits.len() as u64 * RAY_BYTES);
+            let info = DataInfo { name: "hits".into(), class: self.classes.hits, size, merge_key: 0, tag: None };
+            let q = ctx.create(info, Arc::new(hits));
+            ctx.spawn(SpawnReq { kind: k.shade, inputs: vec![q], after: vec![], output_estimate: Bytes(size.0 * 2) });
+        }
+        let mut by_block: Vec<Shadows> = vec![Shadows::default(); nb];
+        for r in shadows.iter() {
+            by_block[r.at_block as usize].push(r);
+        }
+        for (b, q) in by_block.into_iter().enumerate().filter(|(_, q)| !q.is_empty()) {
+            let size = Bytes(q.len() as u64 * RAY_BYTES);
+            let info = DataInfo { name: format!("shadows{b}"), class: self.classes.shadows, size, merge_key: b as u64, tag: None };
+            let q = ctx.create(info, Arc::new(q));
+            ctx.spawn(SpawnReq { kind: k.shadow, inputs: vec![DataRef::Existing(self.blocks()[b]), q], after: vec![], output_estimate: size });
+        }
+        for (c, s) in splats.0.into_iter().enumerate().filter(|(_, s)| !s.is_empty()) {
+            let size = Bytes(s.add.len() as u64 * 16 + 32);
+            let info = DataInfo { name: format!("splats{c}"), class: self.classes.splats, size, merge_key: c as u64, tag: None };
+            let s = ctx.create(info, Arc::new(s));
+            ctx.spawn(SpawnReq {
+                kind: k.accumulate,
+                inputs: vec![DataRef::Existing(self.film_ids[c]), s],
+                after: vec![],
+                output_estimate: Bytes::ZERO,
+            });
+        }
+    }
+
+    /// ImageRequest: a client's frame, cut into tiles for `generate`.
+    pub fn image_request(&self, ctx: &mut JobCtx) -> Result<(), String> {
+        let client = *ctx.input::<u16>(0);
+        let cam = &self.requests[client as usize].camera;
+        let (total, tile) = (cam.width * cam.height, self.settings.tile.max(1));
+        let mut first = 0;
+        while first < total {
+            let pixels = tile.min(total - first);
+            let info = DataInfo { name: format!("tile{client}.{first}"), class: self.classes.tiles, size: Bytes(16), merge_key: 0, tag: None };
+            let t = ctx.create(info, Arc::new(Tile { client, first_pixel: first, pixels }));
+            let spp = self.requests[client as usize].spp as u64;
+            ctx.spawn(SpawnReq {
+                kind: self.kinds().generate,
+                inputs: vec![t],
+                after: vec![],
+                output_estimate: Bytes(pixels as u64 * spp * RAY_BYTES),
+            });
+            first += pixels;
+        }
+        ctx.consume(0);
+        Ok(())
+    }
+
+    /// GenerateRays: camera rays for a tile's pixel samples.
+    pub fn generate(&self, ctx: &mut JobCtx) -> Result<(), String> {
+        let tile = ctx.input::<Tile>(0).clone();
+        let req = &self.requests[tile.client as usize];
+        let cam = &req.camera;
+        let mut rays = Rays::default();
+        let mut splats = SplatSet::new(self.requests.len());
+        let s = splats.of(tile.client);
+        for p in tile.first_pixel..tile.first_pixel + tile.pixels {
+            let (x, y) = (p % cam.width, p / cam.width);
+            for sample in 0..req.spp {
+                if self.max_depth() == 0 {
+                    s.finished += 1;
+                    s.closed += TOKENS_PER_SAMPLE as u128;
+                    continue;
+                }
+                let px = x as f32 + uniform(req.seed, p, sample, 0, 1);
+                let py = y as f32 + uniform(req.seed, p, sample, 0, 2);
+                let dir = cam.direction(px, py);
+                s.rays += 1;
+                let Some((at_entry, at_block)) = next_block(&self.bounds, cam.origin, dir, f32::INFINITY, None) else {
+                    s.finished += 1;
+                    s.closed += TOKENS_PER_SAMPLE as u128;
+                    continue;
+                };
+                rays.push(PathRay {
+                    client: tile.client,
+                    pixel: p,
+                    sample,
+                    depth: 1,
+                    origin: cam.origin,
+                    dir,
+                    throughput: Vec3::ONE,
+                    bsdf_pdf: 0.0,
+                    at_entry,
+                    at_block,
+                    hit_t: f32::INFINITY,
+                    hit_normal: Vec3::ZERO,
+                    hit_material: 0,
+                    tokens: TOKENS_PER_SAMPLE,
+                });
+            }
+        }
+        ctx.consume(0);
+        self.emit(ctx, rays, Rays::default(), Shadows::default(), splats);
+        Ok(())
+    }
+
+    /// RayIntersect(block): the nearest hit in this block; rays whose hit cannot be final yet
+    /// go on to the next block along them, final hits to shading, misses end.
+    pub fn intersect(&self, ctx: &mut JobCtx) -> Result<(), String> {
+        let block = ctx.input::<SceneBlock>(0);
+        let queue = ctx.input::<Rays>(1);
+        let (mut next, mut hits, mut splats) = (Rays::default(), Rays::default(), SplatSet::new(self.requests.len()));
+        for i in 0..queue.len() {
+            let mut r = queue.get(i);
+            debug_assert_eq!(r.at_block as usize, block.index);
+            if let Some(h) = block.kernel.closest(r.origin, r.dir, EPS, r.hit_t) {
+                r.hit_t = h.t;
+                r.hit_normal = block.normal[h.local as usize];
+                r.hit_material = block.material[h.local as usize];
+            }
+            if let Some((e, b)) = next_block(&self.bounds, r.origin, r.dir, r.hit_t, Some((r.at_entry, r.at_block))).filter(|n| n.0 < r.hit_t) {
+                (r.at_entry, r.at_block) = (e, b);
+                next.push(r);
+            } else if r.hit_t.is_finite() {
+                hits.push(r);
+            } else {
+                let s = splats.of(r.client);
+                s.finished += 1;
+                s.closed += r.tokens as u128;
+            }
+        }
+        ctx.consume(1);
+        self.emit(ctx, next, hits, Shadows::default(), splats);
+        Ok(())
+    }
+
+    /// Shade: emission, next-event estimation and the bounce of every final hit.
+    pub fn shade(&self, ctx: &mut JobCtx) -> Result<(), String> {
+        let queue = ctx.input::<Rays>(0);
+        let (mut next, mut shadows, mut splats) = (Rays::default(), Shadows::default(), SplatSet::new(self.requests.len()));
+        for i in 0..queue.len() {
+            let mut r = queue.get(i);
+            let s = splats.of(r.client);
+            let goes_on = self.shade_one(&mut r, &mut next, &mut shadows, s);
+            if !goes_on {
+                s.finished += 1;
+                s.closed += r.tokens as u128;
+            }
+        }
+        ctx.consume(0);
+        self.emit(ctx, next, Rays::default(), shadows, splats);
+        Ok(())
+    }
+
+    /// Shades one hit; returns whether the path goes on (its bounce was queued, holding the
+    /// path's remaining tokens; otherwise `r.tokens` is what the path returns).
+    fn shade_one(&self, r: &mut PathRay, next: &mut Rays, shadows: &mut Shadows, splats: &mut Splats) -> bool {
+        let (t, n, m) = (r.hit_t, r.hit_normal, r.hit_material);
+        let mat = self.materials[m as usize];
+        let x = r.origin + r.dir * t;
+        let front = n.dot(r.dir) < 0.0;
+        let lights_area = self.lights.area;
+        let seed = self.requests[r.client as usize].seed;
+        // Emission reached by the camera counts in full; reached by a bounce, it shares the
+        // estimate with next-event estimation (multiple importance sampling, power heuristic).
+        if front && mat.emission.max_element() > 0.0 {
+            let w = if r.depth == 1 {
+                1.0
+            } else {
+                let light_pdf = t * t / (lights_area * (-n.dot(r.dir)));
+                power_heuristic(r.bsdf_pdf, light_pdf)
+            };
+            splats.add.push((r.pixel, r.throughput * mat.emission * w));
+            // The splat returns one token, so the film knows to wait for it.
+            splats.closed += 1;
+            r.tokens -= 1;
+        }
+        let ns = if front { n } else { -n };
+        let max_depth = self.max_depth();
+        // A one-sided surface (Mitsuba's bare `diffuse`) reflects nothing from its back.
+        if r.depth >= max_depth || mat.albedo.max_element() <= 0.0 || !(front || mat.two_sided) {
+            return false;
+        }
+        // Next-event estimation: one point on the lights, by area.
+        let (u0, u1, u2) = (
+            uniform(seed, r.pixel, r.sample, r.depth, 10),
+            uniform(seed, r.pixel, r.sample, r.depth, 11),
+            uniform(seed, r.pixel, r.sample, r.depth, 12),
+        );
+        if let Some((p, nl, le)) = self.lights.sample(u0, u1, u2) {
+            let to = p - x;
+            let d2 = to.length_squared();
+            let wi = to / d2.sqrt();
+            let (cos_x, cos_l) = (ns.dot(wi), -nl.dot(wi));
+            if cos_x > 0.0 && cos_l > 0.0 && d2 > 0.0 {
+                let light_pdf = d2 / (lights_area * cos_l);
+                let w = power_heuristic(light_pdf, cos_x / PI);
+                let contribution = r.throughput * mat.albedo * (1.0 / PI) * le * (cos_x / light_pdf * w);
+                let origin = x + ns * EPS;
+                let dist = (p - origin).length();
+                let dir = (p - origin) / dist;
+                let tmax = dist * (1.0 - 1e-4);
+                splats.rays += 1;
+                match next_block(&self.bounds, origin, dir, tmax, None) {
+                    None => {
+                        splats.add.push((r.pixel, contribution));
+                        splats.closed += 1;
+                        r.tokens -= 1;
+                    }
+                    Some((at_entry, at_block)) => {
+                        shadows.push(ShadowRay { client: r.client, pixel: r.pixel, origin, dir, tmax, contribution, at_entry, at_block, tokens: 1 });
+                        r.tokens -= 1;
+                    }
+                }
+            }
+        }
+        // The bounce is one more segment: its hit's emission still counts.
+        if r.depth + 1 > max_depth {
+            return false;
+        }
+        let dir = cosine_dir(ns, uniform(seed, r.pixel, r.sample, r.depth, 20), uniform(seed, r.pixel, r.sample, r.depth, 21));
+        let mut throughput = r.throughput * mat.albedo;
+        let depth = r.depth + 1;
+        if depth >= self.settings.rr_depth {
+            let q = throughput.max_element().min(0.95);
+            if uniform(seed, r.pixel, r.sample, r.depth, 30) >= q {
+                return false;
+            }
+            throughput /= q;
+        }
+        if throughput.max_element() <= 0.0 {
+            return false;
+        }
+        let origin = x + ns * EPS;
+        splats.rays += 1;
+        let Some((at_entry, at_block)) = next_block(&self.bounds, origin, dir, f32::INFINITY, None) else {
+            return false;
+        };
+        debug_assert!(r.tokens > 2, "a path ran out of completion tokens");
+        let bsdf_pdf = ns.dot(dir).max(0.0) / PI;
+        next.push(PathRay {
+            depth,
+            origin,
+            dir,
+            throughput,
+            bsdf_pdf,
+            at_entry,
+            at_block,
+            hit_t: f32::INFINITY,
+            hit_normal: Vec3::ZERO,
+            hit_material: 0,
+            ..*r
+        });
+        true
+    }
+
+    /// ShadowIntersect(block): blocked rays end; the others go on, or add their
+    /// contribution once past the last block.
+    pub fn shadow(&self, ctx: &mut JobCtx) -> Result<(), String> {
+        let block = ctx.input::<SceneBlock>(0);
+        let queue = ctx.input::<Shadows>(1);
+        let (mut next, mut splats) = (Shadows::default(), SplatSet::new(self.requests.len()));
+        for i in 0..queue.len() {
+            let mut r = queue.get(i);
+            let s = splats.of(r.client);
+            if block.kernel.occluded(r.origin, r.dir, 0.0, r.tmax) {
+                s.closed += r.tokens as u128;
+                continue;
+            }
+            match next_block(&self.bounds, r.origin, r.dir, r.tmax, Some((r.at_entry, r.at_block))) {
+                Some((e, b)) => {
+                    (r.at_entry, r.at_block) = (e, b);
+                    next.push(r);
+                }
+                None => {
+                    s.add.push((r.pixel, r.contribution));
+                    s.closed += r.tokens as u128;
+                }
+            }
+        }
+        ctx.consume(1);
+        self.emit(ctx, Rays::default(), Rays::default(), next, splats);
+        Ok(())
+    }
+
+    /// Accumulate: adds splats into the client's film (in place: the film is movable, so
+    /// accumulations of one film never overlap); once every token is back, composes it.
+    pub fn accumulate(&self, ctx: &mut JobCtx) -> Result<(), String> {
+        let mut film = ctx.input::<Film>(0).clone();
+        let splats = ctx.input::<Splats>(1);
+        for &(p, c) in &splats.add {
+            let s = &mut film.sum[p as usize];
+            for k in 0..3 {
+                s[k] += c[k] as f64;
+            }
+        }
+        film.finished += splats.finished;
+        film.rays += splats.rays;
+        film.closed += splats.closed;
+        if let Some(p) = &self.settings.progress {
+            p.fetch_add(splats.finished, std::sync::atomic::Ordering::Relaxed);
+        }
+        if film.closed > film.tokens {
+            return Err(format!("film of client {} received {} tokens of {}", film.client, film.closed, film.tokens));
+        }
+        let (complete, c) = (film.closed == film.tokens, film.client as usize);
+        ctx.consume(1);
+        ctx.replace(0, Arc::new(film));
+        if complete {
+            ctx.spawn(SpawnReq {
+                kind: self.kinds().compose,
+                inputs: vec![DataRef::Existing(self.film_ids[c])],
+                after: vec![],
+                output_estimate: Bytes::ZERO,
+            });
+        }
+        Ok(())
+    }
+
+    /// AdditiveCompose: the client's frame from its film (sums over samples to radiance).
+    pub fn compose(&self, ctx: &mut JobCtx) -> Result<(), String> {
+        let mut film = ctx.input::<Film>(0).clone();
+        let k = 1.0 / film.spp.max(1) as f64;
+        film.frame = Some(film.sum.iter().map(|s| [(s[0] * k) as f32, (s[1] * k) as f32, (s[2] * k) as f32]).collect());
+        ctx.replace(0, Arc::new(film));
+        Ok(())
+    }
+}

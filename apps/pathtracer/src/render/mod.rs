@@ -1,0 +1,262 @@
+//! Path tracing as jobs on the runtime (Fig. 3): every ray batch is a job the scheduler
+//! placed. `kernels` lists the jobs and their inputs; `queues` the SoA ray queues;
+//! `predictor` the job predictor of Sec. 5.2.
+//!
+//! Rays visit the blocks their path crosses in order of entry distance; a hit is final once
+//! no later block can be entered before it. Random numbers are keyed by (pixel, sample,
+//! depth, purpose) and the client's seed, so an image does not depend on scheduling, blocks
+//! or devices. Several image requests (clients), each with its own camera, sample count and
+//! seed, can be in flight in one run; each has its own film.
+
+mod kernels;
+pub mod predictor;
+pub mod queues;
+mod sampling;
+
+pub use kernels::RAY_BYTES;
+
+use crate::block::SceneBlock;
+use crate::camera::Camera;
+use crate::partition::partition;
+use crate::scene::{Lights, Material, Scene};
+use glam::Vec3;
+use kairos_runtime::*;
+use kernels::{Classes, Kinds, Shared};
+use queues::TOKENS_PER_SAMPLE;
+use std::sync::Arc;
+
+#[derive(Clone, Debug)]
+pub struct RenderSettings {
+    pub spp: u32,
+    /// Maximum path segments, Mitsuba's `max_depth` (-1: unlimited).
+    pub max_depth: i32,
+    /// Russian roulette from this path depth on (Mitsuba's `rr_depth`, 5 by default).
+    pub rr_depth: u32,
+    pub blocks: usize,
+    pub seed: u64,
+    /// Pixels per `generate` job.
+    pub tile: u32,
+    /// Counts samples whose paths have ended, as the films receive them (for progress bars).
+    pub progress: Option<Arc<std::sync::atomic::AtomicU64>>,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        RenderSettings { spp: 16, max_depth: 5, rr_depth: 5, blocks: 8, seed: 0, tile: 4096, progress: None }
+    }
+}
+
+/// One client's image request.
+#[derive(Clone, Debug)]
+pub struct Request {
+    pub camera: Camera,
+    pub spp: u32,
+    pub seed: u64,
+}
+
+/// A client's per-pixel sums (f64: summation order changes only the last bits), the counts
+/// of paths that ended (each exactly once) and rays shot, the completion tokens received,
+/// and, once composed, its frame.
+#[derive(Clone, Debug)]
+pub struct Film {
+    pub client: u16,
+    pub width: u32,
+    pub height: u32,
+    pub spp: u32,
+    pub sum: Vec<[f64; 3]>,
+    pub finished: u64,
+    pub rays: u64,
+    pub closed: u128,
+    pub tokens: u128,
+    pub frame: Option<Vec<[f32; 3]>>,
+}
+
+/// A rendered image, linear radiance, row 0 at the top.
+#[derive(Clone, Debug)]
+pub struct Image {
+    pub width: u32,
+    pub height: u32,
+    pub rgb: Vec<[f32; 3]>,
+}
+
+/// What kernels need of a scene besides its blocks.
+#[derive(Clone, Debug)]
+pub struct SceneView {
+    pub materials: Vec<Material>,
+    pub lights: Lights,
+    pub camera: Camera,
+}
+
+/// What a render produced.
+#[derive(Debug)]
+pub struct Rendered {
+    /// One frame per request, in request order.
+    pub images: Vec<Image>,
+    pub report: Report,
+    /// Chrome/Perfetto trace of planned and actual timelines.
+    pub trace: serde_json::Value,
+}
+
+impl Rendered {
+    /// The first (for a single request, the only) frame.
+    pub fn image(&self) -> &Image {
+        &self.images[0]
+    }
+}
+
+/// Renders `scene`, partitioned into `settings.blocks` blocks in memory, on the cluster
+/// `spec` with `opts`.
+pub fn render(scene: Scene, settings: RenderSettings, spec: &ClusterSpec, registry: &Registry, opts: &RunOptions) -> Result<Rendered, RunError> {
+    let parts = partition(&scene.mesh, settings.blocks.max(1));
+    let blocks = parts.iter().enumerate().map(|(i, p)| SceneBlock::build(&scene, i, p)).collect();
+    let view = SceneView { materials: scene.materials, lights: scene.lights, camera: scene.camera };
+    render_blocks(view, blocks, settings, spec, registry, opts)
+}
+
+/// Renders a scene already in blocks (built in memory or read from a block store), one
+/// request: the view's camera at `settings.spp` and `settings.seed`.
+pub fn render_blocks(
+    scene: SceneView,
+    blocks: Vec<SceneBlock>,
+    settings: RenderSettings,
+    spec: &ClusterSpec,
+    registry: &Registry,
+    opts: &RunOptions,
+) -> Result<Rendered, RunError> {
+    let request = Request { camera: scene.camera.clone(), spp: settings.spp, seed: settings.seed };
+    render_requests(scene, blocks, vec![request], settings, spec, registry, opts)
+}
+
+/// Renders several image requests at once on the same blocks. `settings.spp` and
+/// `settings.seed` are not used: each request brings its own.
+pub fn render_requests(
+    scene: SceneView,
+    blocks: Vec<SceneBlock>,
+    requests: Vec<Request>,
+    settings: RenderSettings,
+    spec: &ClusterSpec,
+    registry: &Registry,
+    opts: &RunOptions,
+) -> Result<Rendered, RunError> {
+    if requests.is_empty() || requests.len() > u16::MAX as usize {
+        return Err(RunError::Setup(format!("{} image requests: give from 1 to 65535", requests.len())));
+    }
+    let mut rt = Runtime::new(spec);
+    let home =
+        *rt.dcg().holders("scene").first().ok_or_else(|| {
+            RunError::Setup(format!("no memory of cluster `{}` holds data set `scene`: add `holds = [\"scene\"]` to one", spec.name))
+        })?;
+    let film_class = rt.add_data_class(DataClass { name: "film".into(), semantics: Semantics::Movable, merge: None });
+    let mut film_ids = Vec::new();
+    for (c, r) in requests.iter().enumerate() {
+        let (w, h) = (r.camera.width, r.camera.height);
+        let pixels = w as u64 * h as u64;
+        let film = Film {
+            client: c as u16,
+            width: w,
+            height: h,
+            spp: r.spp,
+            sum: vec![[0.0; 3]; pixels as usize],
+            finished: 0,
+            rays: 0,
+            closed: 0,
+            tokens: pixels as u128 * r.spp as u128 * TOKENS_PER_SAMPLE as u128,
+            frame: None,
+        };
+        let info = DataInfo { name: format!("film{c}"), class: film_class, size: Bytes(pixels * 24), merge_key: 0, tag: None };
+        film_ids.push(rt.add_data(info, Arc::new(film), &[home]));
+    }
+    let merge = |f: fn(Vec<Payload>) -> Payload| -> Option<kairos_runtime::data::MergeFn> { Some(Arc::new(f)) };
+    let classes = Classes {
+        rays: rt.add_data_class(DataClass { name: "rays".into(), semantics: Semantics::Mergeable, merge: merge(queues::merge_rays) }),
+        hits: rt.add_data_class(DataClass { name: "hits".into(), semantics: Semantics::Mergeable, merge: merge(queues::merge_rays) }),
+        shadows: rt.add_data_class(DataClass { name: "shadow-rays".into(), semantics: Semantics::Mergeable, merge: merge(queues::merge_shadows) }),
+        splats: rt.add_data_class(DataClass { name: "splats".into(), semantics: Semantics::Mergeable, merge: merge(queues::merge_splats) }),
+        tiles: rt.add_data_class(DataClass { name: "tile".into(), semantics: Semantics::Movable, merge: None }),
+    };
+    let request_class = rt.add_data_class(DataClass { name: "image-request".into(), semantics: Semantics::Movable, merge: None });
+    let scene_class = rt.add_data_class(DataClass { name: "block".into(), semantics: Semantics::Replicable, merge: None });
+
+    let bounds: Vec<(Vec3, Vec3)> = blocks.iter().map(|b| (b.kernel.lo, b.kernel.hi)).collect();
+    let shared = Arc::new(Shared {
+        materials: scene.materials,
+        lights: scene.lights,
+        requests: requests.clone(),
+        bounds: bounds.clone(),
+        settings: settings.clone(),
+        classes,
+        kinds: Default::default(),
+        block_ids: Default::default(),
+        film_ids: film_ids.clone(),
+    });
+    let mut block_ids = Vec::new();
+    let mut block_bytes = Vec::new();
+    for (i, b) in blocks.into_iter().enumerate() {
+        debug_assert_eq!(b.index, i);
+        let info = DataInfo { name: format!("block{i}"), class: scene_class, size: Bytes(b.bytes()), merge_key: 0, tag: Some("scene".into()) };
+        block_bytes.push(info.size);
+        block_ids.push(rt.add_tagged(info, Arc::new(b))?);
+    }
+    let _ = shared.block_ids.set(block_ids.clone());
+
+    let backends: Vec<String> = vec!["cpu".into(), "empty".into()];
+    // Costs on the reference core: ~1 µs per ray through a block, less to shade or shadow.
+    let per_ray = 1e-6 / RAY_BYTES as f64;
+    let kind = |rt: &mut Runtime, name: &str, f: fn(&Shared, &mut JobCtx) -> Result<(), String>, setup: f64, per_byte: Vec<f64>| {
+        let s = shared.clone();
+        rt.add_kind(JobKind {
+            name: name.into(),
+            backends: backends.clone(),
+            host: Arc::new(move |c: &mut JobCtx| f(&s, c)),
+            cost: ExecParams { setup: Seconds(setup), per_byte },
+        })
+    };
+    let image_request = kind(&mut rt, "image-request", Shared::image_request, 1e-5, vec![0.0]);
+    let kinds = Kinds {
+        generate: kind(&mut rt, "generate", Shared::generate, 2e-5, vec![1e-6]),
+        intersect: kind(&mut rt, "intersect", Shared::intersect, 2e-5, vec![0.0, per_ray]),
+        shade: kind(&mut rt, "shade", Shared::shade, 2e-5, vec![per_ray * 0.5]),
+        shadow: kind(&mut rt, "shadow", Shared::shadow, 2e-5, vec![0.0, per_ray * 0.5]),
+        accumulate: kind(&mut rt, "accumulate", Shared::accumulate, 1e-5, vec![1e-10, 1e-8]),
+        compose: kind(&mut rt, "compose", Shared::compose, 1e-5, vec![1e-9]),
+    };
+    let _ = shared.kinds.set(kinds);
+    for c in 0..requests.len() {
+        let info = DataInfo { name: format!("request{c}"), class: request_class, size: Bytes(16), merge_key: 0, tag: None };
+        let r = rt.add_data(info, Arc::new(c as u16), &[home]);
+        rt.submit(JobSpec { kind: image_request, inputs: vec![r], output_estimate: Bytes(64), ..Default::default() });
+    }
+    let model = (opts.predict_depth > 0).then(|| predictor::RayFlow::new(&bounds, &block_ids, &block_bytes, kinds));
+    if let Some(m) = &model {
+        rt.set_predictor(Box::new(m.clone()));
+    }
+
+    let kind_names: Vec<String> = rt.kinds().iter().map(|k| k.name.clone()).collect();
+    let dcg = rt.dcg().clone();
+    let out = rt.run(registry, opts)?;
+    let trace = kairos_runtime::trace::chrome_trace(&dcg, &out.schedule, &kind_names);
+    let mut images = Vec::new();
+    let (mut requested, mut accumulated, mut rays) = (0u64, 0u64, 0u64);
+    for (c, &id) in film_ids.iter().enumerate() {
+        let film = out.payload(id).ok_or_else(|| RunError::Internal(format!("the film of client {c} is nowhere at the end of the run")))?;
+        let film = film.downcast_ref::<Film>().ok_or_else(|| RunError::Internal("a film block holds something else".into()))?;
+        let frame = film.frame.clone().ok_or_else(|| {
+            RunError::Internal(format!("client {c}'s frame was never composed: {} of {} completion tokens arrived", film.closed, film.tokens))
+        })?;
+        requested += film.width as u64 * film.height as u64 * film.spp as u64;
+        accumulated += film.finished;
+        rays += film.rays;
+        images.push(Image { width: film.width, height: film.height, rgb: frame });
+    }
+    let mut report = out.report;
+    report.app.insert("clients".into(), requests.len().into());
+    report.app.insert("samples_requested".into(), requested.into());
+    report.app.insert("samples_accumulated".into(), accumulated.into());
+    report.app.insert("rays".into(), rays.into());
+    let per_s = if report.makespan_s > 0.0 { rays as f64 / report.makespan_s } else { 0.0 };
+    report.app.insert("rays_per_s".into(), per_s.into());
+    if let Some(m) = &model {
+        report.app.insert("ray_prediction".into(), serde_json::to_value(m.report()).expect("serialisable"));
+    }
+    Ok(Rendered { images, report, trace })
+}

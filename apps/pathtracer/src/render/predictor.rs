@@ -1,0 +1,337 @@
+//! The job predictor of Sec. 5.2: how many rays a job will send to which queue.
+//!
+//! For each kind of ray job and block (`intersect(b)`, `shadow(b)`; `generate` and `shade`
+//! read no block) the model keeps, per queue it feeds, the rays it sends there per ray it
+//! reads, as a running average of past jobs (the last `1/RATE` of them, after a plain mean
+//! over the first ones). Their sums are the paper's parameters: the hit ratio α of a block
+//! (rays of `intersect(b)` that end in `shade`), the survival β of shading (bounces per hit)
+//! and the shadow-ray ratio. Before a job of some kind and block has been seen, the prior is
+//! the paper's: rays leave a block for its neighbours (blocks whose bounds touch it) in
+//! proportion to their surface area, and new rays start in any block in proportion to its.
+//! Predictions are recursive: the runtime asks again for predicted jobs, to the depth the
+//! user sets (`RunOptions::predict_depth`).
+//!
+//! Accuracy, in the report: per finished job that had predictions, the predicted and actual
+//! rays per queue; `ray_accuracy` = Σ min(predicted, actual) / Σ max(predicted, actual) over
+//! all queues (1: exact; a missed queue and a phantom one both count against it).
+
+use super::kernels::{Kinds, RAY_BYTES};
+use glam::Vec3;
+use kairos_runtime::*;
+use parking_lot::Mutex;
+use std::collections::HashMap;
+use std::sync::Arc;
+
+/// Weight of the newest job in the running averages once past the first `1/RATE` jobs.
+const RATE: f64 = 0.1;
+/// Queues expected to receive fewer rays than this, or less than `MIN_SHARE` of the job's,
+/// are not predicted: a job that small is not worth planning ahead for.
+const MIN_RAYS: f64 = 32.0;
+const MIN_SHARE: f64 = 0.01;
+
+/// A queue: a kind of ray job, and the block it reads (none for `generate` and `shade`).
+type Queue = (KindId, Option<usize>);
+
+#[derive(Debug, Default, Clone)]
+struct Row {
+    per_ray: HashMap<Queue, f64>,
+    jobs: u64,
+}
+
+#[derive(Debug)]
+struct Model {
+    kinds: Kinds,
+    block_of: HashMap<DataId, usize>,
+    block_ids: Vec<DataId>,
+    block_bytes: Vec<Bytes>,
+    /// Surface-area weights to each block's neighbours, and to all blocks (each sums to 1).
+    neighbours: Vec<Vec<(usize, f64)>>,
+    everywhere: Vec<(usize, f64)>,
+    rows: HashMap<Queue, Row>,
+    stats: PredictorReport,
+}
+
+/// The prediction accuracy of a run, as the report gives it.
+#[derive(Debug, Default, Clone, serde::Serialize)]
+pub struct PredictorReport {
+    /// Finished jobs whose predictions were checked.
+    pub jobs_checked: u64,
+    pub predicted_rays: u64,
+    pub actual_rays: u64,
+    pub ray_accuracy: f64,
+    /// Σ min and Σ max behind `ray_accuracy`.
+    #[serde(skip)]
+    matched_rays: f64,
+    #[serde(skip)]
+    union_rays: f64,
+    /// The learnt hit ratio α per block (−1: never observed).
+    pub alpha: Vec<f64>,
+    /// Bounces and shadow rays per shaded hit (β and the shadow ratio).
+    pub beta: f64,
+    pub shadow_ratio: f64,
+}
+
+/// The predictor; clones share one model, so the render can read what the runtime's copy
+/// learnt.
+#[derive(Debug, Clone)]
+pub struct RayFlow(Arc<Mutex<Model>>);
+
+fn area((lo, hi): (Vec3, Vec3)) -> f64 {
+    let d = (hi - lo).max(Vec3::ZERO);
+    2.0 * (d.x * d.y + d.y * d.z + d.z * d.x) as f64
+}
+
+fn normalised(v: Vec<(usize, f64)>) -> Vec<(usize, f64)> {
+    let total: f64 = v.iter().map(|x| x.1).sum();
+    if total <= 0.0 {
+        let n = v.len().max(1) as f64;
+        return v.into_iter().map(|(i, _)| (i, 1.0 / n)).collect();
+    }
+    v.into_iter().map(|(i, w)| (i, w / total)).collect()
+}
+
+impl RayFlow {
+    pub fn new(bounds: &[(Vec3, Vec3)], block_ids: &[DataId], block_bytes: &[Bytes], kinds: Kinds) -> RayFlow {
+        let touch = |a: (Vec3, Vec3), b: (Vec3, Vec3)| {
+            let pad = (a.1 - a.0).length().max((b.1 - b.0).length()) * 0.01;
+            (a.0 - pad).cmple(b.1).all() && (b.0 - pad).cmple(a.1).all()
+        };
+        let neighbours = (0..bounds.len())
+            .map(|b| {
+                let n: Vec<(usize, f64)> =
+                    (0..bounds.len()).filter(|&j| j != b && touch(bounds[b], bounds[j])).map(|j| (j, area(bounds[j]))).collect();
+                normalised(n)
+            })
+            .collect();
+        let everywhere = normalised((0..bounds.len()).map(|j| (j, area(bounds[j]))).collect());
+        let model = Model {
+            kinds,
+            block_of: block_ids.iter().enumerate().map(|(i, &d)| (d, i)).collect(),
+            block_ids: block_ids.to_vec(),
+            block_bytes: block_bytes.to_vec(),
+            neighbours,
+            everywhere,
+            rows: HashMap::new(),
+            stats: PredictorReport::default(),
+        };
+        RayFlow(Arc::new(Mutex::new(model)))
+    }
+
+    pub fn report(&self) -> PredictorReport {
+        let m = self.0.lock();
+        let mut r = m.stats.clone();
+        r.ray_accuracy = if r.union_rays > 0.0 { r.matched_rays / r.union_rays } else { 0.0 };
+        let k = m.kinds;
+        r.alpha = (0..m.block_ids.len())
+            .map(|b| m.rows.get(&(k.intersect, Some(b))).map_or(-1.0, |row| row.per_ray.get(&(k.shade, None)).copied().unwrap_or(0.0)))
+            .collect();
+        if let Some(row) = m.rows.get(&(k.shade, None)) {
+            r.beta = row.per_ray.iter().filter(|(q, _)| q.0 == k.intersect).map(|x| x.1).sum();
+            r.shadow_ratio = row.per_ray.iter().filter(|(q, _)| q.0 == k.shadow).map(|x| x.1).sum();
+        }
+        r
+    }
+}
+
+impl Model {
+    /// The queue a job reads, and how many rays it holds (predicted jobs carry their
+    /// predicted sizes instead of a queue).
+    fn queue_of(&self, job: &Job, data: &DataTable) -> Option<(Queue, f64)> {
+        let k = self.kinds;
+        let last_size = || match &job.size_hint {
+            Some(h) => h.last().copied().unwrap_or(Bytes::ZERO),
+            None => job.inputs.last().map_or(Bytes::ZERO, |&x| data.size(x)),
+        };
+        let rays = |b: Bytes| b.0 as f64 / RAY_BYTES as f64;
+        if job.kind == k.generate {
+            Some(((k.generate, None), rays(job.output_estimate)))
+        } else if job.kind == k.shade {
+            Some(((k.shade, None), rays(last_size())))
+        } else if job.kind == k.intersect || job.kind == k.shadow {
+            let b = *self.block_of.get(job.inputs.first()?)?;
+            Some(((job.kind, Some(b)), rays(last_size())))
+        } else {
+            None
+        }
+    }
+
+    /// Rays per ray read into each queue: learnt, or the surface-area prior.
+    fn row(&self, q: Queue) -> HashMap<Queue, f64> {
+        if let Some(r) = self.rows.get(&q) {
+            return r.per_ray.clone();
+        }
+        let k = self.kinds;
+        fn spread(kind: KindId, share: f64, over: &[(usize, f64)]) -> impl Iterator<Item = (Queue, f64)> + '_ {
+            over.iter().map(move |&(j, w)| ((kind, Some(j)), share * w))
+        }
+        match q {
+            (kind, Some(b)) if kind == k.intersect => {
+                let mut row: HashMap<Queue, f64> = spread(k.intersect, 0.5, &self.neighbours[b]).collect();
+                row.insert((k.shade, None), 0.5);
+                row
+            }
+            (kind, Some(b)) if kind == k.shadow => spread(k.shadow, 0.5, &self.neighbours[b]).collect(),
+            (kind, None) if kind == k.shade => spread(k.intersect, 0.7, &self.everywhere).chain(spread(k.shadow, 0.8, &self.everywhere)).collect(),
+            _ => spread(k.intersect, 1.0, &self.everywhere).collect(),
+        }
+    }
+
+    /// What `spawned` sent to each queue, in rays.
+    fn actual(&self, spawned: &[Spawned]) -> HashMap<Queue, f64> {
+        let k = self.kinds;
+        let mut out: HashMap<Queue, f64> = HashMap::new();
+        for s in spawned {
+            let q = if s.kind == k.shade {
+                (k.shade, None)
+            } else if s.kind == k.intersect || s.kind == k.shadow {
+                match s.existing.first().and_then(|d| self.block_of.get(d)) {
+                    Some(&b) => (s.kind, Some(b)),
+                    None => continue,
+                }
+            } else {
+                continue;
+            };
+            *out.entry(q).or_default() += s.sizes.last().map_or(0.0, |b| b.0 as f64 / RAY_BYTES as f64);
+        }
+        out
+    }
+
+    fn prediction(&self, q: Queue, rays: f64) -> Prediction {
+        let bytes = Bytes((rays * RAY_BYTES as f64).round() as u64);
+        match q.1 {
+            Some(b) => Prediction { kind: q.0, inputs: vec![self.block_ids[b]], sizes: vec![self.block_bytes[b], bytes] },
+            None => Prediction { kind: q.0, inputs: vec![], sizes: vec![bytes] },
+        }
+    }
+
+    /// The queue a prediction names and its predicted rays.
+    fn predicted_queue(&self, p: &Prediction) -> Option<(Queue, f64)> {
+        let rays = p.sizes.last()?.0 as f64 / RAY_BYTES as f64;
+        match p.inputs.first() {
+            Some(d) => Some(((p.kind, Some(*self.block_of.get(d)?)), rays)),
+            None => Some(((p.kind, None), rays)),
+        }
+    }
+}
+
+impl Predictor for RayFlow {
+    fn predict(&mut self, job: &Job, data: &DataTable) -> Vec<Prediction> {
+        let m = self.0.lock();
+        let Some((q, rays)) = m.queue_of(job, data) else { return Vec::new() };
+        let mut out: Vec<(Queue, f64)> =
+            m.row(q).into_iter().map(|(c, per)| (c, per * rays)).filter(|&(_, r)| r >= MIN_RAYS && r >= MIN_SHARE * rays).collect();
+        out.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+        out.into_iter().map(|(c, r)| m.prediction(c, r)).collect()
+    }
+
+    fn observe(&mut self, job: &Job, spawned: &[Spawned], predicted: &[Prediction], data: &DataTable) {
+        let mut m = self.0.lock();
+        let Some((q, rays)) = m.queue_of(job, data) else { return };
+        if rays <= 0.0 {
+            return;
+        }
+        let actual = m.actual(spawned);
+        if !predicted.is_empty() {
+            let mut p: HashMap<Queue, f64> = HashMap::new();
+            for pr in predicted {
+                if let Some((pq, r)) = m.predicted_queue(pr) {
+                    *p.entry(pq).or_default() += r;
+                }
+            }
+            let s = &mut m.stats;
+            s.jobs_checked += 1;
+            s.predicted_rays += p.values().sum::<f64>().round() as u64;
+            s.actual_rays += actual.values().sum::<f64>().round() as u64;
+            for (k, &a) in &actual {
+                let pk = p.get(k).copied().unwrap_or(0.0);
+                s.matched_rays += pk.min(a);
+                s.union_rays += pk.max(a);
+            }
+            for (k, &pk) in &p {
+                if !actual.contains_key(k) {
+                    s.union_rays += pk;
+                }
+            }
+        }
+        let row = m.rows.entry(q).or_default();
+        row.jobs += 1;
+        let w = (1.0 / row.jobs as f64).max(RATE);
+        for v in row.per_ray.values_mut() {
+            *v *= 1.0 - w;
+        }
+        for (k, a) in actual {
+            *row.per_ray.entry(k).or_default() += w * a / rays;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn kinds() -> Kinds {
+        Kinds { generate: KindId(1), intersect: KindId(2), shade: KindId(3), shadow: KindId(4), accumulate: KindId(5), compose: KindId(6) }
+    }
+
+    /// Three unit blocks in a row along x; the middle one touches both others.
+    fn flow() -> RayFlow {
+        let b = |x: f32| (Vec3::new(x, 0.0, 0.0), Vec3::new(x + 1.0, 1.0, 1.0));
+        RayFlow::new(&[b(0.0), b(1.0), b(2.0)], &[DataId(10), DataId(11), DataId(12)], &[Bytes(1000); 3], kinds())
+    }
+
+    fn job(kind: KindId, block: Option<u32>, rays: u64) -> Job {
+        Job {
+            id: JobId(0),
+            kind,
+            inputs: block.map(|b| vec![DataId(10 + b)]).unwrap_or_default(),
+            after: vec![],
+            output_estimate: Bytes::ZERO,
+            size_hint: Some(vec![Bytes(rays * RAY_BYTES)]),
+            parent: None,
+            predicted: true,
+            enqueued: Seconds::ZERO,
+            state: kairos_runtime::job::JobState::Queued,
+        }
+    }
+
+    fn spawned(kind: KindId, block: Option<u32>, rays: u64) -> Spawned {
+        Spawned { kind, existing: block.map(|b| vec![DataId(10 + b)]).unwrap_or_default(), sizes: vec![Bytes(rays * RAY_BYTES)] }
+    }
+
+    fn rays_to(p: &[Prediction], kind: KindId, block: Option<u32>) -> f64 {
+        p.iter()
+            .filter(|x| x.kind == kind && x.inputs.first().copied() == block.map(|b| DataId(10 + b)))
+            .map(|x| x.sizes.last().unwrap().0 as f64 / RAY_BYTES as f64)
+            .sum()
+    }
+
+    #[test]
+    fn the_prior_sends_rays_to_neighbours_by_surface_area() {
+        let (mut f, k, data) = (flow(), kinds(), DataTable::default());
+        let p = f.predict(&job(k.intersect, Some(1), 1000), &data);
+        assert_eq!(rays_to(&p, k.shade, None), 500.0);
+        assert_eq!(rays_to(&p, k.intersect, Some(0)), 250.0);
+        assert_eq!(rays_to(&p, k.intersect, Some(2)), 250.0);
+        assert_eq!(rays_to(&p, k.intersect, Some(1)), 0.0, "rays leaving a block do not re-enter it");
+    }
+
+    #[test]
+    fn a_steady_flow_is_learnt_exactly_and_scored() {
+        let (mut f, k, data) = (flow(), kinds(), DataTable::default());
+        let real = [spawned(k.shade, None, 600), spawned(k.intersect, Some(1), 400), spawned(k.accumulate, None, 3)];
+        for _ in 0..5 {
+            let predicted = f.predict(&job(k.intersect, Some(0), 1000), &data);
+            f.observe(&job(k.intersect, Some(0), 1000), &real, &predicted, &data);
+        }
+        let p = f.predict(&job(k.intersect, Some(0), 2000), &data);
+        assert!((rays_to(&p, k.shade, None) - 1200.0).abs() < 1e-6);
+        assert!((rays_to(&p, k.intersect, Some(1)) - 800.0).abs() < 1e-6);
+        let r = f.report();
+        assert_eq!(r.jobs_checked, 5);
+        assert!((r.alpha[0] - 0.6).abs() < 1e-9 && r.alpha[1] == -1.0, "{:?}", r.alpha);
+        // The first check used the prior (500 to shade, all 500 others to block 1): 900 of
+        // 1100; the four after it were exact.
+        let want = (900.0 + 4.0 * 1000.0) / (1100.0 + 4.0 * 1000.0);
+        assert!((r.ray_accuracy - want).abs() < 1e-9, "{} vs {want}", r.ray_accuracy);
+    }
+}
