@@ -13,7 +13,9 @@
 //!
 //! Accuracy, in the report: per finished job that had predictions, the predicted and actual
 //! rays per queue; `ray_accuracy` = Σ min(predicted, actual) / Σ max(predicted, actual) over
-//! all queues (1: exact; a missed queue and a phantom one both count against it).
+//! all queues (1: exact; a missed queue and a phantom one both count against it). A job's
+//! queue can grow by merging between its prediction and its run; predictions are scaled by
+//! that growth first, so the figure measures the model's rates.
 
 use super::kernels::{Kinds, RAY_BYTES};
 use glam::Vec3;
@@ -48,6 +50,9 @@ struct Model {
     neighbours: Vec<Vec<(usize, f64)>>,
     everywhere: Vec<(usize, f64)>,
     rows: HashMap<Queue, Row>,
+    /// Rays each job read when it was predicted from: its queue may grow by merging before
+    /// it runs, and accuracy compares rates, not the sizes of queues that kept growing.
+    read_at_prediction: HashMap<JobId, f64>,
     stats: PredictorReport,
 }
 
@@ -112,6 +117,7 @@ impl RayFlow {
             neighbours,
             everywhere,
             rows: HashMap::new(),
+            read_at_prediction: HashMap::new(),
             stats: PredictorReport::default(),
         };
         RayFlow(Arc::new(Mutex::new(model)))
@@ -216,8 +222,11 @@ impl Model {
 
 impl Predictor for RayFlow {
     fn predict(&mut self, job: &Job, data: &DataTable) -> Vec<Prediction> {
-        let m = self.0.lock();
+        let mut m = self.0.lock();
         let Some((q, rays)) = m.queue_of(job, data) else { return Vec::new() };
+        if !job.predicted {
+            m.read_at_prediction.insert(job.id, rays);
+        }
         let mut out: Vec<(Queue, f64)> =
             m.row(q).into_iter().map(|(c, per)| (c, per * rays)).filter(|&(_, r)| r >= MIN_RAYS && r >= MIN_SHARE * rays).collect();
         out.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
@@ -231,11 +240,13 @@ impl Predictor for RayFlow {
             return;
         }
         let actual = m.actual(spawned);
+        let then = m.read_at_prediction.remove(&job.id);
         if !predicted.is_empty() {
+            let scale = then.filter(|&t| t > 0.0).map_or(1.0, |t| rays / t);
             let mut p: HashMap<Queue, f64> = HashMap::new();
             for pr in predicted {
                 if let Some((pq, r)) = m.predicted_queue(pr) {
-                    *p.entry(pq).or_default() += r;
+                    *p.entry(pq).or_default() += r * scale;
                 }
             }
             let s = &mut m.stats;
