@@ -96,19 +96,24 @@ impl Shared {
         if self.settings.max_depth < 0 { u32::MAX } else { self.settings.max_depth as u32 }
     }
 
-    /// Sends rays to their blocks' queues, hits to shading, shadow rays to their blocks, and
-    /// splats to their films.
-    fn emit(&self, ctx: &mut JobCtx, rays: Rays, hits: Rays, shadows: Shadows, splats: SplatSet) {
-        let k = self.kinds();
-        let nb = self.bounds.len();
-        let mut by_block: Vec<Rays> = vec![Rays::default(); nb];
-        for r in rays.iter() {
-            by_block[r.at_block as usize].push(r);
+    /// Indices of `at_block` by block, for splitting a queue with `gather`.
+    fn by_block(&self, at_block: &[u16], pick: impl Fn(usize) -> bool) -> Vec<Vec<u32>> {
+        let mut lists = vec![Vec::new(); self.bounds.len()];
+        for (i, &b) in at_block.iter().enumerate() {
+            if pick(i) {
+                lists[b as usize].push(i as u32);
+            }
         }
-        for (b, q) in by_block.into_iter().enumerate().filter(|(_, q)| !q.is_empty()) {
-            let size = Bytes(q.len() as u64 * RAY_BYTES);
+        lists
+    }
+
+    /// Queues `rays[idx]` for each block's `intersect`.
+    fn emit_rays(&self, ctx: &mut JobCtx, rays: &Rays, lists: Vec<Vec<u32>>) {
+        let k = self.kinds();
+        for (b, idx) in lists.into_iter().enumerate().filter(|(_, l)| !l.is_empty()) {
+            let size = Bytes(idx.len() as u64 * RAY_BYTES);
             let info = DataInfo { name: format!("rays{b}"), class: self.classes.rays, size, merge_key: b as u64, tag: None };
-            let q = ctx.create(info, Arc::new(q));
+            let q = ctx.create(info, Arc::new(rays.gather(&idx)));
             ctx.spawn(SpawnReq {
                 kind: k.intersect,
                 inputs: vec![DataRef::Existing(self.blocks()[b]), q],
@@ -116,22 +121,31 @@ impl Shared {
                 output_estimate: Bytes(size.0 * 2),
             });
         }
-        if !hits.is_empty() {
-            let size = Bytes(hits.len() as u64 * RAY_BYTES);
-            let info = DataInfo { name: "hits".into(), class: self.classes.hits, size, merge_key: 0, tag: None };
-            let q = ctx.create(info, Arc::new(hits));
-            ctx.spawn(SpawnReq { kind: k.shade, inputs: vec![q], after: vec![], output_estimate: Bytes(size.0 * 2) });
+    }
+
+    fn emit_hits(&self, ctx: &mut JobCtx, hits: Rays) {
+        if hits.is_empty() {
+            return;
         }
-        let mut by_block: Vec<Shadows> = vec![Shadows::default(); nb];
-        for r in shadows.iter() {
-            by_block[r.at_block as usize].push(r);
-        }
-        for (b, q) in by_block.into_iter().enumerate().filter(|(_, q)| !q.is_empty()) {
-            let size = Bytes(q.len() as u64 * RAY_BYTES);
+        let size = Bytes(hits.len() as u64 * RAY_BYTES);
+        let info = DataInfo { name: "hits".into(), class: self.classes.hits, size, merge_key: 0, tag: None };
+        let q = ctx.create(info, Arc::new(hits));
+        ctx.spawn(SpawnReq { kind: self.kinds().shade, inputs: vec![q], after: vec![], output_estimate: Bytes(size.0 * 2) });
+    }
+
+    /// Queues `shadows[idx]` for each block's `shadow`.
+    fn emit_shadows(&self, ctx: &mut JobCtx, shadows: &Shadows, lists: Vec<Vec<u32>>) {
+        let k = self.kinds();
+        for (b, idx) in lists.into_iter().enumerate().filter(|(_, l)| !l.is_empty()) {
+            let size = Bytes(idx.len() as u64 * RAY_BYTES);
             let info = DataInfo { name: format!("shadows{b}"), class: self.classes.shadows, size, merge_key: b as u64, tag: None };
-            let q = ctx.create(info, Arc::new(q));
+            let q = ctx.create(info, Arc::new(shadows.gather(&idx)));
             ctx.spawn(SpawnReq { kind: k.shadow, inputs: vec![DataRef::Existing(self.blocks()[b]), q], after: vec![], output_estimate: size });
         }
+    }
+
+    fn emit_splats(&self, ctx: &mut JobCtx, splats: SplatSet) {
+        let k = self.kinds();
         for (c, s) in splats.0.into_iter().enumerate().filter(|(_, s)| !s.is_empty()) {
             let size = Bytes(s.add.len() as u64 * 16 + 32);
             let info = DataInfo { name: format!("splats{c}"), class: self.classes.splats, size, merge_key: c as u64, tag: None };
@@ -173,7 +187,7 @@ impl Shared {
         let tile = ctx.input::<Tile>(0).clone();
         let req = &self.requests[tile.client as usize];
         let cam = &req.camera;
-        let mut rays = Rays::default();
+        let mut rays = Rays::with_capacity((tile.pixels * req.spp) as usize);
         let mut splats = SplatSet::new(self.requests.len());
         let s = splats.of(tile.client);
         for p in tile.first_pixel..tile.first_pixel + tile.pixels {
@@ -212,7 +226,9 @@ impl Shared {
             }
         }
         ctx.consume(0);
-        self.emit(ctx, rays, Rays::default(), Shadows::default(), splats);
+        let lists = self.by_block(&rays.at_block, |_| true);
+        self.emit_rays(ctx, &rays, lists);
+        self.emit_splats(ctx, splats);
         Ok(())
     }
 
@@ -220,36 +236,43 @@ impl Shared {
     /// go on to the next block along them, final hits to shading, misses end.
     pub fn intersect(&self, ctx: &mut JobCtx) -> Result<(), String> {
         let block = ctx.input::<SceneBlock>(0);
-        let queue = ctx.input::<Rays>(1);
-        let (mut next, mut hits, mut splats) = (Rays::default(), Rays::default(), SplatSet::new(self.requests.len()));
-        for i in 0..queue.len() {
-            let mut r = queue.get(i);
-            debug_assert_eq!(r.at_block as usize, block.index);
-            if let Some(h) = block.kernel.closest(r.origin, r.dir, EPS, r.hit_t) {
-                r.hit_t = h.t;
-                r.hit_normal = block.normal[h.local as usize];
-                r.hit_material = block.material[h.local as usize];
+        // The queue with its hits and positions brought up to date, then split by gathering.
+        let mut q = ctx.input::<Rays>(1).clone();
+        let mut splats = SplatSet::new(self.requests.len());
+        let (mut going, mut hits) = (vec![false; q.len()], Vec::new());
+        for i in 0..q.len() {
+            debug_assert_eq!(q.at_block[i] as usize, block.index);
+            let (o, d) = (q.origin[i], q.dir[i]);
+            if let Some(h) = block.kernel.closest(o, d, EPS, q.hit_t[i]) {
+                q.hit_t[i] = h.t;
+                q.hit_normal[i] = block.normal[h.local as usize];
+                q.hit_material[i] = block.material[h.local as usize];
             }
-            if let Some((e, b)) = next_block(&self.bounds, r.origin, r.dir, r.hit_t, Some((r.at_entry, r.at_block))).filter(|n| n.0 < r.hit_t) {
-                (r.at_entry, r.at_block) = (e, b);
-                next.push(r);
-            } else if r.hit_t.is_finite() {
-                hits.push(r);
+            let t = q.hit_t[i];
+            if let Some((e, b)) = next_block(&self.bounds, o, d, t, Some((q.at_entry[i], q.at_block[i]))).filter(|n| n.0 < t) {
+                (q.at_entry[i], q.at_block[i]) = (e, b);
+                going[i] = true;
+            } else if t.is_finite() {
+                hits.push(i as u32);
             } else {
-                let s = splats.of(r.client);
+                let s = splats.of(q.client[i]);
                 s.finished += 1;
-                s.closed += r.tokens as u128;
+                s.closed += q.tokens[i] as u128;
             }
         }
         ctx.consume(1);
-        self.emit(ctx, next, hits, Shadows::default(), splats);
+        let lists = self.by_block(&q.at_block, |i| going[i]);
+        self.emit_rays(ctx, &q, lists);
+        self.emit_hits(ctx, q.gather(&hits));
+        self.emit_splats(ctx, splats);
         Ok(())
     }
 
     /// Shade: emission, next-event estimation and the bounce of every final hit.
     pub fn shade(&self, ctx: &mut JobCtx) -> Result<(), String> {
         let queue = ctx.input::<Rays>(0);
-        let (mut next, mut shadows, mut splats) = (Rays::default(), Shadows::default(), SplatSet::new(self.requests.len()));
+        let (mut next, mut shadows) = (Rays::with_capacity(queue.len()), Shadows::with_capacity(queue.len()));
+        let mut splats = SplatSet::new(self.requests.len());
         for i in 0..queue.len() {
             let mut r = queue.get(i);
             let s = splats.of(r.client);
@@ -260,7 +283,11 @@ impl Shared {
             }
         }
         ctx.consume(0);
-        self.emit(ctx, next, Rays::default(), shadows, splats);
+        let lists = self.by_block(&next.at_block, |_| true);
+        self.emit_rays(ctx, &next, lists);
+        let lists = self.by_block(&shadows.at_block, |_| true);
+        self.emit_shadows(ctx, &shadows, lists);
+        self.emit_splats(ctx, splats);
         Ok(())
     }
 
@@ -370,28 +397,31 @@ impl Shared {
     /// contribution once past the last block.
     pub fn shadow(&self, ctx: &mut JobCtx) -> Result<(), String> {
         let block = ctx.input::<SceneBlock>(0);
-        let queue = ctx.input::<Shadows>(1);
-        let (mut next, mut splats) = (Shadows::default(), SplatSet::new(self.requests.len()));
-        for i in 0..queue.len() {
-            let mut r = queue.get(i);
-            let s = splats.of(r.client);
-            if block.kernel.occluded(r.origin, r.dir, 0.0, r.tmax) {
-                s.closed += r.tokens as u128;
+        let mut q = ctx.input::<Shadows>(1).clone();
+        let mut splats = SplatSet::new(self.requests.len());
+        let mut going = vec![false; q.len()];
+        for i in 0..q.len() {
+            let s = splats.of(q.client[i]);
+            let (o, d, tmax) = (q.origin[i], q.dir[i], q.tmax[i]);
+            if block.kernel.occluded(o, d, 0.0, tmax) {
+                s.closed += q.tokens[i] as u128;
                 continue;
             }
-            match next_block(&self.bounds, r.origin, r.dir, r.tmax, Some((r.at_entry, r.at_block))) {
+            match next_block(&self.bounds, o, d, tmax, Some((q.at_entry[i], q.at_block[i]))) {
                 Some((e, b)) => {
-                    (r.at_entry, r.at_block) = (e, b);
-                    next.push(r);
+                    (q.at_entry[i], q.at_block[i]) = (e, b);
+                    going[i] = true;
                 }
                 None => {
-                    s.add.push((r.pixel, r.contribution));
-                    s.closed += r.tokens as u128;
+                    s.add.push((q.pixel[i], q.contribution[i]));
+                    s.closed += q.tokens[i] as u128;
                 }
             }
         }
         ctx.consume(1);
-        self.emit(ctx, Rays::default(), Rays::default(), next, splats);
+        let lists = self.by_block(&q.at_block, |i| going[i]);
+        self.emit_shadows(ctx, &q, lists);
+        self.emit_splats(ctx, splats);
         Ok(())
     }
 

@@ -36,6 +36,13 @@ macro_rules! soa {
             pub fn iter(&self) -> impl Iterator<Item = $item> + '_ {
                 (0..self.len()).map(|i| self.get(i))
             }
+            pub fn with_capacity(n: usize) -> $queue {
+                $queue { $($field: Vec::with_capacity(n)),* }
+            }
+            /// The elements at `idx`, in that order: one pass per field.
+            pub fn gather(&self, idx: &[u32]) -> $queue {
+                $queue { $($field: idx.iter().map(|&i| self.$field[i as usize]).collect()),* }
+            }
         }
     };
     (@first $s:ident $f:ident $($rest:ident)*) => { $s.$f };
@@ -165,5 +172,7 @@ mod tests {
         assert_eq!(m.len(), 3);
         assert_eq!(m.iter().map(|r| r.pixel).collect::<Vec<_>>(), vec![0, 1, 2]);
         assert_eq!(m.get(2), ray(2));
+        let g = m.gather(&[2, 0]);
+        assert_eq!((g.len(), g.get(0), g.get(1)), (2, ray(2), ray(0)));
     }
 }
