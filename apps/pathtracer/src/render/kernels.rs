@@ -13,7 +13,8 @@
 //! Queues are merged per (kind, block) where they wait; hit queues and splats per client film.
 
 use super::queues::{PathRay, Rays, ShadowRay, Shadows, Splats, TOKENS_PER_SAMPLE};
-use super::sampling::{cosine_dir, next_block, power_heuristic, uniform};
+use super::sampling::{cosine_dir, power_heuristic, uniform};
+use super::top::TopLevel;
 use super::{Film, RenderSettings, Request};
 use crate::block::SceneBlock;
 use crate::scene::{Lights, Material};
@@ -59,7 +60,7 @@ pub struct Shared {
     pub materials: Vec<Material>,
     pub lights: Lights,
     pub requests: Vec<Request>,
-    pub bounds: Vec<(Vec3, Vec3)>,
+    pub top: TopLevel,
     pub settings: RenderSettings,
     pub classes: Classes,
     pub kinds: OnceLock<Kinds>,
@@ -69,7 +70,7 @@ pub struct Shared {
 
 impl std::fmt::Debug for Shared {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Shared").field("blocks", &self.bounds.len()).field("clients", &self.requests.len()).finish()
+        f.debug_struct("Shared").field("blocks", &self.top.bounds().len()).field("clients", &self.requests.len()).finish()
     }
 }
 
@@ -98,7 +99,7 @@ impl Shared {
 
     /// Indices of `at_block` by block, for splitting a queue with `gather`.
     fn by_block(&self, at_block: &[u16], pick: impl Fn(usize) -> bool) -> Vec<Vec<u32>> {
-        let mut lists = vec![Vec::new(); self.bounds.len()];
+        let mut lists = vec![Vec::new(); self.top.bounds().len()];
         for (i, &b) in at_block.iter().enumerate() {
             if pick(i) {
                 lists[b as usize].push(i as u32);
@@ -202,7 +203,7 @@ impl Shared {
                 let py = y as f32 + uniform(req.seed, p, sample, 0, 2);
                 let dir = cam.direction(px, py);
                 s.rays += 1;
-                let Some((at_entry, at_block)) = next_block(&self.bounds, cam.origin, dir, f32::INFINITY, None) else {
+                let Some((at_entry, at_block)) = self.top.next(cam.origin, dir, f32::INFINITY, None) else {
                     s.finished += 1;
                     s.closed += TOKENS_PER_SAMPLE as u128;
                     continue;
@@ -249,7 +250,7 @@ impl Shared {
                 q.hit_material[i] = block.material[h.local as usize];
             }
             let t = q.hit_t[i];
-            if let Some((e, b)) = next_block(&self.bounds, o, d, t, Some((q.at_entry[i], q.at_block[i]))).filter(|n| n.0 < t) {
+            if let Some((e, b)) = self.top.next(o, d, t, Some((q.at_entry[i], q.at_block[i]))).filter(|n| n.0 < t) {
                 (q.at_entry[i], q.at_block[i]) = (e, b);
                 going[i] = true;
             } else if t.is_finite() {
@@ -340,7 +341,7 @@ impl Shared {
                 let dir = (p - origin) / dist;
                 let tmax = dist * (1.0 - 1e-4);
                 splats.rays += 1;
-                match next_block(&self.bounds, origin, dir, tmax, None) {
+                match self.top.next(origin, dir, tmax, None) {
                     None => {
                         splats.add.push((r.pixel, contribution));
                         splats.closed += 1;
@@ -372,7 +373,7 @@ impl Shared {
         }
         let origin = x + ns * EPS;
         splats.rays += 1;
-        let Some((at_entry, at_block)) = next_block(&self.bounds, origin, dir, f32::INFINITY, None) else {
+        let Some((at_entry, at_block)) = self.top.next(origin, dir, f32::INFINITY, None) else {
             return false;
         };
         debug_assert!(r.tokens > 2, "a path ran out of completion tokens");
@@ -407,7 +408,7 @@ impl Shared {
                 s.closed += q.tokens[i] as u128;
                 continue;
             }
-            match next_block(&self.bounds, o, d, tmax, Some((q.at_entry[i], q.at_block[i]))) {
+            match self.top.next(o, d, tmax, Some((q.at_entry[i], q.at_block[i]))) {
                 Some((e, b)) => {
                     (q.at_entry[i], q.at_block[i]) = (e, b);
                     going[i] = true;

@@ -12,6 +12,7 @@ mod kernels;
 pub mod predictor;
 pub mod queues;
 mod sampling;
+pub mod top;
 
 pub use kernels::RAY_BYTES;
 
@@ -182,7 +183,7 @@ pub fn render_requests(
         materials: scene.materials,
         lights: scene.lights,
         requests: requests.clone(),
-        bounds: bounds.clone(),
+        top: top::TopLevel::new(&bounds),
         settings: settings.clone(),
         classes,
         kinds: Default::default(),
