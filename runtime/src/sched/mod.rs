@@ -17,10 +17,12 @@
 
 mod ctx;
 mod gmb;
+mod heft;
 mod round_robin;
 
 pub use ctx::{Change, PlaceError, PlanCtx};
 pub use gmb::{Gmb, GmbConfig};
+pub use heft::Heft;
 pub use round_robin::{RandomAssign, RoundRobin};
 
 use crate::dcg::DevId;
@@ -67,6 +69,9 @@ pub type SchedulerFactory = fn(&SchedOptions) -> Box<dyn Scheduler>;
 pub fn register(r: &mut crate::backend::Registry) {
     r.add_scheduler("gmb", "Greedy Makespan Balancing with SDC routing (Son & Yoon, HPG 2017)", |o| {
         Box::new(Gmb::new(GmbConfig { horizon: o.horizon, ..GmbConfig::default() }))
+    });
+    r.add_scheduler("heft", "HEFT list scheduling by upward rank, earliest finish time (Topcuoglu et al., TPDS 2002)", |o| {
+        Box::new(Heft::new(o.horizon))
     });
     r.add_scheduler("round-robin", "floor: jobs to devices in turn, direct fetches", |_| Box::new(RoundRobin::default()));
     r.add_scheduler("random", "floor: jobs to random devices, direct fetches", |o| Box::new(RandomAssign::new(o.seed)));
