@@ -77,7 +77,7 @@ proptest! {
         rays in 50u32..400,
         seed in any::<u64>(),
         horizon in prop::sample::select(vec![0.005, 0.05, 2.0]),
-        sched in prop::sample::select(vec!["gmb", "heft", "round-robin", "random"]),
+        sched in prop::sample::select(vec!["gmb", "heft", "navratil-loadanyonce", "navratil-loadonce", "round-robin", "random"]),
     ) {
         let r = run_case(sched, n, devs[..n].to_vec(), chords, sizes, rays, seed, horizon);
         prop_assert!(r.is_ok(), "{}", r.unwrap_err());
@@ -247,7 +247,7 @@ fn regression_room_on_the_way() {
 /// even with idle devices beside them, and on whatever memory they run.
 #[test]
 fn jobs_updating_a_movable_block_take_turns() {
-    for sched in ["gmb", "heft", "round-robin", "random"] {
+    for sched in ["gmb", "heft", "navratil-loadanyonce", "navratil-loadonce", "round-robin", "random"] {
         let mut b = DcgBuilder::default();
         let m0 = b.memory("m0", "host", Bytes(1 << 30));
         let m1 = b.memory("m1", "host", Bytes(1 << 30));

@@ -8,6 +8,21 @@ use kairos_runtime::{ClockKind, ClusterSpec, RunOptions, Seconds};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+/// Writes a line to stdout; a closed pipe (`kairos compare a b | head -1`) is not an error.
+macro_rules! say {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+
+macro_rules! say_raw {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(std::io::stdout(), $($t)*);
+    }};
+}
+
 /// The spec of this kind of machine, built in so `kairos render` needs no files.
 const WORKSTATION: &str = include_str!("../../../specs/clusters/workstation.toml");
 
@@ -160,7 +175,7 @@ pub fn main(cli: Cli) -> ExitCode {
     let default = RenderArgs::parse_from_default();
     match cli.command.unwrap_or(Command::Render(default)) {
         Command::Render(a) if a.scheduler == "help" => {
-            print!("schedulers:\n{}", registry.scheduler_help());
+            say_raw!("schedulers:\n{}", registry.scheduler_help());
             ExitCode::SUCCESS
         }
         Command::Render(a) => match run_render(&a, &registry) {
@@ -174,13 +189,13 @@ pub fn main(cli: Cli) -> ExitCode {
             let r = crate::image_io::read(&a).and_then(|ia| crate::image_io::read(&b).and_then(|ib| crate::image_io::compare(&ia, &ib)));
             match r {
                 Ok(c) if json => {
-                    println!("{}", serde_json::to_string(&c).expect("serialisable"));
+                    say!("{}", serde_json::to_string(&c).expect("serialisable"));
                     ExitCode::SUCCESS
                 }
                 Ok(c) => {
-                    println!("relMSE {:.6e}  MAE {:.6e}", c.rel_mse, c.mae);
-                    println!("mean A {:.6} {:.6} {:.6}", c.mean_a[0], c.mean_a[1], c.mean_a[2]);
-                    println!("mean B {:.6} {:.6} {:.6}", c.mean_b[0], c.mean_b[1], c.mean_b[2]);
+                    say!("relMSE {:.6e}  MAE {:.6e}", c.rel_mse, c.mae);
+                    say!("mean A {:.6} {:.6} {:.6}", c.mean_a[0], c.mean_a[1], c.mean_a[2]);
+                    say!("mean B {:.6} {:.6} {:.6}", c.mean_b[0], c.mean_b[1], c.mean_b[2]);
                     ExitCode::SUCCESS
                 }
                 Err(e) => {
@@ -199,9 +214,9 @@ pub fn main(cli: Cli) -> ExitCode {
                 }
                 let r = crate::bench_trace::run(&m, rays, coherent, threads);
                 if json {
-                    println!("{}", serde_json::to_string(&r).expect("serialisable"));
+                    say!("{}", serde_json::to_string(&r).expect("serialisable"));
                 } else {
-                    println!(
+                    say!(
                         "{} triangles, {} {} rays, {} thread(s): build {:.3} s; closest hit {:.2} M rays/s ({:.1}% hit), any hit {:.2} M rays/s",
                         r.triangles,
                         r.rays,
@@ -229,7 +244,7 @@ pub fn main(cli: Cli) -> ExitCode {
         },
         Command::Spec { what: SpecCommand::Check { spec } } => match ClusterSpec::load(&spec, &registry) {
             Ok(s) => {
-                print!("{}", s.summary(&registry));
+                say_raw!("{}", s.summary(&registry));
                 ExitCode::SUCCESS
             }
             Err(e) => {
@@ -238,7 +253,7 @@ pub fn main(cli: Cli) -> ExitCode {
             }
         },
         Command::Spec { what: SpecCommand::Backends } => {
-            print!("backends:\n{}", registry.backend_help());
+            say_raw!("backends:\n{}", registry.backend_help());
             ExitCode::SUCCESS
         }
     }
@@ -340,7 +355,7 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
         t.elapsed().as_secs_f64()
     );
     for p in &outs {
-        println!("{}", p.display());
+        say!("{}", p.display());
     }
     Ok(())
 }
@@ -412,18 +427,18 @@ fn scene_command(what: SceneCommand) -> Result<(), String> {
                 bytes as f64 / (1 << 20) as f64,
                 t.elapsed().as_secs_f64() - loaded
             );
-            println!("{}", out.display());
+            say!("{}", out.display());
             Ok(())
         }
         SceneCommand::Info { path } if crate::store::is_store(&path) => {
-            print!("{}", crate::store::open(&path).map_err(|e| e.to_string())?.summary());
+            say_raw!("{}", crate::store::open(&path).map_err(|e| e.to_string())?.summary());
             Ok(())
         }
         SceneCommand::Info { path } => {
             let s = crate::scene::load(&path, &[]).map_err(|e| e.to_string())?;
             let (lo, hi) = s.mesh.bounds();
             let c = s.camera.describe();
-            println!(
+            say!(
                 "{}: {} triangles, {} vertices, {} materials, {} emitting triangles",
                 path.display(),
                 s.mesh.triangles.len(),
@@ -431,10 +446,10 @@ fn scene_command(what: SceneCommand) -> Result<(), String> {
                 s.materials.len(),
                 s.lights.triangles.len()
             );
-            println!("bounds [{:.3} {:.3} {:.3}] - [{:.3} {:.3} {:.3}]", lo.x, lo.y, lo.z, hi.x, hi.y, hi.z);
-            println!("camera at {} looking at {}, {}° along {:?}, {}x{}", c.origin, c.target, c.fov_deg, c.axis, c.width, c.height);
+            say!("bounds [{:.3} {:.3} {:.3}] - [{:.3} {:.3} {:.3}]", lo.x, lo.y, lo.z, hi.x, hi.y, hi.z);
+            say!("camera at {} looking at {}, {}° along {:?}, {}x{}", c.origin, c.target, c.fov_deg, c.axis, c.width, c.height);
             for w in &s.warnings {
-                println!("warning: {w}");
+                say!("warning: {w}");
             }
             Ok(())
         }

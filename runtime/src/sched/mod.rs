@@ -18,11 +18,13 @@
 mod ctx;
 mod gmb;
 mod heft;
+mod navratil;
 mod round_robin;
 
 pub use ctx::{Change, PlaceError, PlanCtx};
 pub use gmb::{Gmb, GmbConfig};
 pub use heft::Heft;
+pub use navratil::{Navratil, Reload};
 pub use round_robin::{RandomAssign, RoundRobin};
 
 use crate::dcg::DevId;
@@ -72,6 +74,14 @@ pub fn register(r: &mut crate::backend::Registry) {
     });
     r.add_scheduler("heft", "HEFT list scheduling by upward rank, earliest finish time (Topcuoglu et al., TPDS 2002)", |o| {
         Box::new(Heft::new(o.horizon))
+    });
+    r.add_scheduler(
+        "navratil-loadanyonce",
+        "bulk-synchronous rounds, each device the next most demanded domain (Navratil et al., TVCG 2014)",
+        |_| Box::new(Navratil::new(Reload::Any)),
+    );
+    r.add_scheduler("navratil-loadonce", "as navratil-loadanyonce, loaded domains stay where they are (Navratil et al., TVCG 2014)", |_| {
+        Box::new(Navratil::new(Reload::Once))
     });
     r.add_scheduler("round-robin", "floor: jobs to devices in turn, direct fetches", |_| Box::new(RoundRobin::default()));
     r.add_scheduler("random", "floor: jobs to random devices, direct fetches", |o| Box::new(RandomAssign::new(o.seed)));
