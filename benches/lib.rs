@@ -36,6 +36,7 @@ pub fn fig7_problem(root: &std::path::Path, blocks: usize, jobs: usize, seed: u6
     let kinds = vec![JobKind {
         name: "intersect".into(),
         backends: vec!["cpu".into(), "wgpu".into()],
+        gathers: false,
         host: Arc::new(|_| Ok(())),
         cost: ExecParams { setup: Seconds(50e-6), per_byte: vec![0.0, 0.5e-9] },
     }];

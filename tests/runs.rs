@@ -64,6 +64,7 @@ fn the_empty_backend_finishes_jobs_without_running_them() {
     let kind = rt.add_kind(JobKind {
         name: "never".into(),
         backends: vec!["empty".into()],
+        gathers: false,
         host: std::sync::Arc::new(|_| Err("the empty backend ran a kernel".into())),
         cost: ExecParams { setup: Seconds(1e-3), per_byte: vec![] },
     });

@@ -24,6 +24,17 @@ pub enum Semantics {
     Replicable,
     Movable,
     Mergeable,
+    /// Movable, and it stays in the memory it is in: a job reading it runs there, unless its
+    /// kind [`gathers`](crate::job::JobKind::gathers). Per-node framebuffers are anchored
+    /// (Sec. 5.1: "framebuffers are only allowed to be moved for AdditiveCompose").
+    Anchored,
+}
+
+impl Semantics {
+    /// One owner at a time, updated in place by `JobCtx::replace`.
+    pub fn is_movable(self) -> bool {
+        matches!(self, Semantics::Movable | Semantics::Anchored)
+    }
 }
 
 /// What a block holds, shared between memories without copying where they share an address

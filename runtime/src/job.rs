@@ -30,6 +30,9 @@ pub struct JobKind {
     pub host: HostKernel,
     /// Planning constants where the spec gives none for a device class.
     pub cost: ExecParams,
+    /// Whether jobs of this kind may move [anchored](crate::data::Semantics::Anchored) inputs
+    /// to where they run (a compose of per-node framebuffers); others run where those are.
+    pub gathers: bool,
 }
 
 impl std::fmt::Debug for JobKind {
@@ -101,6 +104,10 @@ pub struct JobCtx {
     pub kind: KindId,
     /// The compute device's name.
     pub device: String,
+    /// Where the job runs: its device's memory and the node (of the DCG) it is on, for apps
+    /// that keep state per node, such as framebuffers.
+    pub memory: crate::dcg::MemId,
+    pub node: usize,
     pub input_ids: Vec<DataId>,
     pub inputs: Vec<Payload>,
     pub(crate) created: Vec<(DataInfo, Payload)>,
@@ -116,8 +123,20 @@ impl std::fmt::Debug for JobCtx {
 }
 
 impl JobCtx {
-    pub(crate) fn new(job: JobId, kind: KindId, device: String, input_ids: Vec<DataId>, inputs: Vec<Payload>) -> JobCtx {
-        JobCtx { job, kind, device, input_ids, inputs, created: Vec::new(), spawned: Vec::new(), consumed: Vec::new(), replaced: Vec::new() }
+    pub(crate) fn new(job: JobId, kind: KindId, device: &crate::dcg::ComputeDevice, input_ids: Vec<DataId>, inputs: Vec<Payload>) -> JobCtx {
+        JobCtx {
+            job,
+            kind,
+            device: device.name.clone(),
+            memory: device.memory,
+            node: device.node,
+            input_ids,
+            inputs,
+            created: Vec::new(),
+            spawned: Vec::new(),
+            consumed: Vec::new(),
+            replaced: Vec::new(),
+        }
     }
 
     /// Input `i` as its concrete type. A wrong type is a bug in the app: it panics.

@@ -41,6 +41,7 @@
 //! let double = rt.add_kind(JobKind {
 //!     name: "double".into(),
 //!     backends: vec!["host".into()],
+//!     gathers: false,
 //!     host: Arc::new(|ctx: &mut JobCtx| {
 //!         let s = *ctx.input::<u64>(0);
 //!         ctx.create(DataInfo { name: "result".into(), class: DataClassId(1), size: Bytes(8), merge_key: 0, tag: None }, Arc::new(2 * s));
@@ -52,6 +53,7 @@
 //! let sum = rt.add_kind(JobKind {
 //!     name: "sum".into(),
 //!     backends: vec!["host".into()],
+//!     gathers: false,
 //!     host: Arc::new(move |ctx: &mut JobCtx| {
 //!         let s: u64 = ctx.input::<Vec<u64>>(0).iter().sum();
 //!         let out = ctx.create(DataInfo { name: "sum".into(), class: sums, size: Bytes(8), merge_key: 0, tag: None }, Arc::new(s));

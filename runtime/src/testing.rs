@@ -69,6 +69,7 @@ pub fn ray_workload(rt: &mut Runtime, sizes: &[u64], homes: &[MemId], rays: u32,
     let kind = rt.add_kind(JobKind {
         name: "trace".into(),
         backends: backends.iter().map(|s| s.to_string()).collect(),
+        gathers: false,
         host: Arc::new(move |ctx: &mut JobCtx| {
             let b = *ctx.input::<usize>(0);
             let rays = ctx.input::<Rays>(1).0.clone();

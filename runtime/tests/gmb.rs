@@ -64,6 +64,9 @@ fn run_case(
     Ok(out.report)
 }
 
+/// Every scheduler this crate registers.
+const SCHEDULERS: [&str; 7] = ["gmb", "budge", "heft", "navratil-loadanyonce", "navratil-loadonce", "round-robin", "random"];
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
     /// Random clusters and ray streams: every planning round validates, every ray is
@@ -77,10 +80,11 @@ proptest! {
         rays in 50u32..400,
         seed in any::<u64>(),
         horizon in prop::sample::select(vec![0.005, 0.05, 2.0]),
-        sched in prop::sample::select(vec!["gmb", "heft", "navratil-loadanyonce", "navratil-loadonce", "round-robin", "random"]),
     ) {
-        let r = run_case(sched, n, devs[..n].to_vec(), chords, sizes, rays, seed, horizon);
-        prop_assert!(r.is_ok(), "{}", r.unwrap_err());
+        for sched in SCHEDULERS {
+            let r = run_case(sched, n, devs[..n].to_vec(), chords.clone(), sizes.clone(), rays, seed, horizon);
+            prop_assert!(r.is_ok(), "{sched}: {}", r.unwrap_err());
+        }
     }
 }
 
@@ -127,6 +131,7 @@ fn a_job_whose_inputs_cannot_fit_together_is_refused() {
     let kind = rt.add_kind(JobKind {
         name: "pair".into(),
         backends: vec!["cpu".into()],
+        gathers: false,
         host: Arc::new(|_| Ok(())),
         cost: ExecParams { setup: Seconds(1e-3), per_byte: vec![] },
     });
@@ -160,6 +165,7 @@ fn aging_ends_starvation_with_a_small_horizon() {
         let kind = rt.add_kind(JobKind {
             name: "work".into(),
             backends: vec!["cpu".into()],
+            gathers: false,
             host: Arc::new(move |ctx: &mut JobCtx| {
                 for _ in 0..3 {
                     use std::sync::atomic::Ordering::Relaxed;
@@ -207,6 +213,7 @@ fn gmb_prefers_fetch_free_then_coarse_work() {
     let kinds = vec![JobKind {
         name: "k".into(),
         backends: vec!["cpu".into()],
+        gathers: false,
         host: Arc::new(|_| Ok(())),
         cost: ExecParams { setup: Seconds(1e-2), per_byte: vec![1e-9] },
     }];
@@ -247,7 +254,7 @@ fn regression_room_on_the_way() {
 /// even with idle devices beside them, and on whatever memory they run.
 #[test]
 fn jobs_updating_a_movable_block_take_turns() {
-    for sched in ["gmb", "heft", "navratil-loadanyonce", "navratil-loadonce", "round-robin", "random"] {
+    for sched in SCHEDULERS {
         let mut b = DcgBuilder::default();
         let m0 = b.memory("m0", "host", Bytes(1 << 30));
         let m1 = b.memory("m1", "host", Bytes(1 << 30));
@@ -263,6 +270,7 @@ fn jobs_updating_a_movable_block_take_turns() {
         let kind = rt.add_kind(JobKind {
             name: "add".into(),
             backends: vec!["cpu".into()],
+            gathers: false,
             host: Arc::new(|ctx: &mut JobCtx| {
                 let v = *ctx.input::<u64>(0);
                 ctx.replace(0, Arc::new(v + 1));
@@ -277,5 +285,61 @@ fn jobs_updating_a_movable_block_take_turns() {
         let v = *out.payload(counter).unwrap().downcast_ref::<u64>().unwrap();
         assert_eq!(v, 50, "{sched}: lost updates");
         assert_eq!(out.holders(counter).len(), 1, "{sched}: a movable block in two places");
+    }
+}
+
+/// Anchored blocks (per-node framebuffers) stay where they are: every scheduler runs the jobs
+/// that update one in its memory, however busy that memory's devices; only a kind that
+/// gathers may bring anchored blocks together.
+#[test]
+fn anchored_blocks_stay_and_only_gathering_jobs_move_them() {
+    for sched in SCHEDULERS {
+        let mut b = DcgBuilder::default();
+        let m0 = b.memory("m0", "host", Bytes(1 << 30));
+        let m1 = b.memory("m1", "host", Bytes(1 << 30));
+        b.channel(m0, m1, Seconds(1e-4), BytesPerSec(1e9));
+        b.channel(m1, m0, Seconds(1e-4), BytesPerSec(1e9));
+        b.compute("a0", "cpu", "core", m0);
+        for i in 0..3 {
+            b.compute(&format!("b{i}"), "cpu", "core", m1);
+        }
+        let mut rt = Runtime::from_dcg(b.build());
+        let class = rt.add_data_class(DataClass { name: "film".into(), semantics: Semantics::Anchored, merge: None });
+        let info = |n: &str| DataInfo { name: n.into(), class, size: Bytes(8), merge_key: 0, tag: None };
+        let here = rt.add_data(info("film0"), Arc::new(0u64), &[m0]);
+        let there = rt.add_data(info("film1"), Arc::new(100u64), &[m1]);
+        let add = rt.add_kind(JobKind {
+            name: "add".into(),
+            backends: vec!["cpu".into()],
+            gathers: false,
+            host: Arc::new(|ctx: &mut JobCtx| {
+                let v = *ctx.input::<u64>(0);
+                ctx.replace(0, Arc::new(v + 1));
+                Ok(())
+            }),
+            cost: ExecParams { setup: Seconds(1e-3), per_byte: vec![0.0] },
+        });
+        let sum = rt.add_kind(JobKind {
+            name: "sum".into(),
+            backends: vec!["cpu".into()],
+            gathers: true,
+            host: Arc::new(|ctx: &mut JobCtx| {
+                let v = *ctx.input::<u64>(0) + *ctx.input::<u64>(1);
+                ctx.replace(0, Arc::new(v));
+                Ok(())
+            }),
+            cost: ExecParams { setup: Seconds(1e-3), per_byte: vec![0.0, 0.0] },
+        });
+        let mut last = Vec::new();
+        for _ in 0..30 {
+            last = vec![rt.submit(JobSpec { kind: add, inputs: vec![here], ..Default::default() })];
+        }
+        let done = rt.submit(JobSpec { kind: sum, inputs: vec![here, there], after: last, ..Default::default() });
+        let out = rt.run(&Registry::new(), &RunOptions { scheduler: sched.into(), validate: true, ..Default::default() }).unwrap();
+        let jobs: Vec<(String, u64)> = out.report.devices.iter().map(|d| (d.name.clone(), d.jobs)).collect();
+        // The 30 updates of film0 ran on a0, the only device of m0, though b0..b2 sat idle.
+        assert!(jobs.iter().find(|(n, _)| n == "a0").unwrap().1 >= 30, "{sched}: {jobs:?}");
+        let total = *out.payload(here).unwrap().downcast_ref::<u64>().unwrap();
+        assert_eq!(total, 130, "{sched}: the gathering job saw both films ({done:?})");
     }
 }

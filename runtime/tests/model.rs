@@ -14,6 +14,7 @@ fn two_classes() -> (Dcg, Vec<JobKind>) {
     let kinds = vec![JobKind {
         name: "k".into(),
         backends: vec!["cpu".into()],
+        gathers: false,
         host: Arc::new(|_| Ok(())),
         cost: ExecParams { setup: Seconds(1e-3), per_byte: vec![1e-8] },
     }];

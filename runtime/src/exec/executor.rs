@@ -320,7 +320,7 @@ impl<'a> Executor<'a> {
             }
             self.sched.execs[e as usize].state = TaskState::Running;
             self.running_dev[d] = Some(e);
-            let ctx = JobCtx::new(job, ex.kind, self.dcg.computes()[d].name.clone(), ex.inputs.clone(), inputs);
+            let ctx = JobCtx::new(job, ex.kind, &self.dcg.computes()[d], ex.inputs.clone(), inputs);
             let kernel = self.kinds[ex.kind.index()].host.clone();
             self.clock.start_exec(DevId(d as u32), Work { exec: e, ctx, kernel }, &ex.sizes);
         }
@@ -427,7 +427,7 @@ impl<'a> Executor<'a> {
         }
         for (i, payload) in std::mem::take(&mut ctx.replaced) {
             let x = ex.inputs[i];
-            if self.data.semantics(x) != Semantics::Movable {
+            if !self.data.semantics(x).is_movable() {
                 return Err(RunError::Internal(format!(
                     "job kind `{}` replaced input {x:?}, which is not movable",
                     self.kinds[ex.kind.index()].name

@@ -24,6 +24,9 @@ pub enum PlaceError {
     /// An input has no path (now) into the device's memory, or no room there yet.
     #[error("input {data:?} of job {job:?} cannot reach {memory} now")]
     Unreachable { job: JobId, data: DataId, memory: String },
+    /// An anchored input of the job is elsewhere, and its kind does not gather.
+    #[error("job {job:?} ({kind}) reads anchored data that is not in {memory}")]
+    Anchored { job: JobId, kind: String, memory: String },
     /// A job no device of the cluster can ever run.
     #[error("job {job:?} ({kind}) can run on no device: {why}")]
     Unplaceable { job: JobId, kind: String, why: String },
@@ -117,9 +120,18 @@ impl<'a> PlanCtx<'a> {
         inputs + job.output_estimate
     }
 
-    /// Whether job `j` can ever fit in device `d`'s memory.
+    /// Whether job `j` can run on device `d` as far as memory goes: its needs fit in the
+    /// device's memory, and its anchored inputs are there (unless its kind gathers them).
     pub fn fits(&self, j: JobId, d: DevId) -> bool {
-        self.memory_need(j) <= self.dcg.memory(self.dcg.compute(d).memory).capacity
+        let m = self.dcg.compute(d).memory;
+        self.memory_need(j) <= self.dcg.memory(m).capacity && self.anchors_allow(j, m)
+    }
+
+    /// Whether every anchored input of job `j` is in memory `m`, or `j`'s kind gathers them.
+    pub fn anchors_allow(&self, j: JobId, m: MemId) -> bool {
+        let job = self.jobs.get(j);
+        self.kinds[job.kind.index()].gathers
+            || job.inputs.iter().all(|&x| self.data.semantics(x) != crate::data::Semantics::Anchored || self.sched.ready_in(x, m).is_some())
     }
 
     /// The cache slot of block `d`'s route into `m`, computed without allocating.
@@ -211,6 +223,9 @@ impl<'a> PlanCtx<'a> {
             return Ok(());
         }
         let m = self.dcg.memory(self.dcg.compute(d).memory);
+        if !self.anchors_allow(j, self.dcg.compute(d).memory) {
+            return Err(PlaceError::Anchored { job: j, kind: self.kinds[self.jobs.get(j).kind.index()].name.clone(), memory: m.name.clone() });
+        }
         Err(PlaceError::TooBig {
             job: j,
             kind: self.kinds[self.jobs.get(j).kind.index()].name.clone(),
@@ -381,7 +396,7 @@ impl<'a> PlanCtx<'a> {
             },
         );
         for &x in &self.sched.execs[e as usize].inputs.clone() {
-            if self.data.semantics(x) == crate::data::Semantics::Movable {
+            if self.data.semantics(x).is_movable() {
                 self.sched.set_owner(x, e);
             }
         }

@@ -315,7 +315,7 @@ impl Scheduler for Gmb {
             let mut pending: Vec<(Seconds, usize)> = Vec::new();
             for gi in 0..groups.list.len() {
                 let g = &groups.list[gi];
-                if g.members.is_empty() || !ctx.can_run(g.kind, d) || g.need > mem_capacity {
+                if g.members.is_empty() || !ctx.can_run(g.kind, d) || g.need > mem_capacity || !ctx.anchors_allow(g.members[0], m) {
                     continue;
                 }
                 let aged = ctx.now - g.oldest > aging;

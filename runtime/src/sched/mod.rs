@@ -15,12 +15,14 @@
 //! The scheduler's own CPU time inside `plan` is measured by the executor and, on the
 //! virtual clock, charged to the simulated time, as the paper's scheduling overhead.
 
+mod budge;
 mod ctx;
 mod gmb;
 mod heft;
 mod navratil;
 mod round_robin;
 
+pub use budge::Budge;
 pub use ctx::{Change, PlaceError, PlanCtx};
 pub use gmb::{Gmb, GmbConfig};
 pub use heft::Heft;
@@ -71,6 +73,9 @@ pub type SchedulerFactory = fn(&SchedOptions) -> Box<dyn Scheduler>;
 pub fn register(r: &mut crate::backend::Registry) {
     r.add_scheduler("gmb", "Greedy Makespan Balancing with SDC routing (Son & Yoon, HPG 2017)", |o| {
         Box::new(Gmb::new(GmbConfig { horizon: o.horizon, ..GmbConfig::default() }))
+    });
+    r.add_scheduler("budge", "image-space decomposition over nodes, queue priority by fill and residency (Budge et al., CGF 2009)", |o| {
+        Box::new(Budge::new(o.horizon))
     });
     r.add_scheduler("heft", "HEFT list scheduling by upward rank, earliest finish time (Topcuoglu et al., TPDS 2002)", |o| {
         Box::new(Heft::new(o.horizon))

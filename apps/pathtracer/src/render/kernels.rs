@@ -7,10 +7,12 @@
 //! | `intersect` | block, ray queue | `intersect` (rays going on), `shade` (final hits), `accumulate` |
 //! | `shade` | hit queue | `intersect` (bounces), `shadow` (next-event estimation), `accumulate` |
 //! | `shadow` | block, shadow queue | `shadow` (rays going on), `accumulate` |
-//! | `accumulate` | film (movable), splats | `compose` once the film has every token |
-//! | `compose` | film | nothing: writes the client's frame |
+//! | `accumulate` | this node's film of the client (movable), splats | `compose` once the client has every token |
+//! | `compose` | every node's film of the client | nothing: writes the client's frame |
 //!
-//! Queues are merged per (kind, block) where they wait; hit queues and splats per client film.
+//! Queues are merged per (kind, block) where they wait; hit queues and splats per client
+//! film. Each client has a film on every node with compute devices, and splats go to the
+//! film of the node where they were made, so films move only for compose (Sec. 5.1).
 
 use super::queues::{PathRay, Rays, ShadowRay, Shadows, Splats, TOKENS_PER_SAMPLE};
 use super::sampling::{cosine_dir, power_heuristic, uniform};
@@ -65,7 +67,13 @@ pub struct Shared {
     pub classes: Classes,
     pub kinds: OnceLock<Kinds>,
     pub block_ids: OnceLock<Vec<DataId>>,
-    pub film_ids: Vec<DataId>,
+    /// Films by client, then by node slot (`node_slot`).
+    pub film_ids: Vec<Vec<DataId>>,
+    /// The film slot of each DCG node (`None`: a node without compute devices).
+    pub node_slot: Vec<Option<usize>>,
+    /// Completion tokens received per client over all its films, and the number due.
+    pub closed: Vec<parking_lot::Mutex<u128>>,
+    pub tokens: Vec<u128>,
 }
 
 impl std::fmt::Debug for Shared {
@@ -147,13 +155,14 @@ impl Shared {
 
     fn emit_splats(&self, ctx: &mut JobCtx, splats: SplatSet) {
         let k = self.kinds();
+        let slot = self.node_slot.get(ctx.node).copied().flatten().expect("jobs run on nodes with compute devices, which have films");
         for (c, s) in splats.0.into_iter().enumerate().filter(|(_, s)| !s.is_empty()) {
             let size = Bytes(s.add.len() as u64 * 16 + 32);
             let info = DataInfo { name: format!("splats{c}"), class: self.classes.splats, size, merge_key: c as u64, tag: None };
             let s = ctx.create(info, Arc::new(s));
             ctx.spawn(SpawnReq {
                 kind: k.accumulate,
-                inputs: vec![DataRef::Existing(self.film_ids[c]), s],
+                inputs: vec![DataRef::Existing(self.film_ids[c][slot]), s],
                 after: vec![],
                 output_estimate: Bytes::ZERO,
             });
@@ -426,8 +435,9 @@ impl Shared {
         Ok(())
     }
 
-    /// Accumulate: adds splats into the client's film (in place: the film is movable, so
-    /// accumulations of one film never overlap); once every token is back, composes it.
+    /// Accumulate: adds splats into this node's film of the client (in place: the film is
+    /// movable, so accumulations of one film never overlap); when the client's last token
+    /// arrives, spawns the compose of all its films.
     pub fn accumulate(&self, ctx: &mut JobCtx) -> Result<(), String> {
         let mut film = ctx.input::<Film>(0).clone();
         let splats = ctx.input::<Splats>(1);
@@ -443,26 +453,40 @@ impl Shared {
         if let Some(p) = &self.settings.progress {
             p.fetch_add(splats.finished, std::sync::atomic::Ordering::Relaxed);
         }
-        if film.closed > film.tokens {
-            return Err(format!("film of client {} received {} tokens of {}", film.client, film.closed, film.tokens));
+        let c = film.client as usize;
+        let received = {
+            let mut closed = self.closed[c].lock();
+            *closed += splats.closed;
+            *closed
+        };
+        if received > self.tokens[c] {
+            return Err(format!("client {c} received {received} completion tokens of {}", self.tokens[c]));
         }
-        let (complete, c) = (film.closed == film.tokens, film.client as usize);
+        let last = received == self.tokens[c] && splats.closed > 0;
         ctx.consume(1);
         ctx.replace(0, Arc::new(film));
-        if complete {
-            ctx.spawn(SpawnReq {
-                kind: self.kinds().compose,
-                inputs: vec![DataRef::Existing(self.film_ids[c])],
-                after: vec![],
-                output_estimate: Bytes::ZERO,
-            });
+        if last {
+            let inputs = self.film_ids[c].iter().map(|&f| DataRef::Existing(f)).collect();
+            ctx.spawn(SpawnReq { kind: self.kinds().compose, inputs, after: vec![], output_estimate: Bytes::ZERO });
         }
         Ok(())
     }
 
-    /// AdditiveCompose: the client's frame from its film (sums over samples to radiance).
+    /// AdditiveCompose: sums the client's films into its frame (sums over samples to
+    /// radiance), kept in the first film.
     pub fn compose(&self, ctx: &mut JobCtx) -> Result<(), String> {
         let mut film = ctx.input::<Film>(0).clone();
+        for i in 1..ctx.input_ids.len() {
+            let other = ctx.input::<Film>(i);
+            for (s, o) in film.sum.iter_mut().zip(&other.sum) {
+                for k in 0..3 {
+                    s[k] += o[k];
+                }
+            }
+            film.finished += other.finished;
+            film.rays += other.rays;
+            film.closed += other.closed;
+        }
         let k = 1.0 / film.spp.max(1) as f64;
         film.frame = Some(film.sum.iter().map(|s| [(s[0] * k) as f32, (s[1] * k) as f32, (s[2] * k) as f32]).collect());
         ctx.replace(0, Arc::new(film));

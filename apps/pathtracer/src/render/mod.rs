@@ -55,9 +55,9 @@ pub struct Request {
     pub seed: u64,
 }
 
-/// A client's per-pixel sums (f64: summation order changes only the last bits), the counts
-/// of paths that ended (each exactly once) and rays shot, the completion tokens received,
-/// and, once composed, its frame.
+/// One node's film of a client: per-pixel sums (f64: summation order changes only the last
+/// bits), the counts of paths that ended (each exactly once) and rays shot, the completion
+/// tokens received, and, in the first node's film once composed, the client's frame.
 #[derive(Clone, Debug)]
 pub struct Film {
     pub client: u16,
@@ -68,7 +68,6 @@ pub struct Film {
     pub finished: u64,
     pub rays: u64,
     pub closed: u128,
-    pub tokens: u128,
     pub frame: Option<Vec<[f32; 3]>>,
 }
 
@@ -147,25 +146,43 @@ pub fn render_requests(
         *rt.dcg().holders("scene").first().ok_or_else(|| {
             RunError::Setup(format!("no memory of cluster `{}` holds data set `scene`: add `holds = [\"scene\"]` to one", spec.name))
         })?;
-    let film_class = rt.add_data_class(DataClass { name: "film".into(), semantics: Semantics::Movable, merge: None });
+    let film_class = rt.add_data_class(DataClass { name: "film".into(), semantics: Semantics::Anchored, merge: None });
+    // A film per client on every node with compute devices, in a memory of that node (its
+    // host memory if it has one).
+    let dcg = rt.dcg().clone();
+    let mut node_slot = vec![None; dcg.nodes().len().max(1)];
+    let mut film_homes: Vec<MemId> = Vec::new();
+    for c in dcg.computes() {
+        if node_slot[c.node].is_none() {
+            let mems: Vec<MemId> = (0..dcg.memories().len() as u32).map(MemId).filter(|&m| dcg.memory(m).node == c.node).collect();
+            let host = mems.iter().copied().find(|&m| dcg.memory(m).kind == "host").unwrap_or(c.memory);
+            node_slot[c.node] = Some(film_homes.len());
+            film_homes.push(host);
+        }
+    }
     let mut film_ids = Vec::new();
+    let mut tokens = Vec::new();
     for (c, r) in requests.iter().enumerate() {
         let (w, h) = (r.camera.width, r.camera.height);
         let pixels = w as u64 * h as u64;
-        let film = Film {
-            client: c as u16,
-            width: w,
-            height: h,
-            spp: r.spp,
-            sum: vec![[0.0; 3]; pixels as usize],
-            finished: 0,
-            rays: 0,
-            closed: 0,
-            tokens: pixels as u128 * r.spp as u128 * TOKENS_PER_SAMPLE as u128,
-            frame: None,
-        };
-        let info = DataInfo { name: format!("film{c}"), class: film_class, size: Bytes(pixels * 24), merge_key: 0, tag: None };
-        film_ids.push(rt.add_data(info, Arc::new(film), &[home]));
+        tokens.push(pixels as u128 * r.spp as u128 * TOKENS_PER_SAMPLE as u128);
+        let mut per_node = Vec::new();
+        for (slot, &m) in film_homes.iter().enumerate() {
+            let film = Film {
+                client: c as u16,
+                width: w,
+                height: h,
+                spp: r.spp,
+                sum: vec![[0.0; 3]; pixels as usize],
+                finished: 0,
+                rays: 0,
+                closed: 0,
+                frame: None,
+            };
+            let info = DataInfo { name: format!("film{c}.{slot}"), class: film_class, size: Bytes(pixels * 24), merge_key: 0, tag: None };
+            per_node.push(rt.add_data(info, Arc::new(film), &[m]));
+        }
+        film_ids.push(per_node);
     }
     let merge = |f: fn(Vec<Payload>) -> Payload| -> Option<kairos_runtime::data::MergeFn> { Some(Arc::new(f)) };
     let classes = Classes {
@@ -189,6 +206,9 @@ pub fn render_requests(
         kinds: Default::default(),
         block_ids: Default::default(),
         film_ids: film_ids.clone(),
+        node_slot,
+        closed: (0..requests.len()).map(|_| parking_lot::Mutex::new(0)).collect(),
+        tokens,
     });
     let mut block_ids = Vec::new();
     let mut block_bytes = Vec::new();
@@ -208,6 +228,8 @@ pub fn render_requests(
         rt.add_kind(JobKind {
             name: name.into(),
             backends: backends.clone(),
+            // Only compose moves films (anchored): the films of a client meet for it.
+            gathers: name == "compose",
             host: Arc::new(move |c: &mut JobCtx| f(&s, c)),
             cost: ExecParams { setup: Seconds(setup), per_byte },
         })
@@ -233,16 +255,19 @@ pub fn render_requests(
     }
 
     let kind_names: Vec<String> = rt.kinds().iter().map(|k| k.name.clone()).collect();
-    let dcg = rt.dcg().clone();
     let out = rt.run(registry, opts)?;
     let trace = kairos_runtime::trace::chrome_trace(&dcg, &out.schedule, &kind_names);
     let mut images = Vec::new();
     let (mut requested, mut accumulated, mut rays) = (0u64, 0u64, 0u64);
-    for (c, &id) in film_ids.iter().enumerate() {
-        let film = out.payload(id).ok_or_else(|| RunError::Internal(format!("the film of client {c} is nowhere at the end of the run")))?;
+    for (c, films) in film_ids.iter().enumerate() {
+        let film = out.payload(films[0]).ok_or_else(|| RunError::Internal(format!("the film of client {c} is nowhere at the end of the run")))?;
         let film = film.downcast_ref::<Film>().ok_or_else(|| RunError::Internal("a film block holds something else".into()))?;
         let frame = film.frame.clone().ok_or_else(|| {
-            RunError::Internal(format!("client {c}'s frame was never composed: {} of {} completion tokens arrived", film.closed, film.tokens))
+            RunError::Internal(format!(
+                "client {c}'s frame was never composed: {} of {} completion tokens arrived",
+                *shared.closed[c].lock(),
+                shared.tokens[c]
+            ))
         })?;
         requested += film.width as u64 * film.height as u64 * film.spp as u64;
         accumulated += film.finished;
