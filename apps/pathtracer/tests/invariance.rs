@@ -49,6 +49,13 @@ fn same_image_whatever_blocks_scheduler_workers_or_clock() {
         (8, "workstation.toml", "round-robin", ClockKind::Real),
         (8, "two-memories.toml", "gmb", ClockKind::Real),
         (8, "hpg17-fig7.toml", "gmb", ClockKind::Virtual),
+        (8, "two-memories.toml", "heft", ClockKind::Real),
+        (8, "two-memories.toml", "budge", ClockKind::Real),
+        (8, "two-memories.toml", "navratil-loadanyonce", ClockKind::Real),
+        (8, "two-memories.toml", "navratil-loadonce", ClockKind::Real),
+        (8, "hpg17-fig7.toml", "heft", ClockKind::Virtual),
+        (8, "hpg17-fig7.toml", "budge", ClockKind::Virtual),
+        (8, "hpg17-fig7.toml", "navratil-loadanyonce", ClockKind::Virtual),
     ] {
         let img = image(blocks, cluster, sched, clock);
         let d = max_rel_diff(&reference, &img);
