@@ -73,6 +73,9 @@ pub struct RenderArgs {
     /// Write a Chrome/Perfetto trace here.
     #[arg(long)]
     pub trace: Option<PathBuf>,
+    /// The planning horizon k in seconds (Sec. 4.2): devices are planned this far ahead.
+    #[arg(long, default_value_t = 2.0)]
+    pub horizon: f64,
     /// Depth of job prediction (Sec. 5.2; 0: off).
     #[arg(long, default_value_t = 0)]
     pub predict_depth: usize,
@@ -323,7 +326,10 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
         })
     };
     let mut opts = RunOptions { clock, scheduler: a.scheduler.clone(), predict_depth: a.predict_depth, ..RunOptions::default() };
-    opts.sched.horizon = Seconds(2.0);
+    if !(a.horizon > 0.0 && a.horizon.is_finite()) {
+        return Err(format!("--horizon {}: give a positive number of seconds", a.horizon));
+    }
+    opts.sched.horizon = Seconds(a.horizon);
     opts.sched.seed = a.seed;
     let t = std::time::Instant::now();
     let r = render_requests(view, blocks, requests, settings, &spec, registry, &opts);
