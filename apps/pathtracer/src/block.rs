@@ -7,7 +7,7 @@ use crate::partition::Part;
 use crate::scene::Scene;
 use glam::Vec3;
 
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct SceneBlock {
     pub index: usize,
     pub kernel: Block,

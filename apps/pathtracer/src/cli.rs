@@ -112,6 +112,12 @@ pub enum Command {
         #[command(subcommand)]
         what: BenchCommand,
     },
+    /// Run an experiment (specs/experiments/*.toml): DIR/results.json and charts.
+    Experiment {
+        file: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Scenes and block stores.
     Scene {
         #[command(subcommand)]
@@ -238,6 +244,26 @@ pub fn main(cli: Cli) -> ExitCode {
                 ExitCode::FAILURE
             }
         },
+        Command::Experiment { file, out } => {
+            let t = std::time::Instant::now();
+            let r = crate::experiment::run(&file, &out, &registry, &|r| {
+                eprintln!(
+                    "{} {}={} #{}: makespan {:.3} s, {:.3e} rays/s, {} jobs, lost {} ({:.1} s wall)",
+                    r.scheduler, r.param, r.value, r.repeat, r.makespan_s, r.rays_per_s, r.jobs_run, r.samples_lost, r.wall_s
+                )
+            });
+            match r {
+                Ok(res) => {
+                    eprintln!("{} runs in {:.1} s", res.runs.len(), t.elapsed().as_secs_f64());
+                    say!("{}", out.join("results.json").display());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
         Command::Scene { what } => match scene_command(what) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {

@@ -10,6 +10,7 @@ use obvhs::triangle::Triangle;
 use std::time::Duration;
 
 /// A scene block ready to trace: its triangles in BVH order and the mesh ids they came from.
+#[derive(Clone)]
 pub struct Block {
     tris: Vec<Triangle>,
     ids: Vec<u32>,

@@ -6,6 +6,7 @@ pub mod bench_trace;
 pub mod block;
 pub mod camera;
 pub mod cli;
+pub mod experiment;
 pub mod image_io;
 pub mod input_error;
 pub mod kernel;

@@ -1,0 +1,97 @@
+//! Line charts for experiments: one series per scheduler, drawn to SVG with plotters and
+//! rasterised to PNG with resvg (system fonts for the labels).
+
+use plotters::prelude::*;
+
+#[derive(Debug, Clone)]
+pub struct Series {
+    pub name: String,
+    pub points: Vec<(f64, f64)>,
+}
+
+#[derive(Debug, Clone)]
+pub struct Chart {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub log_x: bool,
+    pub series: Vec<Series>,
+}
+
+const COLOURS: [RGBColor; 8] = [
+    RGBColor(0x1f, 0x77, 0xb4),
+    RGBColor(0xd6, 0x27, 0x28),
+    RGBColor(0x2c, 0xa0, 0x2c),
+    RGBColor(0xff, 0x7f, 0x0e),
+    RGBColor(0x94, 0x67, 0xbd),
+    RGBColor(0x8c, 0x56, 0x4b),
+    RGBColor(0xe3, 0x77, 0xc2),
+    RGBColor(0x7f, 0x7f, 0x7f),
+];
+
+impl Chart {
+    /// The chart as an SVG document.
+    pub fn svg(&self) -> Result<String, String> {
+        let pts = || self.series.iter().flat_map(|s| s.points.iter().copied());
+        let fx = |x: f64| if self.log_x { x.max(1e-12).log10() } else { x };
+        let (mut x0, mut x1) = pts().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(fx(p.0)), b.max(fx(p.0))));
+        let y1 = pts().fold(0.0f64, |a, p| a.max(p.1)) * 1.1;
+        if !x0.is_finite() {
+            return Err("nothing to chart".into());
+        }
+        if x1 <= x0 {
+            (x0, x1) = (x0 - 0.5, x1 + 0.5);
+        }
+        let y1 = if y1 > 0.0 { y1 } else { 1.0 };
+        let mut out = String::new();
+        {
+            let root = SVGBackend::with_string(&mut out, (720, 440)).into_drawing_area();
+            let e = |e: &dyn std::fmt::Display| e.to_string();
+            root.fill(&WHITE).map_err(|x| e(&x))?;
+            let mut c = ChartBuilder::on(&root)
+                .caption(&self.title, ("sans-serif", 20))
+                .margin(14)
+                .x_label_area_size(40)
+                .y_label_area_size(70)
+                .build_cartesian_2d(x0..x1, 0.0..y1)
+                .map_err(|x| e(&x))?;
+            let log_x = self.log_x;
+            c.configure_mesh()
+                .x_desc(&self.x_label)
+                .y_desc(&self.y_label)
+                .x_label_formatter(&|v| if log_x { format!("{:.3}", 10f64.powf(*v)) } else { format!("{v:.3}") })
+                .y_label_formatter(&|v| format!("{v:.3e}"))
+                .draw()
+                .map_err(|x| e(&x))?;
+            for (i, s) in self.series.iter().enumerate() {
+                let col = COLOURS[i % COLOURS.len()];
+                let points: Vec<(f64, f64)> = s.points.iter().map(|&(x, y)| (fx(x), y)).collect();
+                c.draw_series(LineSeries::new(points.clone(), col.stroke_width(2)))
+                    .map_err(|x| e(&x))?
+                    .label(s.name.clone())
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], col.stroke_width(2)));
+                c.draw_series(points.iter().map(|&p| Circle::new(p, 3, col.filled()))).map_err(|x| e(&x))?;
+            }
+            c.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|x| e(&x))?;
+            root.present().map_err(|x| e(&x))?;
+        }
+        Ok(out)
+    }
+}
+
+/// Rasterises an SVG document to PNG bytes.
+pub fn png(svg: &str) -> Result<Vec<u8>, String> {
+    let mut opt = resvg::usvg::Options::default();
+    let db = opt.fontdb_mut();
+    db.load_system_fonts();
+    // The charts ask for `sans-serif`; name a face that Debian's fonts-dejavu provides, if
+    // present (without any font the PNG has lines but no labels).
+    if db.faces().any(|f| f.families.iter().any(|(n, _)| n == "DejaVu Sans")) {
+        db.set_sans_serif_family("DejaVu Sans");
+    }
+    let tree = resvg::usvg::Tree::from_str(svg, &opt).map_err(|e| e.to_string())?;
+    let size = tree.size().to_int_size();
+    let mut pixmap = resvg::tiny_skia::Pixmap::new(size.width(), size.height()).ok_or("an empty chart")?;
+    resvg::render(&tree, resvg::tiny_skia::Transform::default(), &mut pixmap.as_mut());
+    pixmap.encode_png().map_err(|e| e.to_string())
+}
