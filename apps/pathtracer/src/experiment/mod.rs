@@ -12,6 +12,7 @@
 //! spp = 8
 //! blocks = 8
 //! schedulers = ["gmb"]
+//! horizon = 2.0                          # k in seconds, where the sweep is not over it
 //! repeats = 1
 //! sweep = { param = "horizon", values = [0.05, 0.2, 2] }   # horizon | predict_depth | clients | spp
 //! chart = { y = "rays_per_s", log_x = true }
@@ -45,6 +46,9 @@ pub struct ExperimentSpec {
     #[serde(default = "default_depth")]
     pub max_depth: i32,
     pub schedulers: Vec<String>,
+    /// The planning horizon k in seconds where the sweep is not over it.
+    #[serde(default = "two_seconds")]
+    pub horizon: f64,
     #[serde(default = "one")]
     pub repeats: u32,
     pub sweep: Sweep,
@@ -65,6 +69,9 @@ fn default_depth() -> i32 {
 }
 fn one() -> u32 {
     1
+}
+fn two_seconds() -> f64 {
+    2.0
 }
 
 #[derive(Debug, Deserialize)]
@@ -135,6 +142,9 @@ pub fn load(path: &Path) -> Result<ExperimentSpec, String> {
     if !matches!(spec.sweep.param.as_str(), "horizon" | "predict_depth" | "clients" | "spp") {
         return Err(err(path, format!("sweep param `{}` is not one of horizon, predict_depth, clients, spp", spec.sweep.param)));
     }
+    if !(spec.horizon > 0.0 && spec.horizon.is_finite()) {
+        return Err(err(path, format!("horizon {} is not a positive number of seconds", spec.horizon)));
+    }
     if spec.sweep.values.is_empty() || spec.schedulers.is_empty() {
         return Err(err(path, "an experiment needs at least one scheduler and one sweep value"));
     }
@@ -180,7 +190,7 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
         for &value in &spec.sweep.values {
             for repeat in 0..spec.repeats {
                 let mut opts = RunOptions { clock, scheduler: sched.clone(), ..RunOptions::default() };
-                opts.sched.horizon = Seconds(2.0);
+                opts.sched.horizon = Seconds(spec.horizon);
                 let (mut spp, mut clients) = (spec.spp, 1u32);
                 match spec.sweep.param.as_str() {
                     "horizon" => opts.sched.horizon = Seconds(value),
