@@ -76,11 +76,17 @@ fn bad_experiment_files_are_named() {
         ("field.toml", format!("schedulers = [\"gmb\"]\ncolour = 3\n{ok_rest}"), "unknown field"),
         (
             "param.toml",
-            "schedulers = [\"gmb\"]\nsweep = { param = \"nodes\", values = [1] }\nchart = { y = \"rays\" }\n".to_string(),
-            "sweep param `nodes`",
+            "schedulers = [\"gmb\"]\nsweep = { param = \"devices\", values = [1] }\nchart = { y = \"rays\" }\n".to_string(),
+            "sweep param `devices`",
         ),
         ("sched.toml", format!("schedulers = [\"fastest\"]\n{ok_rest}"), "unknown scheduler `fastest`"),
         ("empty.toml", format!("schedulers = []\n{ok_rest}"), "at least one scheduler"),
+        ("nodes.toml", "schedulers = [\"gmb\"]\nsweep = { param = \"nodes\", values = [1] }\nchart = { y = \"rays\" }\n".to_string(), "node_sets"),
+        (
+            "who.toml",
+            "schedulers = [\"gmb\"]\nsweep = { param = \"nodes\", node_sets = [[\"Z\"]] }\nchart = { y = \"rays\" }\n".to_string(),
+            "no node `Z`",
+        ),
     ] {
         let file = dir.join(name);
         std::fs::write(&file, spec(&body)).unwrap();
@@ -88,5 +94,28 @@ fn bad_experiment_files_are_named() {
         assert_eq!(code, 1, "{name}: {err}");
         assert!(err.contains(name) && err.contains(want), "{name}: {err}");
     }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_sweep_over_nodes_runs_on_each_subset() {
+    let dir = std::env::temp_dir().join(format!("kairos-experiment-nodes-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("nodes.toml");
+    let cluster = root().join("specs/clusters/hpg17-fig7.toml");
+    let body = format!(
+        "name = \"n\"\ntitle = \"Nodes\"\ncluster = \"{}\"\nclock = \"virtual\"\nresolution = [8, 8]\nspp = 1\nschedulers = [\"gmb\"]\n\
+         sweep = {{ param = \"nodes\", node_sets = [[\"A1\"], [\"A1\", \"B\"]] }}\nchart = {{ y = \"rays_per_s\" }}\n",
+        cluster.display()
+    );
+    std::fs::write(&file, body).unwrap();
+    let out = dir.join("out");
+    let (code, _, err) = kairos(&["experiment", file.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let runs = r["runs"].as_array().unwrap();
+    assert_eq!(runs.iter().map(|x| x["cluster"].as_str().unwrap()).collect::<Vec<_>>(), ["hpg17-fig7[A1]", "hpg17-fig7[A1+B]"]);
+    assert_eq!(runs.iter().map(|x| x["value"].as_f64().unwrap()).collect::<Vec<_>>(), [1.0, 2.0]);
+    assert!(runs.iter().all(|x| x["samples_lost"] == 0));
     let _ = std::fs::remove_dir_all(&dir);
 }

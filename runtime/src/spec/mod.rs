@@ -11,6 +11,7 @@
 
 mod raw;
 mod resolve;
+mod subset;
 
 use crate::backend::Registry;
 use crate::timing::ExecParams;

@@ -15,6 +15,7 @@
 //! horizon = 2.0                          # k in seconds, where the sweep is not over it
 //! repeats = 1
 //! sweep = { param = "horizon", values = [0.05, 0.2, 2] }   # horizon | predict_depth | clients | spp
+//! # or: sweep = { param = "nodes", node_sets = [["A1"], ["A1", "A2"]] }  (charted by set size)
 //! chart = { y = "rays_per_s", log_x = true }
 //! ```
 
@@ -78,7 +79,12 @@ fn two_seconds() -> f64 {
 #[serde(deny_unknown_fields)]
 pub struct Sweep {
     pub param: String,
+    #[serde(default)]
     pub values: Vec<f64>,
+    /// For `param = "nodes"`: the node sets to run on, each a subset of the cluster's nodes
+    /// (the value charted is the set's size).
+    #[serde(default)]
+    pub node_sets: Vec<Vec<String>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -96,6 +102,8 @@ pub struct RunResult {
     pub param: String,
     pub value: f64,
     pub repeat: u32,
+    /// The cluster the run used (a subset's name lists its nodes).
+    pub cluster: String,
     pub makespan_s: f64,
     pub rays: u64,
     pub rays_per_s: f64,
@@ -139,13 +147,19 @@ pub fn load(path: &Path) -> Result<ExperimentSpec, String> {
         let place = e.span().map_or_else(|| "file".to_string(), |s| crate::input_error::line_col(&text, s.start));
         format!("{}: {place}: {}\n  help: see specs/experiments/horizon.toml", path.display(), e.message().trim())
     })?;
-    if !matches!(spec.sweep.param.as_str(), "horizon" | "predict_depth" | "clients" | "spp") {
-        return Err(err(path, format!("sweep param `{}` is not one of horizon, predict_depth, clients, spp", spec.sweep.param)));
+    if !matches!(spec.sweep.param.as_str(), "horizon" | "predict_depth" | "clients" | "spp" | "nodes") {
+        return Err(err(path, format!("sweep param `{}` is not one of horizon, predict_depth, clients, spp, nodes", spec.sweep.param)));
+    }
+    if spec.sweep.param == "nodes" && (spec.sweep.node_sets.is_empty() || !spec.sweep.values.is_empty()) {
+        return Err(err(path, "a sweep over nodes gives `node_sets` (lists of node names) and no `values`"));
+    }
+    if spec.sweep.param != "nodes" && !spec.sweep.node_sets.is_empty() {
+        return Err(err(path, "`node_sets` belongs to a sweep over nodes"));
     }
     if !(spec.horizon > 0.0 && spec.horizon.is_finite()) {
         return Err(err(path, format!("horizon {} is not a positive number of seconds", spec.horizon)));
     }
-    if spec.sweep.values.is_empty() || spec.schedulers.is_empty() {
+    if (spec.sweep.values.is_empty() && spec.sweep.node_sets.is_empty()) || spec.schedulers.is_empty() {
         return Err(err(path, "an experiment needs at least one scheduler and one sweep value"));
     }
     Ok(spec)
@@ -186,8 +200,19 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
         spp: spec.spp,
         runs: Vec::new(),
     };
+    // The sweep's points: a value, and for a sweep over nodes the cluster cut to a set.
+    let points: Vec<(f64, Option<ClusterSpec>)> = if spec.sweep.param == "nodes" {
+        spec.sweep
+            .node_sets
+            .iter()
+            .map(|set| cluster.subset(set).map(|c| (set.len() as f64, Some(c))).map_err(|e| err(path, e)))
+            .collect::<Result<_, _>>()?
+    } else {
+        spec.sweep.values.iter().map(|&v| (v, None)).collect()
+    };
     for sched in &spec.schedulers {
-        for &value in &spec.sweep.values {
+        for (value, subset) in &points {
+            let (value, cluster) = (*value, subset.as_ref().unwrap_or(&cluster));
             for repeat in 0..spec.repeats {
                 let mut opts = RunOptions { clock, scheduler: sched.clone(), ..RunOptions::default() };
                 opts.sched.horizon = Seconds(spec.horizon);
@@ -196,7 +221,8 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
                     "horizon" => opts.sched.horizon = Seconds(value),
                     "predict_depth" => opts.predict_depth = value as usize,
                     "clients" => clients = (value as u32).max(1),
-                    _ => spp = (value as u32).max(1),
+                    "spp" => spp = (value as u32).max(1),
+                    _ => {}
                 }
                 let requests = (0..clients)
                     .map(|k| {
@@ -212,7 +238,7 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
                 let view = SceneView { materials: scene.materials.clone(), lights: scene.lights.clone(), camera: camera.clone() };
                 let settings = RenderSettings { spp, max_depth: spec.max_depth, blocks: spec.blocks, ..RenderSettings::default() };
                 let t = std::time::Instant::now();
-                let r = render_requests(view, blocks, requests, settings, &cluster, registry, &opts)
+                let r = render_requests(view, blocks, requests, settings, cluster, registry, &opts)
                     .map_err(|e| format!("{sched} at {} = {value}: {e}", spec.sweep.param))?;
                 let app = |k: &str| r.report.app.get(k).and_then(|v| v.as_u64()).unwrap_or(0);
                 let (req, acc) = (app("samples_requested"), app("samples_accumulated"));
@@ -221,6 +247,7 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
                     param: spec.sweep.param.clone(),
                     value,
                     repeat,
+                    cluster: cluster.name.clone(),
                     makespan_s: r.report.makespan_s,
                     rays: app("rays"),
                     rays_per_s: r.report.app.get("rays_per_s").and_then(|v| v.as_f64()).unwrap_or(0.0),
@@ -255,7 +282,10 @@ fn write(spec: &ExperimentSpec, results: &Results, out: &Path) -> Result<(), Str
     let mut series = Vec::new();
     for sched in &spec.schedulers {
         let mut points: Vec<(f64, f64)> = Vec::new();
-        for &v in &spec.sweep.values {
+        let mut xs: Vec<f64> = results.runs.iter().map(|r| r.value).collect();
+        xs.sort_by(f64::total_cmp);
+        xs.dedup();
+        for v in xs {
             let ys: Vec<f64> =
                 results.runs.iter().filter(|r| &r.scheduler == sched && r.value == v).filter_map(|r| field(r, &spec.chart.y)).collect();
             if !ys.is_empty() {
