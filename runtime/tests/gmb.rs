@@ -250,6 +250,21 @@ fn regression_room_on_the_way() {
     .unwrap();
 }
 
+/// A kind that adds one to its movable (or anchored) `u64` input in place.
+fn add_one() -> JobKind {
+    JobKind {
+        name: "add".into(),
+        backends: vec!["cpu".into()],
+        gathers: false,
+        host: Arc::new(|ctx: &mut JobCtx| {
+            let v = *ctx.input::<u64>(0);
+            ctx.replace(0, Arc::new(v + 1));
+            Ok(())
+        }),
+        cost: ExecParams { setup: Seconds(1e-3), per_byte: vec![0.0] },
+    }
+}
+
 /// A movable block has one owner at a time: jobs that update it in place are serialised,
 /// even with idle devices beside them, and on whatever memory they run.
 #[test]
@@ -267,17 +282,7 @@ fn jobs_updating_a_movable_block_take_turns() {
         let mut rt = Runtime::from_dcg(b.build());
         let class = rt.add_data_class(DataClass { name: "counter".into(), semantics: Semantics::Movable, merge: None });
         let counter = rt.add_data(DataInfo { name: "counter".into(), class, size: Bytes(8), merge_key: 0, tag: None }, Arc::new(0u64), &[m0]);
-        let kind = rt.add_kind(JobKind {
-            name: "add".into(),
-            backends: vec!["cpu".into()],
-            gathers: false,
-            host: Arc::new(|ctx: &mut JobCtx| {
-                let v = *ctx.input::<u64>(0);
-                ctx.replace(0, Arc::new(v + 1));
-                Ok(())
-            }),
-            cost: ExecParams { setup: Seconds(1e-3), per_byte: vec![0.0] },
-        });
+        let kind = rt.add_kind(add_one());
         for _ in 0..50 {
             rt.submit(JobSpec { kind, inputs: vec![counter], ..Default::default() });
         }
@@ -308,17 +313,7 @@ fn anchored_blocks_stay_and_only_gathering_jobs_move_them() {
         let info = |n: &str| DataInfo { name: n.into(), class, size: Bytes(8), merge_key: 0, tag: None };
         let here = rt.add_data(info("film0"), Arc::new(0u64), &[m0]);
         let there = rt.add_data(info("film1"), Arc::new(100u64), &[m1]);
-        let add = rt.add_kind(JobKind {
-            name: "add".into(),
-            backends: vec!["cpu".into()],
-            gathers: false,
-            host: Arc::new(|ctx: &mut JobCtx| {
-                let v = *ctx.input::<u64>(0);
-                ctx.replace(0, Arc::new(v + 1));
-                Ok(())
-            }),
-            cost: ExecParams { setup: Seconds(1e-3), per_byte: vec![0.0] },
-        });
+        let add = rt.add_kind(add_one());
         let sum = rt.add_kind(JobKind {
             name: "sum".into(),
             backends: vec!["cpu".into()],
