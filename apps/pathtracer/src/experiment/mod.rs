@@ -114,6 +114,8 @@ pub struct RunResult {
     pub jobs_run: u64,
     pub transfers: u64,
     pub bytes_moved: u64,
+    /// Mean utilisation of the shared links (the NICs of the LAN; 0 on a cluster without).
+    pub lan_utilization: f64,
     pub scheduler_s: f64,
     pub prediction_accuracy: f64,
     pub wall_s: f64,
@@ -257,6 +259,11 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
                     jobs_run: r.report.jobs_run,
                     transfers: r.report.transfers,
                     bytes_moved: r.report.bytes_moved,
+                    lan_utilization: if r.report.links.is_empty() {
+                        0.0
+                    } else {
+                        r.report.links.iter().map(|l| l.utilization).sum::<f64>() / r.report.links.len() as f64
+                    },
                     scheduler_s: r.report.scheduler_s,
                     prediction_accuracy: r.report.prediction.accuracy,
                     wall_s: t.elapsed().as_secs_f64(),
