@@ -4,35 +4,20 @@
 
 use glam::Vec3;
 use kairos_pathtracer::camera::{Camera, FovAxis};
-use kairos_pathtracer::mesh::Mesh;
 use kairos_pathtracer::render::{RenderSettings, render};
 use kairos_pathtracer::scene::{Material, Scene};
 use kairos_runtime::{ClockKind, ClusterSpec, RunOptions};
 use std::path::PathBuf;
 
-/// A unit cube of emitting, reflecting walls, every triangle wound to face inwards.
+/// A unit cube of emitting, reflecting walls, every triangle wound to face inwards: the
+/// outward [-1, 1]³ cube of `shapes`, halved, moved to [0, 1]³ and turned inside out.
 fn furnace(albedo: f32) -> Scene {
-    let mut mesh = Mesh::default();
-    let c = Vec3::splat(0.5);
-    for axis in 0..3 {
-        for side in [0.0f32, 1.0] {
-            let corner = |u: f32, v: f32| {
-                let mut p = [0.0f32; 3];
-                p[axis] = side;
-                p[(axis + 1) % 3] = u;
-                p[(axis + 2) % 3] = v;
-                Vec3::from(p)
-            };
-            let q = [corner(0.0, 0.0), corner(1.0, 0.0), corner(1.0, 1.0), corner(0.0, 1.0)];
-            for tri in [[q[0], q[1], q[2]], [q[0], q[2], q[3]]] {
-                let n = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
-                let centroid = (tri[0] + tri[1] + tri[2]) / 3.0;
-                let tri = if n.dot(c - centroid) > 0.0 { tri } else { [tri[0], tri[2], tri[1]] };
-                let base = mesh.positions.len() as u32;
-                mesh.positions.extend(tri);
-                mesh.triangles.push([base, base + 1, base + 2]);
-            }
-        }
+    let mut mesh = kairos_pathtracer::scene::shapes::cube();
+    for p in &mut mesh.positions {
+        *p = *p * 0.5 + Vec3::splat(0.5);
+    }
+    for t in &mut mesh.triangles {
+        t.swap(1, 2);
     }
     let n = mesh.triangles.len();
     let camera = Camera::look_at(Vec3::new(0.5, 0.5, 0.8), Vec3::new(0.5, 0.5, 0.0), Vec3::Y, 70.0, FovAxis::X, 16, 16).unwrap();

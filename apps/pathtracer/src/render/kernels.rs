@@ -449,7 +449,6 @@ impl Shared {
         }
         film.finished += splats.finished;
         film.rays += splats.rays;
-        film.closed += splats.closed;
         if let Some(p) = &self.settings.progress {
             p.fetch_add(splats.finished, std::sync::atomic::Ordering::Relaxed);
         }
@@ -485,7 +484,6 @@ impl Shared {
             }
             film.finished += other.finished;
             film.rays += other.rays;
-            film.closed += other.closed;
         }
         let k = 1.0 / film.spp.max(1) as f64;
         film.frame = Some(film.sum.iter().map(|s| [(s[0] * k) as f32, (s[1] * k) as f32, (s[2] * k) as f32]).collect());

@@ -56,8 +56,9 @@ pub struct Request {
 }
 
 /// One node's film of a client: per-pixel sums (f64: summation order changes only the last
-/// bits), the counts of paths that ended (each exactly once) and rays shot, the completion
-/// tokens received, and, in the first node's film once composed, the client's frame.
+/// bits), the counts of paths that ended (each exactly once) and rays shot, and, in the first
+/// node's film once composed, the client's frame. Completion tokens are counted per client
+/// over all its films (`Shared::closed`), not per film.
 #[derive(Clone, Debug)]
 pub struct Film {
     pub client: u16,
@@ -67,7 +68,6 @@ pub struct Film {
     pub sum: Vec<[f64; 3]>,
     pub finished: u64,
     pub rays: u64,
-    pub closed: u128,
     pub frame: Option<Vec<[f32; 3]>>,
 }
 
@@ -168,17 +168,8 @@ pub fn render_requests(
         tokens.push(pixels as u128 * r.spp as u128 * TOKENS_PER_SAMPLE as u128);
         let mut per_node = Vec::new();
         for (slot, &m) in film_homes.iter().enumerate() {
-            let film = Film {
-                client: c as u16,
-                width: w,
-                height: h,
-                spp: r.spp,
-                sum: vec![[0.0; 3]; pixels as usize],
-                finished: 0,
-                rays: 0,
-                closed: 0,
-                frame: None,
-            };
+            let film =
+                Film { client: c as u16, width: w, height: h, spp: r.spp, sum: vec![[0.0; 3]; pixels as usize], finished: 0, rays: 0, frame: None };
             let info = DataInfo { name: format!("film{c}.{slot}"), class: film_class, size: Bytes(pixels * 24), merge_key: 0, tag: None };
             per_node.push(rt.add_data(info, Arc::new(film), &[m]));
         }
