@@ -3,7 +3,9 @@
 //!
 //! ## Eviction policy
 //! When a block must come in and the memory is full, replicable copies are chosen as victims
-//! in order of their release time (the planned end of their last planned reader; least
+//! among those no queued job reads first (evicting a block that waiting rays need only brings
+//! it back later: LRU over a cyclic working set larger than the memory misses every time),
+//! then in order of their release time (the planned end of their last planned reader; least
 //! recently needed first). A victim leaves the plan at once — nothing new is planned to read
 //! it here — and leaves the memory when its last planned reader has finished. The block that
 //! is coming in waits for that moment. Never evicted: a home copy (where a data set starts,
@@ -18,7 +20,7 @@
 
 use crate::data::DataId;
 use crate::units::{Bytes, Seconds};
-use rustc_hash::FxHashMap as HashMap;
+use rustc_hash::{FxHashMap as HashMap, FxHashSet as HashSet};
 
 #[derive(Clone, Debug)]
 pub struct Copy {
@@ -131,7 +133,8 @@ impl Residency {
     /// Victims that make room for `size` more bytes (never `keep`), and from when the room
     /// is there; `None` if evicting every evictable copy is not enough. With `now_only`,
     /// only copies no planned task reads are victims: the room is there at once.
-    pub fn plan_room(&self, size: Bytes, keep: Option<DataId>, now_only: bool) -> Option<(Seconds, Vec<DataId>)> {
+    /// `demand` holds the blocks queued jobs read.
+    pub fn plan_room(&self, size: Bytes, keep: Option<DataId>, now_only: bool, demand: &HashSet<DataId>) -> Option<(Seconds, Vec<DataId>)> {
         let total = self.used + self.doomed_bytes;
         if total + size <= self.capacity {
             return Some((Seconds::ZERO, Vec::new()));
@@ -156,7 +159,7 @@ impl Residency {
         // A release time that is not finite belongs to a reader still being planned.
         let mut cands: Vec<(&DataId, &Copy)> =
             self.copies.iter().filter(|(d, c)| c.evictable && c.release.0 < f64::MAX && Some(**d) != keep && (!now_only || c.pins == 0)).collect();
-        cands.sort_by(|a, b| a.1.release.cmp(&b.1.release).then(a.0.cmp(b.0)));
+        cands.sort_by(|a, b| (demand.contains(a.0).cmp(&demand.contains(b.0))).then(a.1.release.cmp(&b.1.release)).then(a.0.cmp(b.0)));
         let mut victims = Vec::new();
         for (d, c) in cands {
             victims.push(*d);
@@ -170,7 +173,30 @@ impl Residency {
     }
 
     /// From when `size` more bytes fit, without changing anything.
-    pub fn space_from(&self, size: Bytes, keep: Option<DataId>) -> Option<Seconds> {
-        self.plan_room(size, keep, false).map(|(t, _)| t)
+    pub fn space_from(&self, size: Bytes, keep: Option<DataId>, demand: &HashSet<DataId>) -> Option<Seconds> {
+        self.plan_room(size, keep, false, demand).map(|(t, _)| t)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn copy(release: f64) -> Copy {
+        Copy { size: Bytes(10), ready: Seconds::ZERO, pins: 0, release: Seconds(release), evictable: true }
+    }
+
+    #[test]
+    fn victims_spare_blocks_queued_jobs_read() {
+        let mut r = Residency::new(Bytes(30));
+        r.insert(DataId(1), copy(1.0));
+        r.insert(DataId(2), copy(2.0));
+        r.insert(DataId(3), copy(3.0));
+        let none = HashSet::default();
+        assert_eq!(r.plan_room(Bytes(10), None, false, &none).unwrap().1, vec![DataId(1)], "least recently needed first");
+        let demand: HashSet<DataId> = [DataId(1), DataId(2)].into_iter().collect();
+        assert_eq!(r.plan_room(Bytes(10), None, false, &demand).unwrap().1, vec![DataId(3)], "an undemanded copy first");
+        let all: HashSet<DataId> = [DataId(1), DataId(2), DataId(3)].into_iter().collect();
+        assert_eq!(r.plan_room(Bytes(20), None, false, &all).unwrap().1, vec![DataId(1), DataId(2)], "then by release");
     }
 }

@@ -60,6 +60,11 @@ pub struct RunOptions {
     pub faults: Vec<(Seconds, Fault)>,
     /// Depth of job prediction (0: off).
     pub predict_depth: usize,
+    /// On the virtual clock, devices of these backends run every kind's host kernel as a
+    /// stand-in for a kernel the app does not have for them (durations still come from the
+    /// truth model of the device's class): to simulate a cluster's GPUs before their
+    /// kernels exist. Refused on the real clock.
+    pub stand_in: Vec<String>,
 }
 
 impl Default for RunOptions {
@@ -74,6 +79,7 @@ impl Default for RunOptions {
             sched_time_scale: 1.0,
             faults: Vec::new(),
             predict_depth: 0,
+            stand_in: Vec::new(),
         }
     }
 }
@@ -219,7 +225,22 @@ impl Runtime {
 
     /// Runs every submitted job (and what they spawn) to the end.
     pub fn run(self, registry: &Registry, opts: &RunOptions) -> Result<RunOutcome, RunError> {
-        let Runtime { spec, dcg, data, initial, kinds, jobs, predictor } = self;
+        let Runtime { spec, dcg, data, initial, mut kinds, jobs, predictor } = self;
+        if !opts.stand_in.is_empty() {
+            if opts.clock == ClockKind::Real {
+                return Err(RunError::Setup(format!(
+                    "host kernels stand in for `{}` only on the virtual clock; drop the stand-in or use the virtual clock",
+                    opts.stand_in.join(", ")
+                )));
+            }
+            for k in &mut kinds {
+                for b in &opts.stand_in {
+                    if !k.backends.contains(b) {
+                        k.backends.push(b.clone());
+                    }
+                }
+            }
+        }
         let mut model = planning_model(&dcg, spec.as_ref(), &kinds);
         if opts.model_scale != 1.0 {
             model = model.scaled(opts.model_scale);

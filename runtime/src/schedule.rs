@@ -81,6 +81,9 @@ pub struct Schedule {
     pub present: Vec<u64>,
     /// The most `present` ever was.
     pub peak: Vec<u64>,
+    /// Blocks that queued (not yet planned) jobs read, set before each planning round:
+    /// eviction spares them while it can.
+    pub demand: rustc_hash::FxHashSet<DataId>,
 }
 
 /// A violated schedule invariant.
@@ -122,6 +125,7 @@ impl Schedule {
             evictions: Vec::new(),
             present: vec![0; dcg.memories().len()],
             peak: vec![0; dcg.memories().len()],
+            demand: Default::default(),
         }
     }
 
@@ -145,7 +149,7 @@ impl Schedule {
     /// their bytes leave, and queues their payloads for the executor to drop. Returns when
     /// the room is there.
     fn make_room(&mut self, m: MemId, size: Bytes, keep: Option<DataId>, now_only: bool) -> Option<Seconds> {
-        let (t, victims) = self.residency[m.index()].plan_room(size, keep, now_only)?;
+        let (t, victims) = self.residency[m.index()].plan_room(size, keep, now_only, &self.demand)?;
         for v in victims {
             let c = self.take_copy(m, v).expect("victim is resident");
             if c.pins == 0 {
@@ -577,6 +581,6 @@ impl ChannelState for PlanView<'_> {
                 return None;
             }
         }
-        r.space_from(size, self.keep)
+        r.space_from(size, self.keep, &self.sched.demand)
     }
 }

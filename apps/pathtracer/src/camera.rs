@@ -108,6 +108,12 @@ impl Camera {
         Camera::look_at(origin, self.target, self.up_hint, self.fov_deg, self.axis, self.width, self.height)
     }
 
+    /// The same camera with its field of view narrowed `factor` times (a telephoto view of
+    /// the target).
+    pub fn zoomed(&self, factor: f32) -> Result<Camera, CameraError> {
+        Camera::look_at(self.origin, self.target, self.up_hint, self.fov_deg / factor.max(1e-3), self.axis, self.width, self.height)
+    }
+
     /// The same camera with an image of `width` × `height`.
     pub fn resized(&self, width: u32, height: u32) -> Result<Camera, CameraError> {
         Camera::look_at(self.origin, self.target, self.up_hint, self.fov_deg, self.axis, width, height)

@@ -83,6 +83,18 @@ pub struct RenderArgs {
     /// 5·k degrees about the target, with seed SEED + k; its image goes to OUT-k.EXT.
     #[arg(long, default_value_t = 1)]
     pub clients: u16,
+    /// Each traced ray stands for this many rays: queues declare this many times their
+    /// bytes to the timing model and channels (for the virtual clock; the image is the same).
+    #[arg(long, default_value_t = 1)]
+    pub ray_weight: u64,
+    /// Scene blocks declare this many times their bytes (to capacities and channels), to
+    /// model blocks of the paper's sizes with a smaller real scene.
+    #[arg(long, default_value_t = 1.0)]
+    pub block_scale: f64,
+    /// On the virtual clock, let devices of these backends (e.g. `wgpu`) run the host
+    /// kernels as stand-ins, so a simulated cluster's GPUs take work before their kernels exist.
+    #[arg(long, value_delimiter = ',')]
+    pub stand_in: Vec<String>,
 }
 
 fn parse_res(s: &str) -> Result<(u32, u32), String> {
@@ -247,10 +259,14 @@ pub fn main(cli: Cli) -> ExitCode {
         Command::Experiment { file, out } => {
             let t = std::time::Instant::now();
             let r = crate::experiment::run(&file, &out, &registry, &|r| {
-                eprintln!(
-                    "{} {}={} #{}: makespan {:.3} s, {:.3e} rays/s, {} jobs, lost {} ({:.1} s wall)",
-                    r.scheduler, r.param, r.value, r.repeat, r.makespan_s, r.rays_per_s, r.jobs_run, r.samples_lost, r.wall_s
-                )
+                let what = if r.condition.is_empty() { format!("{}={}", r.param, r.value) } else { r.condition.clone() };
+                match &r.error {
+                    Some(e) => eprintln!("{} {what} #{} clients {}: did not finish: {e} ({:.1} s wall)", r.scheduler, r.repeat, r.clients, r.wall_s),
+                    None => eprintln!(
+                        "{} {what} #{} clients {}: makespan {:.3} s, {:.3e} weighted rays/s, {} jobs, lost {} ({:.1} s wall)",
+                        r.scheduler, r.repeat, r.clients, r.makespan_s, r.weighted_rays_per_s, r.jobs_run, r.samples_lost, r.wall_s
+                    ),
+                }
             });
             match r {
                 Ok(res) => {
@@ -327,6 +343,8 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
         blocks: blocks.len(),
         seed: a.seed,
         progress: Some(done.clone()),
+        ray_weight: a.ray_weight,
+        block_scale: a.block_scale,
         ..RenderSettings::default()
     };
     let clients = a.clients.max(1);
@@ -351,7 +369,11 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
             }
         })
     };
-    let mut opts = RunOptions { clock, scheduler: a.scheduler.clone(), predict_depth: a.predict_depth, ..RunOptions::default() };
+    if a.ray_weight == 0 || !(a.block_scale > 0.0 && a.block_scale.is_finite()) {
+        return Err(format!("--ray-weight {} --block-scale {}: give a weight of at least 1 and a positive scale", a.ray_weight, a.block_scale));
+    }
+    let mut opts =
+        RunOptions { clock, scheduler: a.scheduler.clone(), predict_depth: a.predict_depth, stand_in: a.stand_in.clone(), ..RunOptions::default() };
     if !(a.horizon > 0.0 && a.horizon.is_finite()) {
         return Err(format!("--horizon {}: give a positive number of seconds", a.horizon));
     }

@@ -204,6 +204,10 @@ impl<'a> Executor<'a> {
     fn plan_round(&mut self) -> Result<(), RunError> {
         self.dirty = false;
         self.predict();
+        self.sched.demand.clear();
+        for &j in self.jobs.queue() {
+            self.sched.demand.extend(self.jobs.get(j).inputs.iter().copied());
+        }
         let now = self.clock.now();
         let t0 = Instant::now();
         let before = self.sched.execs.len();

@@ -15,6 +15,9 @@ pub struct Chart {
     pub x_label: String,
     pub y_label: String,
     pub log_x: bool,
+    pub log_y: bool,
+    /// Names for x = 0, 1, 2, … (a chart over named conditions).
+    pub x_ticks: Option<Vec<String>>,
     pub series: Vec<Series>,
 }
 
@@ -34,15 +37,24 @@ impl Chart {
     pub fn svg(&self) -> Result<String, String> {
         let pts = || self.series.iter().flat_map(|s| s.points.iter().copied());
         let fx = |x: f64| if self.log_x { x.max(1e-12).log10() } else { x };
+        let fy = |y: f64| if self.log_y { y.max(1e-12).log10() } else { y };
         let (mut x0, mut x1) = pts().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(fx(p.0)), b.max(fx(p.0))));
-        let y1 = pts().fold(0.0f64, |a, p| a.max(p.1)) * 1.1;
         if !x0.is_finite() {
             return Err("nothing to chart".into());
         }
         if x1 <= x0 {
             (x0, x1) = (x0 - 0.5, x1 + 0.5);
         }
-        let y1 = if y1 > 0.0 { y1 } else { 1.0 };
+        if self.x_ticks.is_some() {
+            (x0, x1) = (x0 - 0.5, x1 + 0.5);
+        }
+        let (y0, y1) = if self.log_y {
+            let (lo, hi) = pts().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(fy(p.1)), b.max(fy(p.1))));
+            (lo.floor(), if hi > lo.floor() { hi.ceil() } else { lo.floor() + 1.0 })
+        } else {
+            let y1 = pts().fold(0.0f64, |a, p| a.max(p.1)) * 1.1;
+            (0.0, if y1 > 0.0 { y1 } else { 1.0 })
+        };
         let mut out = String::new();
         {
             let root = SVGBackend::with_string(&mut out, (720, 440)).into_drawing_area();
@@ -53,19 +65,29 @@ impl Chart {
                 .margin(14)
                 .x_label_area_size(40)
                 .y_label_area_size(70)
-                .build_cartesian_2d(x0..x1, 0.0..y1)
+                .build_cartesian_2d(x0..x1, y0..y1)
                 .map_err(|x| e(&x))?;
-            let log_x = self.log_x;
+            let (log_x, log_y, ticks) = (self.log_x, self.log_y, self.x_ticks.clone());
+            let x_fmt = move |v: &f64| match &ticks {
+                Some(t) => {
+                    let i = v.round();
+                    if (v - i).abs() < 1e-6 && i >= 0.0 { t.get(i as usize).cloned().unwrap_or_default() } else { String::new() }
+                }
+                None if log_x => format!("{:.3}", 10f64.powf(*v)),
+                None => format!("{v:.3}"),
+            };
+            let n_ticks = self.x_ticks.as_ref().map_or(10, |t| t.len() * 4 + 4);
             c.configure_mesh()
                 .x_desc(&self.x_label)
                 .y_desc(&self.y_label)
-                .x_label_formatter(&|v| if log_x { format!("{:.3}", 10f64.powf(*v)) } else { format!("{v:.3}") })
-                .y_label_formatter(&|v| format!("{v:.3e}"))
+                .x_labels(n_ticks)
+                .x_label_formatter(&x_fmt)
+                .y_label_formatter(&|v| if log_y { format!("{:.1e}", 10f64.powf(*v)) } else { format!("{v:.3e}") })
                 .draw()
                 .map_err(|x| e(&x))?;
             for (i, s) in self.series.iter().enumerate() {
                 let col = COLOURS[i % COLOURS.len()];
-                let points: Vec<(f64, f64)> = s.points.iter().map(|&(x, y)| (fx(x), y)).collect();
+                let points: Vec<(f64, f64)> = s.points.iter().map(|&(x, y)| (fx(x), fy(y))).collect();
                 c.draw_series(LineSeries::new(points.clone(), col.stroke_width(2)))
                     .map_err(|x| e(&x))?
                     .label(s.name.clone())

@@ -14,15 +14,27 @@
 //! schedulers = ["gmb"]
 //! horizon = 2.0                          # k in seconds, where the sweep is not over it
 //! repeats = 1
+//! ray_weight = 100                       # each traced ray stands for this many (virtual clock)
+//! block_scale = 1.0                      # blocks declare this many times their bytes
+//! stand_in = ["wgpu"]                    # simulated devices running the host kernels
+//! clients = 1                            # image requests per run
+//! peak_clients = [1, 2, 4]               # or: raise clients until throughput stops rising
+//! series_bin = 1.0                       # record throughput over time in bins of this many s
+//! master = "D"                           # the node whose disk holds the scene (fig9)
+//! reference_spp = 256                    # relMSE against a render at this many spp
 //! sweep = { param = "horizon", values = [0.05, 0.2, 2] }   # horizon | predict_depth | clients | spp
 //! # or: sweep = { param = "nodes", node_sets = [["A1"], ["A1", "A2"]] }  (charted by set size)
-//! chart = { y = "rays_per_s", log_x = true }
+//! # or: sweep = { param = "condition" } with [[conditions]] (conditions.rs; charted by index)
+//! chart = { y = "rays_per_s", log_x = true }   # also x = "makespan_s" (a run field), log_y, series = true
 //! ```
 
 pub mod chart;
+pub mod conditions;
+pub mod measure;
 
 use crate::block::SceneBlock;
-use crate::render::{RenderSettings, Request, SceneView, render_requests};
+use crate::render::{RenderSettings, Rendered, Request, SceneView, render_requests};
+use conditions::Condition;
 use kairos_runtime::{ClockKind, ClusterSpec, Registry, RunOptions, Seconds};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -52,7 +64,22 @@ pub struct ExperimentSpec {
     pub horizon: f64,
     #[serde(default = "one")]
     pub repeats: u32,
+    #[serde(default = "one_u64")]
+    pub ray_weight: u64,
+    #[serde(default = "one_f64")]
+    pub block_scale: f64,
+    #[serde(default)]
+    pub stand_in: Vec<String>,
+    #[serde(default = "one")]
+    pub clients: u32,
+    #[serde(default)]
+    pub peak_clients: Vec<u32>,
+    pub series_bin: Option<f64>,
+    pub master: Option<String>,
+    pub reference_spp: Option<u32>,
     pub sweep: Sweep,
+    #[serde(default)]
+    pub conditions: Vec<Condition>,
     pub chart: ChartSpec,
 }
 
@@ -70,6 +97,12 @@ fn default_depth() -> i32 {
 }
 fn one() -> u32 {
     1
+}
+fn one_u64() -> u64 {
+    1
+}
+fn one_f64() -> f64 {
+    1.0
 }
 fn two_seconds() -> f64 {
     2.0
@@ -91,8 +124,15 @@ pub struct Sweep {
 #[serde(deny_unknown_fields)]
 pub struct ChartSpec {
     pub y: String,
+    /// A run field for the x axis instead of the sweep's value (e.g. `makespan_s`).
+    pub x: Option<String>,
     #[serde(default)]
     pub log_x: bool,
+    #[serde(default)]
+    pub log_y: bool,
+    /// Chart each scheduler's throughput over time (needs `series_bin`) instead.
+    #[serde(default)]
+    pub series: bool,
 }
 
 /// One render of the sweep.
@@ -104,9 +144,20 @@ pub struct RunResult {
     pub repeat: u32,
     /// The cluster the run used (a subset's name lists its nodes).
     pub cluster: String,
+    /// The stability condition's name (empty outside that sweep).
+    pub condition: String,
+    pub clients: u32,
+    /// Whether this run is its point's peak (the best of the client counts tried; every run
+    /// is its own peak without `peak_clients`).
+    pub peak: bool,
+    /// Whether the run finished; `error` says why not.
+    pub finished: bool,
+    pub error: Option<String>,
     pub makespan_s: f64,
     pub rays: u64,
     pub rays_per_s: f64,
+    /// `rays_per_s` times the ray weight: rays of the modelled workload per second.
+    pub weighted_rays_per_s: f64,
     pub samples_requested: u64,
     pub samples_accumulated: u64,
     /// Requested minus accumulated: zero in every correct run.
@@ -118,6 +169,18 @@ pub struct RunResult {
     pub lan_utilization: f64,
     pub scheduler_s: f64,
     pub prediction_accuracy: f64,
+    /// This run's makespan over GMB's at the same point and repeat (0 where GMB did not run
+    /// or did not finish).
+    pub makespan_vs_gmb: f64,
+    /// relMSE of the first client's image against the reference (with `reference_spp`).
+    pub rel_mse: Option<f64>,
+    /// Weighted rays per second over time, `[bin end (s), rays/s]` (with `series_bin`).
+    pub series: Vec<[f64; 2]>,
+    /// When the series first reached 90% of its peak.
+    pub time_to_90_s: f64,
+    /// Share of the scene bytes on the LAN that went slave to slave (between nodes other
+    /// than `master`) in the first 10 s.
+    pub slave_to_slave_10s: f64,
     pub wall_s: f64,
 }
 
@@ -126,11 +189,15 @@ pub struct Results {
     pub schema: u32,
     pub experiment: String,
     pub title: String,
-    /// What was rendered and at what scale: the scene, its triangles, blocks and their bytes.
+    /// What was rendered and at what scale: the scene, its triangles, blocks and their bytes
+    /// (real), the scale the blocks declare, and the weight of each ray.
     pub scene: String,
     pub scene_triangles: u64,
     pub blocks: usize,
     pub block_bytes: u64,
+    pub block_scale: f64,
+    pub declared_block_bytes: u64,
+    pub ray_weight: u64,
     pub cluster: String,
     pub clock: String,
     pub resolution: [u32; 2],
@@ -149,22 +216,52 @@ pub fn load(path: &Path) -> Result<ExperimentSpec, String> {
         let place = e.span().map_or_else(|| "file".to_string(), |s| crate::input_error::line_col(&text, s.start));
         format!("{}: {place}: {}\n  help: see specs/experiments/horizon.toml", path.display(), e.message().trim())
     })?;
-    if !matches!(spec.sweep.param.as_str(), "horizon" | "predict_depth" | "clients" | "spp" | "nodes") {
-        return Err(err(path, format!("sweep param `{}` is not one of horizon, predict_depth, clients, spp, nodes", spec.sweep.param)));
+    let param = spec.sweep.param.as_str();
+    if !matches!(param, "horizon" | "predict_depth" | "clients" | "spp" | "nodes" | "condition") {
+        return Err(err(path, format!("sweep param `{param}` is not one of horizon, predict_depth, clients, spp, nodes, condition")));
     }
-    if spec.sweep.param == "nodes" && (spec.sweep.node_sets.is_empty() || !spec.sweep.values.is_empty()) {
+    if param == "nodes" && (spec.sweep.node_sets.is_empty() || !spec.sweep.values.is_empty()) {
         return Err(err(path, "a sweep over nodes gives `node_sets` (lists of node names) and no `values`"));
     }
-    if spec.sweep.param != "nodes" && !spec.sweep.node_sets.is_empty() {
+    if param != "nodes" && !spec.sweep.node_sets.is_empty() {
         return Err(err(path, "`node_sets` belongs to a sweep over nodes"));
+    }
+    if param == "condition" && (spec.conditions.is_empty() || !spec.sweep.values.is_empty()) {
+        return Err(err(path, "a sweep over conditions gives `[[conditions]]` and no `values`"));
+    }
+    if param != "condition" && !spec.conditions.is_empty() {
+        return Err(err(path, "`[[conditions]]` belong to a sweep over conditions"));
+    }
+    for c in &spec.conditions {
+        c.check().map_err(|e| err(path, e))?;
     }
     if !(spec.horizon > 0.0 && spec.horizon.is_finite()) {
         return Err(err(path, format!("horizon {} is not a positive number of seconds", spec.horizon)));
     }
-    if (spec.sweep.values.is_empty() && spec.sweep.node_sets.is_empty()) || spec.schedulers.is_empty() {
+    if spec.ray_weight == 0 || !(spec.block_scale > 0.0 && spec.block_scale.is_finite()) {
+        return Err(err(path, "`ray_weight` is at least 1 and `block_scale` a positive number"));
+    }
+    if spec.series_bin.is_some_and(|b| !(b > 0.0 && b.is_finite())) || (spec.chart.series && spec.series_bin.is_none()) {
+        return Err(err(path, "`series_bin` is a positive number of seconds, and `chart.series` needs it"));
+    }
+    if spec.clients == 0 || spec.peak_clients.contains(&0) || spec.peak_clients.windows(2).any(|w| w[0] >= w[1]) {
+        return Err(err(path, "`clients` is at least 1 and `peak_clients` rises from 1 up"));
+    }
+    if spec.peak_clients.len() > 0 && param == "clients" {
+        return Err(err(path, "a sweep over clients has no `peak_clients`"));
+    }
+    let no_values = spec.sweep.values.is_empty() && spec.sweep.node_sets.is_empty() && spec.conditions.is_empty();
+    if no_values || spec.schedulers.is_empty() {
         return Err(err(path, "an experiment needs at least one scheduler and one sweep value"));
     }
     Ok(spec)
+}
+
+/// One point of the sweep: its value, and the cluster, camera and options it changes.
+struct Point {
+    value: f64,
+    cluster: Option<ClusterSpec>,
+    condition: Option<Condition>,
 }
 
 /// Runs every (scheduler, value, repeat) of the experiment in `path`, writing results and
@@ -180,101 +277,234 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
             return Err(err(path, format!("unknown scheduler `{s}`; `kairos render --scheduler help` lists them")));
         }
     }
-    let scene = match spec.scene.as_str() {
-        "default" => crate::scene::default_scene(spec.resolution[0], spec.resolution[1]).map_err(|e| e.to_string())?,
-        p => crate::scene::load(&resolve(p), &[]).map_err(|e| e.to_string())?,
-    };
-    let camera = scene.camera.resized(spec.resolution[0], spec.resolution[1]).map_err(|e| e.to_string())?;
-    let parts = crate::partition::partition(&scene.mesh, spec.blocks.max(1));
-    let template: Vec<SceneBlock> = parts.iter().enumerate().map(|(i, p)| SceneBlock::build(&scene, i, p)).collect();
-    let block_bytes = template.iter().map(|b| b.bytes()).sum();
+    let (view, template) = scene_blocks(&spec, &resolve)?;
+    let camera = view.camera.clone();
+    let block_bytes: u64 = template.iter().map(|b| b.bytes()).sum();
+    let largest = template.iter().map(|b| b.bytes()).max().unwrap_or(0);
+    let declared = |b: u64| (b as f64 * spec.block_scale).ceil() as u64;
     let mut results = Results {
         schema: SCHEMA,
         experiment: spec.name.clone(),
         title: spec.title.clone(),
         scene: spec.scene.clone(),
-        scene_triangles: scene.mesh.triangles.len() as u64,
+        scene_triangles: template.iter().map(|b| b.material.len() as u64).sum(),
         blocks: template.len(),
         block_bytes,
+        block_scale: spec.block_scale,
+        declared_block_bytes: declared(block_bytes),
+        ray_weight: spec.ray_weight,
         cluster: cluster.name.clone(),
         clock: spec.clock.clone(),
         resolution: spec.resolution,
         spp: spec.spp,
         runs: Vec::new(),
     };
-    // The sweep's points: a value, and for a sweep over nodes the cluster cut to a set.
-    let points: Vec<(f64, Option<ClusterSpec>)> = if spec.sweep.param == "nodes" {
-        spec.sweep
+    let points: Vec<Point> = match spec.sweep.param.as_str() {
+        "nodes" => spec
+            .sweep
             .node_sets
             .iter()
-            .map(|set| cluster.subset(set).map(|c| (set.len() as f64, Some(c))).map_err(|e| err(path, e)))
-            .collect::<Result<_, _>>()?
-    } else {
-        spec.sweep.values.iter().map(|&v| (v, None)).collect()
+            .map(|set| cluster.subset(set).map(|c| Point { value: set.len() as f64, cluster: Some(c), condition: None }).map_err(|e| err(path, e)))
+            .collect::<Result<_, _>>()?,
+        "condition" => {
+            spec.conditions.iter().enumerate().map(|(i, c)| Point { value: i as f64, cluster: None, condition: Some(c.clone()) }).collect()
+        }
+        _ => spec.sweep.values.iter().map(|&v| Point { value: v, cluster: None, condition: None }).collect(),
+    };
+    let reference = match spec.reference_spp {
+        Some(spp) => Some(reference_image(&spec, &view, &template, spp, registry)?),
+        None => None,
     };
     for sched in &spec.schedulers {
-        for (value, subset) in &points {
-            let (value, cluster) = (*value, subset.as_ref().unwrap_or(&cluster));
+        for point in &points {
             for repeat in 0..spec.repeats {
-                let mut opts = RunOptions { clock, scheduler: sched.clone(), ..RunOptions::default() };
-                opts.sched.horizon = Seconds(spec.horizon);
-                let (mut spp, mut clients) = (spec.spp, 1u32);
-                match spec.sweep.param.as_str() {
-                    "horizon" => opts.sched.horizon = Seconds(value),
-                    "predict_depth" => opts.predict_depth = value as usize,
-                    "clients" => clients = (value as u32).max(1),
-                    "spp" => spp = (value as u32).max(1),
-                    _ => {}
-                }
-                let requests = (0..clients)
-                    .map(|k| {
-                        Ok(Request {
-                            camera: if k == 0 { camera.clone() } else { camera.orbited(5.0 * k as f32)? },
-                            spp,
-                            seed: repeat as u64 * 1000 + k as u64,
+                let tries: Vec<u32> = if spec.peak_clients.is_empty() { vec![spec.clients] } else { spec.peak_clients.clone() };
+                let first = results.runs.len();
+                let mut best: Option<(usize, f64)> = None;
+                for clients in tries {
+                    let base = point.cluster.as_ref().unwrap_or(&cluster);
+                    let mut opts = RunOptions { clock, scheduler: sched.clone(), stand_in: spec.stand_in.clone(), ..RunOptions::default() };
+                    opts.sched.horizon = Seconds(spec.horizon);
+                    let (mut spp, mut clients) = (spec.spp, clients);
+                    match spec.sweep.param.as_str() {
+                        "horizon" => opts.sched.horizon = Seconds(point.value),
+                        "predict_depth" => opts.predict_depth = point.value as usize,
+                        "clients" => clients = (point.value as u32).max(1),
+                        "spp" => spp = (point.value as u32).max(1),
+                        _ => {}
+                    }
+                    let (run_cluster, cam) = match &point.condition {
+                        Some(c) => c.apply(base, &mut opts, &camera, declared(largest)).map_err(|e| err(path, e))?,
+                        None => (base.clone(), camera.clone()),
+                    };
+                    let requests = (0..clients)
+                        .map(|k| {
+                            Ok(Request {
+                                camera: if k == 0 { cam.clone() } else { cam.orbited(5.0 * k as f32)? },
+                                spp,
+                                seed: repeat as u64 * 1000 + k as u64,
+                            })
                         })
-                    })
-                    .collect::<Result<Vec<_>, crate::camera::CameraError>>()
-                    .map_err(|e| e.to_string())?;
-                let blocks = template.clone();
-                let view = SceneView { materials: scene.materials.clone(), lights: scene.lights.clone(), camera: camera.clone() };
-                let settings = RenderSettings { spp, max_depth: spec.max_depth, blocks: spec.blocks, ..RenderSettings::default() };
-                let t = std::time::Instant::now();
-                let r = render_requests(view, blocks, requests, settings, cluster, registry, &opts)
-                    .map_err(|e| format!("{sched} at {} = {value}: {e}", spec.sweep.param))?;
-                let app = |k: &str| r.report.app.get(k).and_then(|v| v.as_u64()).unwrap_or(0);
-                let (req, acc) = (app("samples_requested"), app("samples_accumulated"));
-                let run = RunResult {
-                    scheduler: sched.clone(),
-                    param: spec.sweep.param.clone(),
-                    value,
-                    repeat,
-                    cluster: cluster.name.clone(),
-                    makespan_s: r.report.makespan_s,
-                    rays: app("rays"),
-                    rays_per_s: r.report.app.get("rays_per_s").and_then(|v| v.as_f64()).unwrap_or(0.0),
-                    samples_requested: req,
-                    samples_accumulated: acc,
-                    samples_lost: req.saturating_sub(acc),
-                    jobs_run: r.report.jobs_run,
-                    transfers: r.report.transfers,
-                    bytes_moved: r.report.bytes_moved,
-                    lan_utilization: if r.report.links.is_empty() {
-                        0.0
-                    } else {
-                        r.report.links.iter().map(|l| l.utilization).sum::<f64>() / r.report.links.len() as f64
-                    },
-                    scheduler_s: r.report.scheduler_s,
-                    prediction_accuracy: r.report.prediction.accuracy,
-                    wall_s: t.elapsed().as_secs_f64(),
-                };
-                progress(&run);
-                results.runs.push(run);
+                        .collect::<Result<Vec<_>, crate::camera::CameraError>>()
+                        .map_err(|e| e.to_string())?;
+                    let settings = RenderSettings {
+                        spp,
+                        max_depth: spec.max_depth,
+                        blocks: template.len(),
+                        ray_weight: spec.ray_weight,
+                        block_scale: spec.block_scale,
+                        ..RenderSettings::default()
+                    };
+                    let requested = requests.iter().map(|r| r.camera.width as u64 * r.camera.height as u64 * r.spp as u64).sum();
+                    let t = std::time::Instant::now();
+                    let rendered = render_requests(view.clone(), template.clone(), requests, settings, &run_cluster, registry, &opts);
+                    let mut run = RunResult {
+                        scheduler: sched.clone(),
+                        param: spec.sweep.param.clone(),
+                        value: point.value,
+                        repeat,
+                        cluster: run_cluster.name.clone(),
+                        condition: point.condition.as_ref().map(|c| c.name.clone()).unwrap_or_default(),
+                        clients,
+                        peak: false,
+                        finished: false,
+                        error: None,
+                        makespan_s: 0.0,
+                        rays: 0,
+                        rays_per_s: 0.0,
+                        weighted_rays_per_s: 0.0,
+                        samples_requested: requested,
+                        samples_accumulated: 0,
+                        samples_lost: requested,
+                        jobs_run: 0,
+                        transfers: 0,
+                        bytes_moved: 0,
+                        lan_utilization: 0.0,
+                        scheduler_s: 0.0,
+                        prediction_accuracy: 0.0,
+                        makespan_vs_gmb: 0.0,
+                        rel_mse: None,
+                        series: Vec::new(),
+                        time_to_90_s: 0.0,
+                        slave_to_slave_10s: 0.0,
+                        wall_s: 0.0,
+                    };
+                    match rendered {
+                        Ok(r) => fill(&mut run, &r, &spec, reference.as_ref())?,
+                        // Under an adversarial condition a failed run is a result; elsewhere it
+                        // stops the experiment.
+                        Err(e) if point.condition.is_some() => run.error = Some(e.to_string()),
+                        Err(e) => return Err(format!("{sched} at {} = {}: {e}", spec.sweep.param, point.value)),
+                    }
+                    run.wall_s = t.elapsed().as_secs_f64();
+                    progress(&run);
+                    let y = run.weighted_rays_per_s;
+                    results.runs.push(run);
+                    match best {
+                        // Throughput stopped rising (less than 5% above the best so far): the
+                        // best so far is the peak.
+                        Some((_, b)) if y < b * 1.05 => {
+                            if y > b {
+                                best = Some((results.runs.len() - 1, y));
+                            }
+                            break;
+                        }
+                        _ => best = Some((results.runs.len() - 1, y)),
+                    }
+                }
+                if let Some((i, _)) = best {
+                    results.runs[i].peak = true;
+                }
+                debug_assert!(results.runs.len() > first);
             }
         }
     }
+    relate_to_gmb(&mut results.runs);
     write(&spec, &results, out)?;
     Ok(results)
+}
+
+/// The scene in blocks, and what kernels need of it besides.
+fn scene_blocks(spec: &ExperimentSpec, resolve: &dyn Fn(&str) -> PathBuf) -> Result<(SceneView, Vec<SceneBlock>), String> {
+    let (w, h) = (spec.resolution[0], spec.resolution[1]);
+    if crate::store::is_store(&resolve(&spec.scene)) {
+        let dir = resolve(&spec.scene);
+        let m = crate::store::open(&dir).map_err(|e| e.to_string())?;
+        let blocks = (0..m.blocks.len()).map(|i| crate::store::load_block(&dir, &m, i)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
+        let mut view = m.view()?;
+        view.camera = view.camera.resized(w, h).map_err(|e| e.to_string())?;
+        return Ok((view, blocks));
+    }
+    let scene = match spec.scene.as_str() {
+        "default" => crate::scene::default_scene(w, h).map_err(|e| e.to_string())?,
+        p => crate::scene::load(&resolve(p), &[]).map_err(|e| e.to_string())?,
+    };
+    let camera = scene.camera.resized(w, h).map_err(|e| e.to_string())?;
+    let parts = crate::partition::partition(&scene.mesh, spec.blocks.max(1));
+    let blocks = parts.iter().enumerate().map(|(i, p)| SceneBlock::build(&scene, i, p)).collect();
+    Ok((SceneView { materials: scene.materials, lights: scene.lights, camera }, blocks))
+}
+
+/// The first client's image at `spp` on one core of this machine (the same image any
+/// cluster and scheduler give: images do not depend on scheduling).
+fn reference_image(
+    spec: &ExperimentSpec,
+    view: &SceneView,
+    blocks: &[SceneBlock],
+    spp: u32,
+    registry: &Registry,
+) -> Result<crate::render::Image, String> {
+    const SINGLE_CORE: &str = include_str!("../../../../specs/clusters/single-core.toml");
+    let cluster = ClusterSpec::parse(SINGLE_CORE, "specs/clusters/single-core.toml".as_ref(), registry).map_err(|e| e.to_string())?;
+    let settings = RenderSettings { spp, max_depth: spec.max_depth, blocks: blocks.len(), seed: 999_983, ..RenderSettings::default() };
+    let req = Request { camera: view.camera.clone(), spp, seed: 999_983 };
+    let opts = RunOptions { clock: ClockKind::Real, ..RunOptions::default() };
+    let r = render_requests(view.clone(), blocks.to_vec(), vec![req], settings, &cluster, registry, &opts)
+        .map_err(|e| format!("reference render: {e}"))?;
+    Ok(r.images.into_iter().next().expect("one request, one image"))
+}
+
+/// A finished run's figures.
+fn fill(run: &mut RunResult, r: &Rendered, spec: &ExperimentSpec, reference: Option<&crate::render::Image>) -> Result<(), String> {
+    let app = |k: &str| r.report.app.get(k).and_then(|v| v.as_u64()).unwrap_or(0);
+    run.finished = true;
+    run.samples_accumulated = app("samples_accumulated");
+    run.samples_requested = app("samples_requested");
+    run.samples_lost = run.samples_requested.saturating_sub(run.samples_accumulated);
+    run.makespan_s = r.report.makespan_s;
+    run.rays = app("rays");
+    run.rays_per_s = r.report.app.get("rays_per_s").and_then(|v| v.as_f64()).unwrap_or(0.0);
+    run.weighted_rays_per_s = run.rays_per_s * spec.ray_weight as f64;
+    run.jobs_run = r.report.jobs_run;
+    run.transfers = r.report.transfers;
+    run.bytes_moved = r.report.bytes_moved;
+    run.lan_utilization =
+        if r.report.links.is_empty() { 0.0 } else { r.report.links.iter().map(|l| l.utilization).sum::<f64>() / r.report.links.len() as f64 };
+    run.scheduler_s = r.report.scheduler_s;
+    run.prediction_accuracy = r.report.prediction.accuracy;
+    if let Some(bin) = spec.series_bin {
+        run.series =
+            measure::throughput_series(&r.flow, run.rays, run.makespan_s, bin).into_iter().map(|[t, y]| [t, y * spec.ray_weight as f64]).collect();
+        run.time_to_90_s = measure::time_to_share_of_peak(&run.series, 0.9);
+    }
+    if let Some(m) = &spec.master {
+        run.slave_to_slave_10s = measure::slave_to_slave_share(&r.flow, m, 10.0);
+    }
+    if let Some(reference) = reference {
+        run.rel_mse = Some(crate::image_io::compare(reference, r.image())?.rel_mse);
+    }
+    Ok(())
+}
+
+/// Fills `makespan_vs_gmb` for peak runs: over GMB's peak run at the same point and repeat.
+fn relate_to_gmb(runs: &mut [RunResult]) {
+    let gmb: Vec<(f64, u32, f64)> =
+        runs.iter().filter(|r| r.scheduler == "gmb" && r.peak && r.finished).map(|r| (r.value, r.repeat, r.makespan_s)).collect();
+    for r in runs.iter_mut().filter(|r| r.finished) {
+        if let Some(g) = gmb.iter().find(|g| g.0 == r.value && g.1 == r.repeat).filter(|g| g.2 > 0.0) {
+            r.makespan_vs_gmb = r.makespan_s / g.2;
+        }
+    }
 }
 
 fn field(r: &RunResult, name: &str) -> Option<f64> {
@@ -282,27 +512,52 @@ fn field(r: &RunResult, name: &str) -> Option<f64> {
     v.get(name)?.as_f64()
 }
 
+/// Each scheduler's series: its peak, finished runs' `chart.y` against the sweep value (or
+/// `chart.x`), averaged over repeats; or, with `chart.series`, its runs' throughput over time.
+fn series(spec: &ExperimentSpec, results: &Results) -> Vec<chart::Series> {
+    let mut out = Vec::new();
+    for sched in &spec.schedulers {
+        let runs: Vec<&RunResult> = results.runs.iter().filter(|r| &r.scheduler == sched && r.peak && r.finished).collect();
+        let mut points: Vec<(f64, f64)> = Vec::new();
+        if spec.chart.series {
+            // Repeats and points side by side would tangle: the first run's series.
+            points = runs.first().map(|r| r.series.iter().map(|p| (p[0], p[1])).collect()).unwrap_or_default();
+        } else {
+            let x_of = |r: &RunResult| spec.chart.x.as_deref().map_or(Some(r.value), |x| field(r, x));
+            let mut xs: Vec<f64> = runs.iter().map(|r| r.value).collect();
+            xs.sort_by(f64::total_cmp);
+            xs.dedup();
+            for v in xs {
+                let at: Vec<&&RunResult> = runs.iter().filter(|r| r.value == v).collect();
+                let ys: Vec<f64> = at.iter().filter_map(|r| field(r, &spec.chart.y)).collect();
+                let xs: Vec<f64> = at.iter().filter_map(|r| x_of(r)).collect();
+                if !ys.is_empty() && xs.len() == ys.len() {
+                    points.push((xs.iter().sum::<f64>() / xs.len() as f64, ys.iter().sum::<f64>() / ys.len() as f64));
+                }
+            }
+        }
+        out.push(chart::Series { name: sched.clone(), points });
+    }
+    out
+}
+
 fn write(spec: &ExperimentSpec, results: &Results, out: &Path) -> Result<(), String> {
     std::fs::create_dir_all(out).map_err(|e| err(out, e))?;
     let json = serde_json::to_string_pretty(results).expect("results serialise");
     std::fs::write(out.join("results.json"), json).map_err(|e| err(&out.join("results.json"), e))?;
-    let mut series = Vec::new();
-    for sched in &spec.schedulers {
-        let mut points: Vec<(f64, f64)> = Vec::new();
-        let mut xs: Vec<f64> = results.runs.iter().map(|r| r.value).collect();
-        xs.sort_by(f64::total_cmp);
-        xs.dedup();
-        for v in xs {
-            let ys: Vec<f64> =
-                results.runs.iter().filter(|r| &r.scheduler == sched && r.value == v).filter_map(|r| field(r, &spec.chart.y)).collect();
-            if !ys.is_empty() {
-                points.push((v, ys.iter().sum::<f64>() / ys.len() as f64));
-            }
-        }
-        series.push(chart::Series { name: sched.clone(), points });
-    }
-    let c =
-        chart::Chart { title: spec.title.clone(), x_label: spec.sweep.param.clone(), y_label: spec.chart.y.clone(), log_x: spec.chart.log_x, series };
+    let x_label = if spec.chart.series { "time_s".to_string() } else { spec.chart.x.clone().unwrap_or_else(|| spec.sweep.param.clone()) };
+    let y_label = if spec.chart.series { "weighted_rays_per_s".to_string() } else { spec.chart.y.clone() };
+    let x_ticks = (spec.sweep.param == "condition" && spec.chart.x.is_none() && !spec.chart.series)
+        .then(|| spec.conditions.iter().map(|c| c.name.clone()).collect());
+    let c = chart::Chart {
+        title: format!("{} [scene {}, blocks x{}, rays x{}]", spec.title, spec.scene, spec.block_scale, spec.ray_weight),
+        x_label,
+        y_label,
+        log_x: spec.chart.log_x,
+        log_y: spec.chart.log_y,
+        x_ticks,
+        series: series(spec, results),
+    };
     let svg = c.svg()?;
     std::fs::write(out.join("chart.svg"), &svg).map_err(|e| err(&out.join("chart.svg"), e))?;
     std::fs::write(out.join("chart.png"), chart::png(&svg)?).map_err(|e| err(&out.join("chart.png"), e))?;

@@ -37,13 +37,21 @@ pub struct RenderSettings {
     pub seed: u64,
     /// Pixels per `generate` job.
     pub tile: u32,
+    /// Each ray stands for this many rays of the modelled workload: queues declare this
+    /// many times their bytes, so their transfers and (per-byte) costs scale with it. A
+    /// scale for the virtual clock, where a simulated cluster traces more rays per second
+    /// than this machine can; images do not depend on it.
+    pub ray_weight: u64,
+    /// Scene blocks declare this many times their bytes (to memories' capacities and to
+    /// channels), to model blocks of the paper's sizes with a smaller real scene.
+    pub block_scale: f64,
     /// Counts samples whose paths have ended, as the films receive them (for progress bars).
     pub progress: Option<Arc<std::sync::atomic::AtomicU64>>,
 }
 
 impl Default for RenderSettings {
     fn default() -> Self {
-        RenderSettings { spp: 16, max_depth: 5, rr_depth: 5, blocks: 8, seed: 0, tile: 4096, progress: None }
+        RenderSettings { spp: 16, max_depth: 5, rr_depth: 5, blocks: 8, seed: 0, tile: 4096, ray_weight: 1, block_scale: 1.0, progress: None }
     }
 }
 
@@ -95,6 +103,29 @@ pub struct Rendered {
     pub report: Report,
     /// Chrome/Perfetto trace of planned and actual timelines.
     pub trace: serde_json::Value,
+    /// What ran when, for experiments that chart a run over time.
+    pub flow: Flow,
+}
+
+/// A run over time: block traversals by the time they ended, and scene-block transfers.
+#[derive(Clone, Debug, Default)]
+pub struct Flow {
+    /// (end, rays) of each `intersect` and `shadow` E-job, rays counted as traced (one ray
+    /// crossing three blocks counts three times).
+    pub traversals: Vec<(f64, f64)>,
+    pub block_transfers: Vec<BlockTransfer>,
+}
+
+#[derive(Clone, Debug)]
+pub struct BlockTransfer {
+    pub from_node: String,
+    pub to_node: String,
+    /// The channel's kind (`disk`, `pcie`, `tcp`, ...).
+    pub kind: String,
+    pub start: f64,
+    pub end: f64,
+    /// Declared bytes (scaled by the block scale).
+    pub bytes: u64,
 }
 
 impl Rendered {
@@ -200,12 +231,19 @@ pub fn render_requests(
         node_slot,
         closed: (0..requests.len()).map(|_| parking_lot::Mutex::new(0)).collect(),
         tokens,
+        ray_bytes: RAY_BYTES * settings.ray_weight.max(1),
     });
     let mut block_ids = Vec::new();
     let mut block_bytes = Vec::new();
     for (i, b) in blocks.into_iter().enumerate() {
         debug_assert_eq!(b.index, i);
-        let info = DataInfo { name: format!("block{i}"), class: scene_class, size: Bytes(b.bytes()), merge_key: 0, tag: Some("scene".into()) };
+        let info = DataInfo {
+            name: format!("block{i}"),
+            class: scene_class,
+            size: Bytes((b.bytes() as f64 * settings.block_scale.max(1e-9)).ceil() as u64),
+            merge_key: 0,
+            tag: Some("scene".into()),
+        };
         block_bytes.push(info.size);
         block_ids.push(rt.add_tagged(info, Arc::new(b))?);
     }
@@ -248,6 +286,28 @@ pub fn render_requests(
     let kind_names: Vec<String> = rt.kinds().iter().map(|k| k.name.clone()).collect();
     let out = rt.run(registry, opts)?;
     let trace = kairos_runtime::trace::chrome_trace(&dcg, &out.schedule, &kind_names);
+    let mut flow = Flow::default();
+    for e in &out.schedule.execs {
+        if let (Some(at), true) = (e.actual, e.kind == kinds.intersect || e.kind == kinds.shadow) {
+            let bytes = e.sizes.last().map_or(0, |b| b.0);
+            flow.traversals.push((at.end.0, bytes as f64 / shared.ray_bytes as f64));
+        }
+    }
+    let is_block: std::collections::HashSet<DataId> = block_ids.iter().copied().collect();
+    for t in out.schedule.transfers.iter().filter(|t| is_block.contains(&t.data)) {
+        if let Some(at) = t.actual {
+            let c = dcg.channel(t.chan);
+            let node = |m: MemId| dcg.nodes().get(dcg.memory(m).node).cloned().unwrap_or_default();
+            flow.block_transfers.push(BlockTransfer {
+                from_node: node(c.from),
+                to_node: node(c.to),
+                kind: c.kind.clone(),
+                start: at.start.0,
+                end: at.end.0,
+                bytes: t.size.0,
+            });
+        }
+    }
     let mut images = Vec::new();
     let (mut requested, mut accumulated, mut rays) = (0u64, 0u64, 0u64);
     for (c, films) in film_ids.iter().enumerate() {
@@ -272,8 +332,10 @@ pub fn render_requests(
     report.app.insert("rays".into(), rays.into());
     let per_s = if report.makespan_s > 0.0 { rays as f64 / report.makespan_s } else { 0.0 };
     report.app.insert("rays_per_s".into(), per_s.into());
+    report.app.insert("ray_weight".into(), settings.ray_weight.into());
+    report.app.insert("block_scale".into(), settings.block_scale.into());
     if let Some(m) = &model {
         report.app.insert("ray_prediction".into(), serde_json::to_value(m.report()).expect("serialisable"));
     }
-    Ok(Rendered { images, report, trace })
+    Ok(Rendered { images, report, trace, flow })
 }
