@@ -41,6 +41,8 @@ pub(crate) struct Executor<'a> {
     running_dev: Vec<Option<u32>>,
     running_chan: Vec<Option<u32>>,
     not_before: HashMap<Task, Seconds>,
+    /// The times in `not_before`, counted: the next wake-up without a scan.
+    wakes: std::collections::BTreeMap<Seconds, u32>,
     /// Per memory, tasks that will take room there (T-jobs into it, E-jobs reserving output),
     /// by planned start. Room is granted in that order, so a task planned later never takes
     /// the room the plan gave an earlier one.
@@ -97,6 +99,7 @@ impl<'a> Executor<'a> {
             running_dev: vec![None; dcg.computes().len()],
             running_chan: vec![None; dcg.channels().len()],
             not_before: HashMap::new(),
+            wakes: Default::default(),
             claims: vec![Default::default(); dcg.memories().len()],
             devs: dcg
                 .computes()
@@ -195,10 +198,34 @@ impl<'a> Executor<'a> {
         matches!(t, Task::Exec(e) if self.sched.execs[e as usize].predicted)
     }
 
+    /// Task `t` may not start before `at` (the planning that made it was charged until then).
+    fn hold_until(&mut self, t: Task, at: Seconds) {
+        if let Some(old) = self.not_before.insert(t, at) {
+            self.drop_wake(old);
+        }
+        *self.wakes.entry(at).or_default() += 1;
+    }
+
+    fn release_hold(&mut self, t: Task) {
+        if let Some(old) = self.not_before.remove(&t) {
+            self.drop_wake(old);
+        }
+    }
+
+    fn drop_wake(&mut self, at: Seconds) {
+        if let Some(n) = self.wakes.get_mut(&at) {
+            *n -= 1;
+            if *n == 0 {
+                self.wakes.remove(&at);
+            }
+        }
+    }
+
     fn next_wake(&self) -> Option<Seconds> {
         let now = self.clock.now();
         let fault = self.faults.first().map(|f| f.0).filter(|&t| t > now);
-        self.not_before.values().copied().filter(|&t| t > now).chain(fault).min()
+        let planned = self.wakes.range((std::ops::Bound::Excluded(now), std::ops::Bound::Unbounded)).next().map(|(t, _)| *t);
+        planned.into_iter().chain(fault).min()
     }
 
     fn plan_round(&mut self) -> Result<(), RunError> {
@@ -234,10 +261,10 @@ impl<'a> Executor<'a> {
         let ready_at = self.clock.charge(wall);
         if ready_at > now {
             for e in before..self.sched.execs.len() {
-                self.not_before.insert(Task::Exec(e as u32), ready_at);
+                self.hold_until(Task::Exec(e as u32), ready_at);
             }
             for x in before_x..self.sched.transfers.len() {
-                self.not_before.insert(Task::Transfer(x as u32), ready_at);
+                self.hold_until(Task::Transfer(x as u32), ready_at);
             }
         }
         self.drain_evictions();
@@ -673,7 +700,7 @@ impl<'a> Executor<'a> {
         if ex.reserve > Bytes::ZERO {
             self.sched.residency[m.index()].unreserve(ex.reserve);
         }
-        self.not_before.remove(&Task::Exec(e));
+        self.release_hold(Task::Exec(e));
     }
 
     fn transfer_done(&mut self, x: u32, payload: Result<Payload, String>, started: Seconds, ended: Seconds) -> Result<(), RunError> {
@@ -705,7 +732,7 @@ impl<'a> Executor<'a> {
         if t.moves || released {
             self.drop_payload(ch.from, t.data);
         }
-        self.not_before.remove(&Task::Transfer(x));
+        self.release_hold(Task::Transfer(x));
         self.dirty = true;
         Ok(())
     }

@@ -9,8 +9,8 @@
 //!   from a node's pixels stays on that node. Nodes never exchange rays; they fetch scene
 //!   blocks, from their own disk or from the master, by direct transfer.
 //! - Within a node, work is queues of rays per (kernel, block); a processor that falls idle
-//!   takes the queue of highest priority, which grows with its fill and doubles when its
-//!   block is already resident in that processor's memory. Processors whose memory is not
+//!   takes the queue of highest priority, whole (every job in it), which grows with its fill
+//!   and doubles when its block is already resident in that processor's memory. Processors whose memory is not
 //!   host memory (GPUs) weigh fill once more, favouring large queues to amortise uploads.
 //! - Caching is the runtime's residency (disk → host → device memory, least recently
 //!   released first, blocks in use pinned), which is what the paper's two LRU levels do.
@@ -82,10 +82,22 @@ impl Scheduler for Budge {
             }
             by_node.entry(n).or_default().push(j);
         }
-        for (node, mut jobs) in by_node {
+        for (node, jobs) in by_node {
+            // The node's queues: jobs of one kind on the same replicable inputs (rays waiting
+            // for one kernel on one block), each with its fill.
+            let mut queues: BTreeMap<(crate::job::KindId, Vec<crate::data::DataId>), (Vec<JobId>, f64)> = BTreeMap::new();
+            for j in jobs {
+                let job = ctx.jobs.get(j);
+                let blocks: Vec<_> = job.inputs.iter().copied().filter(|&x| ctx.data.semantics(x) == Semantics::Replicable).collect();
+                let fill: f64 =
+                    job.inputs.iter().filter(|&&x| ctx.data.semantics(x) != Semantics::Replicable).map(|&x| ctx.data.size(x).0 as f64).sum();
+                let q = queues.entry((job.kind, blocks)).or_default();
+                q.0.push(j);
+                q.1 += fill;
+            }
             let mut devices: Vec<DevId> = ctx.dcg.dev_ids().filter(|&d| ctx.dcg.compute(d).node == node).collect();
-            loop {
-                // The processor that falls idle first takes the best queue it can run.
+            while !queues.is_empty() {
+                // The processor that falls idle first takes the best queue it can run, whole.
                 let Some(d) = devices
                     .iter()
                     .copied()
@@ -96,42 +108,39 @@ impl Scheduler for Budge {
                 };
                 let m = ctx.dcg.compute(d).memory;
                 let gpu_like = ctx.dcg.memory(m).kind != "host";
-                let mut best: Option<(f64, usize)> = None;
-                for (i, &j) in jobs.iter().enumerate() {
-                    let kind = ctx.jobs.get(j).kind;
-                    if !(ctx.can_run(kind, d) && ctx.fits(j, d)) {
+                let mut best: Option<(f64, (crate::job::KindId, Vec<crate::data::DataId>))> = None;
+                for (key, (members, fill)) in &queues {
+                    if !(ctx.can_run(key.0, d) && ctx.fits(members[0], d)) {
                         continue;
                     }
-                    let inputs = &ctx.jobs.get(j).inputs;
-                    let fill: f64 =
-                        inputs.iter().filter(|&&x| ctx.data.semantics(x) != Semantics::Replicable).map(|&x| ctx.data.size(x).0 as f64).sum::<f64>()
-                            + 1.0;
-                    let resident =
-                        inputs.iter().filter(|&&x| ctx.data.semantics(x) == Semantics::Replicable).all(|&x| ctx.sched.ready_in(x, m).is_some());
+                    let resident = key.1.iter().all(|&x| ctx.sched.ready_in(x, m).is_some());
+                    let fill = fill + 1.0;
                     let p = fill * if resident { 2.0 } else { 1.0 } * if gpu_like { fill } else { 1.0 };
-                    if best.is_none_or(|b| p > b.0) {
-                        best = Some((p, i));
+                    if best.as_ref().is_none_or(|b| p > b.0) {
+                        best = Some((p, key.clone()));
                     }
                 }
-                let Some((_, i)) = best else {
+                let Some((_, key)) = best else {
                     // Nothing this processor can run: it stays idle this round.
                     devices.retain(|&x| x != d);
                     continue;
                 };
-                let j = jobs.remove(i);
-                match ctx.place(j, d, RoutePolicy::Direct) {
-                    Ok(_) => {}
-                    Err(PlaceError::Unreachable { .. }) => devices.retain(|&x| x != d),
-                    Err(e) => return Err(e),
-                }
-                if jobs.is_empty() {
-                    break;
+                let (members, _) = queues.remove(&key).expect("chosen from the map");
+                for j in members {
+                    match ctx.place(j, d, RoutePolicy::Direct) {
+                        Ok(_) => {}
+                        Err(PlaceError::Unreachable { .. }) => {
+                            devices.retain(|&x| x != d);
+                            break;
+                        }
+                        Err(e) => return Err(e),
+                    }
                 }
             }
-            for j in jobs {
-                let kind = ctx.jobs.get(j).kind;
-                if !ctx.dcg.dev_ids().any(|d| ctx.can_run(kind, d) && ctx.fits(j, d)) {
-                    let name = ctx.kinds[kind.index()].name.clone();
+            for (key, (members, _)) in queues {
+                let j = members[0];
+                if !ctx.dcg.dev_ids().any(|d| ctx.can_run(key.0, d) && ctx.fits(j, d)) {
+                    let name = ctx.kinds[key.0.index()].name.clone();
                     return Err(PlaceError::Unplaceable { job: j, kind: name, why: "no device has a kernel for it and room for its inputs".into() });
                 }
             }
