@@ -30,7 +30,21 @@ fn an_experiment_writes_its_schema_and_charts() {
     assert_eq!(stdout.trim(), out.join("results.json").to_str().unwrap());
     let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
     assert_eq!(r["schema"], 1);
-    for k in ["experiment", "title", "scene", "scene_triangles", "blocks", "block_bytes", "cluster", "clock", "resolution", "spp"] {
+    for k in [
+        "experiment",
+        "title",
+        "scene",
+        "scene_triangles",
+        "blocks",
+        "block_bytes",
+        "block_scale",
+        "declared_block_bytes",
+        "ray_weight",
+        "cluster",
+        "clock",
+        "resolution",
+        "spp",
+    ] {
         assert!(!r[k].is_null(), "results.json lacks `{k}`");
     }
     let runs = r["runs"].as_array().unwrap();
@@ -51,6 +65,11 @@ fn an_experiment_writes_its_schema_and_charts() {
             "scheduler_s",
             "prediction_accuracy",
             "wall_s",
+            "clients",
+            "peak",
+            "finished",
+            "weighted_rays_per_s",
+            "makespan_vs_gmb",
         ] {
             assert!(!run[k].is_null(), "a run lacks `{k}`: {run}");
         }
@@ -61,7 +80,7 @@ fn an_experiment_writes_its_schema_and_charts() {
     let svg = std::fs::read_to_string(out.join("chart.svg")).unwrap();
     let doc = roxmltree::Document::parse(&svg).unwrap();
     let texts: Vec<&str> = doc.descendants().filter_map(|n| n.text()).map(str::trim).collect();
-    assert!(texts.contains(&"Tiny sweep") && texts.contains(&"gmb") && texts.contains(&"navratil-loadonce"), "{texts:?}");
+    assert!(texts.iter().any(|t| t.starts_with("Tiny sweep [scene default, blocks x1, rays x1]")) && texts.contains(&"gmb") && texts.contains(&"navratil-loadonce"), "{texts:?}");
     let png = std::fs::read(out.join("chart.png")).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     let _ = std::fs::remove_dir_all(&dir);
@@ -118,4 +137,141 @@ fn a_sweep_over_nodes_runs_on_each_subset() {
     assert_eq!(runs.iter().map(|x| x["value"].as_f64().unwrap()).collect::<Vec<_>>(), [1.0, 2.0]);
     assert!(runs.iter().all(|x| x["samples_lost"] == 0));
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn run_experiment(tag: &str, body: &str) -> serde_json::Value {
+    let dir = std::env::temp_dir().join(format!("kairos-experiment-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join(format!("{tag}.toml"));
+    std::fs::write(&file, body).unwrap();
+    let out = dir.join("out");
+    let (code, _, err) = kairos(&["experiment", file.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let r = serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    assert!(std::fs::read(out.join("chart.png")).unwrap().starts_with(b"\x89PNG"));
+    let _ = std::fs::remove_dir_all(&dir);
+    r
+}
+
+fn virtual_spec(body: &str) -> String {
+    let cluster = root().join("specs/clusters/hpg17-fig7.toml");
+    format!(
+        "name = \"v\"\ntitle = \"Virtual\"\ncluster = \"{}\"\nclock = \"virtual\"\nresolution = [8, 8]\nspp = 1\nstand_in = [\"wgpu\"]\nray_weight = 10\n{body}",
+        cluster.display()
+    )
+}
+
+#[test]
+fn peak_load_search_stops_when_throughput_stops_rising_and_marks_one_peak() {
+    let r = run_experiment(
+        "peak",
+        &virtual_spec(
+            "schedulers = [\"gmb\", \"round-robin\"]\npeak_clients = [1, 2, 4, 8]\n\
+             sweep = { param = \"nodes\", node_sets = [[\"A1\", \"B\"]] }\nchart = { y = \"weighted_rays_per_s\" }\n",
+        ),
+    );
+    assert_eq!(r["ray_weight"], 10);
+    for sched in ["gmb", "round-robin"] {
+        let runs: Vec<&serde_json::Value> = r["runs"].as_array().unwrap().iter().filter(|x| x["scheduler"] == sched).collect();
+        let clients: Vec<u64> = runs.iter().map(|x| x["clients"].as_u64().unwrap()).collect();
+        assert_eq!(clients, [1, 2, 4, 8][..clients.len()].to_vec(), "{sched}: clients rise in order");
+        let y: Vec<f64> = runs.iter().map(|x| x["weighted_rays_per_s"].as_f64().unwrap()).collect();
+        // Every try but the last rose at least 5% over the best before it.
+        for i in 1..y.len() - 1 {
+            assert!(y[i] >= 1.05 * y[..i].iter().cloned().fold(0.0, f64::max), "{sched}: {y:?}");
+        }
+        let peaks: Vec<f64> = runs.iter().filter(|x| x["peak"] == true).map(|x| x["weighted_rays_per_s"].as_f64().unwrap()).collect();
+        assert_eq!(peaks.len(), 1, "{sched}");
+        assert_eq!(peaks[0], y.iter().cloned().fold(0.0, f64::max), "{sched}: the peak is the best run");
+        for x in &runs {
+            assert_eq!(x["samples_lost"], 0);
+            let w = x["weighted_rays_per_s"].as_f64().unwrap();
+            assert!((w - 10.0 * x["rays_per_s"].as_f64().unwrap()).abs() <= 1e-6 * w);
+        }
+    }
+}
+
+#[test]
+fn stability_conditions_each_run_and_relate_to_gmb() {
+    let r = run_experiment(
+        "stability",
+        &virtual_spec(
+            "schedulers = [\"gmb\", \"budge\"]\nsweep = { param = \"condition\" }\nchart = { y = \"makespan_vs_gmb\" }\n\
+             [[conditions]]\nname = \"plain\"\n\
+             [[conditions]]\nname = \"slow\"\nslow_node = \"A1\"\nslow_factor = 10\n\
+             [[conditions]]\nname = \"drop\"\nslow_channel = \"A1.ram->\"\nchannel_factor = 100\nchannel_at = 0.001\n\
+             [[conditions]]\nname = \"model\"\nmodel_scale = 1.5\n\
+             [[conditions]]\nname = \"zoom\"\nzoom = 30\n\
+             [[conditions]]\nname = \"tiny k\"\nhorizon = 0.001\n",
+        ),
+    );
+    let runs = r["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 2 * 6);
+    let names: Vec<&str> = runs.iter().take(6).map(|x| x["condition"].as_str().unwrap()).collect();
+    assert_eq!(names, ["plain", "slow", "drop", "model", "zoom", "tiny k"]);
+    for x in runs {
+        assert_eq!(x["finished"], true, "{x}");
+        assert_eq!(x["samples_lost"], 0, "{x}");
+        let rel = x["makespan_vs_gmb"].as_f64().unwrap();
+        if x["scheduler"] == "gmb" {
+            assert_eq!(rel, 1.0);
+        } else {
+            assert!(rel > 0.0, "{x}");
+        }
+    }
+    let plain = runs.iter().find(|x| x["scheduler"] == "gmb" && x["condition"] == "plain").unwrap();
+    let slow = runs.iter().find(|x| x["scheduler"] == "gmb" && x["condition"] == "slow").unwrap();
+    assert_ne!(plain["makespan_s"], slow["makespan_s"], "the slow node changed the run");
+}
+
+#[test]
+fn a_memory_too_small_for_a_job_is_a_result_of_the_stability_sweep_not_a_crash() {
+    let r = run_experiment(
+        "tiny-memory",
+        &virtual_spec(
+            "schedulers = [\"gmb\"]\nsweep = { param = \"condition\" }\nchart = { y = \"makespan_s\" }\n\
+             [[conditions]]\nname = \"plain\"\n\
+             [[conditions]]\nname = \"no room\"\nmemory_blocks = 0.01\n",
+        ),
+    );
+    let runs = r["runs"].as_array().unwrap();
+    assert_eq!(runs[0]["finished"], true);
+    assert_eq!(runs[1]["finished"], false);
+    assert!(runs[1]["error"].as_str().unwrap().len() > 10, "{}", runs[1]);
+    assert_eq!(runs[1]["samples_lost"], runs[1]["samples_requested"]);
+}
+
+#[test]
+fn series_and_slave_to_slave_share_come_with_a_central_database() {
+    let cluster = root().join("specs/clusters/hpg17-fig9.toml");
+    let r = run_experiment(
+        "fig9",
+        &format!(
+            "name = \"c\"\ntitle = \"Central\"\ncluster = \"{}\"\nclock = \"virtual\"\nresolution = [8, 8]\nspp = 2\nstand_in = [\"wgpu\"]\n\
+             schedulers = [\"gmb\"]\nseries_bin = 0.01\nmaster = \"D\"\nwindow_s = 100\nsweep = {{ param = \"clients\", values = [2] }}\n\
+             chart = {{ y = \"weighted_rays_per_s\", series = true }}\n",
+            cluster.display()
+        ),
+    );
+    let run = &r["runs"][0];
+    let series = run["series"].as_array().unwrap();
+    assert!(!series.is_empty(), "{run}");
+    let peak = series.iter().map(|p| p[1].as_f64().unwrap()).fold(0.0, f64::max);
+    assert!(peak > 0.0);
+    let t90 = run["time_to_90_s"].as_f64().unwrap();
+    assert!(series.iter().any(|p| p[0].as_f64().unwrap() == t90 && p[1].as_f64().unwrap() >= 0.9 * peak));
+    let share = run["slave_to_slave_share"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&share));
+}
+
+#[test]
+fn relmse_falls_as_samples_grow() {
+    let r = run_experiment(
+        "convergence",
+        &spec(
+            "schedulers = [\"gmb\"]\nreference_spp = 64\nsweep = { param = \"spp\", values = [1, 16] }\nchart = { y = \"rel_mse\", x = \"makespan_s\", log_y = true }\n",
+        ),
+    );
+    let e: Vec<f64> = r["runs"].as_array().unwrap().iter().map(|x| x["rel_mse"].as_f64().unwrap()).collect();
+    assert!(e[0] > 2.0 * e[1] && e[1] > 0.0, "{e:?}");
 }

@@ -21,6 +21,7 @@
 //! peak_clients = [1, 2, 4]               # or: raise clients until throughput stops rising
 //! series_bin = 1.0                       # record throughput over time in bins of this many s
 //! master = "D"                           # the node whose disk holds the scene (fig9)
+//! window_s = 10                          # slave-to-slave share over transfers begun this early
 //! reference_spp = 256                    # relMSE against a render at this many spp
 //! sweep = { param = "horizon", values = [0.05, 0.2, 2] }   # horizon | predict_depth | clients | spp
 //! # or: sweep = { param = "nodes", node_sets = [["A1"], ["A1", "A2"]] }  (charted by set size)
@@ -76,6 +77,9 @@ pub struct ExperimentSpec {
     pub peak_clients: Vec<u32>,
     pub series_bin: Option<f64>,
     pub master: Option<String>,
+    /// The early window over which the slave-to-slave share is measured (the paper: 10 s).
+    #[serde(default = "ten_seconds")]
+    pub window_s: f64,
     pub reference_spp: Option<u32>,
     pub sweep: Sweep,
     #[serde(default)]
@@ -103,6 +107,9 @@ fn one_u64() -> u64 {
 }
 fn one_f64() -> f64 {
     1.0
+}
+fn ten_seconds() -> f64 {
+    10.0
 }
 fn two_seconds() -> f64 {
     2.0
@@ -179,8 +186,9 @@ pub struct RunResult {
     /// When the series first reached 90% of its peak.
     pub time_to_90_s: f64,
     /// Share of the scene bytes on the LAN that went slave to slave (between nodes other
-    /// than `master`) in the first 10 s.
-    pub slave_to_slave_10s: f64,
+    /// than `master`) in transfers that began in the first `window_s` seconds.
+    pub slave_to_slave_share: f64,
+    pub window_s: f64,
     pub wall_s: f64,
 }
 
@@ -386,7 +394,8 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
                         rel_mse: None,
                         series: Vec::new(),
                         time_to_90_s: 0.0,
-                        slave_to_slave_10s: 0.0,
+                        slave_to_slave_share: 0.0,
+                        window_s: spec.window_s,
                         wall_s: 0.0,
                     };
                     match rendered {
@@ -488,7 +497,7 @@ fn fill(run: &mut RunResult, r: &Rendered, spec: &ExperimentSpec, reference: Opt
         run.time_to_90_s = measure::time_to_share_of_peak(&run.series, 0.9);
     }
     if let Some(m) = &spec.master {
-        run.slave_to_slave_10s = measure::slave_to_slave_share(&r.flow, m, 10.0);
+        run.slave_to_slave_share = measure::slave_to_slave_share(&r.flow, m, spec.window_s);
     }
     if let Some(reference) = reference {
         run.rel_mse = Some(crate::image_io::compare(reference, r.image())?.rel_mse);
