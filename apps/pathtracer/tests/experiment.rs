@@ -80,7 +80,12 @@ fn an_experiment_writes_its_schema_and_charts() {
     let svg = std::fs::read_to_string(out.join("chart.svg")).unwrap();
     let doc = roxmltree::Document::parse(&svg).unwrap();
     let texts: Vec<&str> = doc.descendants().filter_map(|n| n.text()).map(str::trim).collect();
-    assert!(texts.iter().any(|t| t.starts_with("Tiny sweep [scene default, blocks x1, rays x1]")) && texts.contains(&"gmb") && texts.contains(&"navratil-loadonce"), "{texts:?}");
+    assert!(
+        texts.iter().any(|t| t.starts_with("Tiny sweep [scene default, blocks x1, rays x1]"))
+            && texts.contains(&"gmb")
+            && texts.contains(&"navratil-loadonce"),
+        "{texts:?}"
+    );
     let png = std::fs::read(out.join("chart.png")).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     let _ = std::fs::remove_dir_all(&dir);

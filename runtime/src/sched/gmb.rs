@@ -294,7 +294,7 @@ impl Scheduler for Gmb {
         }
         let bounds = Bounds::new(ctx);
         let mut exhausted = vec![false; ndev];
-        let mut deferred: Option<(Seconds, DevId, JobId)> = None;
+        let mut deferred: Vec<(DevId, JobId)> = Vec::new();
         loop {
             let Some(d) = (0..ndev)
                 .map(|i| DevId(i as u32))
@@ -396,11 +396,9 @@ impl Scheduler for Gmb {
             // A job that could not start within the window (its inputs arrive after
             // `now + k`) is not planned this round: the device would wait on the fetch with
             // nothing else planned, and a later round may find it a better job or place.
-            // If a round would place nothing at all, the earliest such job is placed at its end.
+            // If a round would place nothing at all, each device's such job is placed at its end.
             if let Some(b) = best.filter(|b| !b.aged && b.start >= limit) {
-                if deferred.is_none_or(|(t, _, _)| b.start < t) {
-                    deferred = Some((b.start, d, groups.list[b.group].members[0]));
-                }
+                deferred.push((d, groups.list[b.group].members[0]));
             }
             let best = best.filter(|b| b.aged || b.start < limit).map(|b| (b.aged, b.start, b.ratio, b.group));
             let Some((_, _, _, gi)) = best else {
@@ -438,12 +436,15 @@ impl Scheduler for Gmb {
                 exhausted.iter_mut().for_each(|e| *e = false);
             }
         }
-        if ctx.placed.is_empty()
-            && let Some((_, d, j)) = deferred
-        {
-            match ctx.place(j, d, self.cfg.route) {
-                Ok(_) | Err(PlaceError::Unreachable { .. }) => {}
-                Err(e) => return Err(e),
+        if ctx.placed.is_empty() {
+            for (d, j) in deferred {
+                if ctx.jobs.get(j).state != crate::job::JobState::Queued {
+                    continue;
+                }
+                match ctx.place(j, d, self.cfg.route) {
+                    Ok(_) | Err(PlaceError::Unreachable { .. }) => {}
+                    Err(e) => return Err(e),
+                }
             }
         }
         Ok(())

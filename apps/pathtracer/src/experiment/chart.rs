@@ -61,7 +61,7 @@ impl Chart {
             let e = |e: &dyn std::fmt::Display| e.to_string();
             root.fill(&WHITE).map_err(|x| e(&x))?;
             let mut c = ChartBuilder::on(&root)
-                .caption(&self.title, ("sans-serif", 20))
+                .caption(&self.title, ("sans-serif", if self.title.len() > 70 { 14 } else { 20 }))
                 .margin(14)
                 .x_label_area_size(40)
                 .y_label_area_size(70)

@@ -559,7 +559,13 @@ fn write(spec: &ExperimentSpec, results: &Results, out: &Path) -> Result<(), Str
     let x_ticks = (spec.sweep.param == "condition" && spec.chart.x.is_none() && !spec.chart.series)
         .then(|| spec.conditions.iter().map(|c| c.name.clone()).collect());
     let c = chart::Chart {
-        title: format!("{} [scene {}, blocks x{}, rays x{}]", spec.title, spec.scene, spec.block_scale, spec.ray_weight),
+        title: format!(
+            "{} [scene {}, blocks x{}, rays x{}]",
+            spec.title,
+            Path::new(&spec.scene).file_stem().map_or(spec.scene.clone(), |s| s.to_string_lossy().into_owned()),
+            spec.block_scale,
+            spec.ray_weight
+        ),
         x_label,
         y_label,
         log_x: spec.chart.log_x,
