@@ -234,6 +234,54 @@ fn gmb_prefers_fetch_free_then_coarse_work() {
     sched.validate(&dcg, &|_, _| true).unwrap();
 }
 
+/// One device by `near`; `remote` arrives from `far` after 0.5 s. Plans one round with
+/// horizon `k` over the jobs on the named blocks; returns the jobs placed, in order.
+fn plan_window(k: f64, with_near: bool) -> (Vec<JobId>, [JobId; 3]) {
+    let mut b = DcgBuilder::default();
+    let near = b.memory("near", "host", Bytes(1 << 32));
+    let far = b.memory("far", "host", Bytes(1 << 32));
+    b.channel(far, near, Seconds(1e-3), BytesPerSec(100e6));
+    b.compute("d", "cpu", "core", near);
+    let dcg = b.build();
+    let mut data = DataTable::default();
+    let class = data.add_class(DataClass { name: "b".into(), semantics: Semantics::Replicable, merge: None });
+    let mk = |data: &mut DataTable, name: &str, size| data.add(DataInfo { name: name.into(), class, size: Bytes(size), merge_key: 0, tag: None });
+    let small = mk(&mut data, "small", 1_000_000);
+    let big = mk(&mut data, "big", 50_000_000);
+    let remote = mk(&mut data, "remote", 50_000_000);
+    let kinds = vec![JobKind {
+        name: "k".into(),
+        backends: vec!["cpu".into()],
+        gathers: false,
+        host: Arc::new(|_| Ok(())),
+        cost: ExecParams { setup: Seconds(1e-2), per_byte: vec![1e-9] },
+    }];
+    let model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
+    let mut sched = Schedule::new(&dcg);
+    for (d, m) in [(small, near), (big, near), (remote, far)] {
+        sched.place_initial(m, d, data.size(d), false, Seconds::ZERO).unwrap();
+    }
+    let mut jobs = kairos_runtime::job::JobTable::default();
+    let mut submit = |x| jobs.submit(JobSpec { kind: KindId(0), inputs: vec![x], ..Default::default() }, None, false, Seconds::ZERO);
+    let jr = submit(remote);
+    let (js, jb) = if with_near { (submit(small), submit(big)) } else { (jr, jr) };
+    let runnable = vec![vec![true]];
+    let mut ctx = PlanCtx::new(Seconds::ZERO, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
+    Gmb::new(GmbConfig { horizon: Seconds(k), ..GmbConfig::default() }).plan(&mut ctx).unwrap();
+    sched.validate(&dcg, &|_, _| true).unwrap();
+    (sched.execs.iter().map(|e| e.jobs[0]).collect(), [jr, js, jb])
+}
+
+#[test]
+fn gmb_plans_no_job_that_starts_past_the_window_while_others_fit_it() {
+    let (placed, [jr, js, jb]) = plan_window(0.1, true);
+    assert_eq!(placed, vec![jb, js], "the remote job's input arrives at 0.5 s, past now + k = 0.1 s");
+    let (placed, _) = plan_window(10.0, true);
+    assert_eq!(placed, vec![jb, js, jr], "within a 10 s window it is planned");
+    let (placed, [jr, ..]) = plan_window(0.1, false);
+    assert_eq!(placed, vec![jr], "a round that would place nothing places it anyway");
+}
+
 /// Found by `random_streams_give_valid_schedules`: a multi-hop route whose room had moved.
 #[test]
 fn regression_room_on_the_way() {

@@ -431,8 +431,7 @@ fn load_scene(a: &RenderArgs) -> Result<(SceneView, Vec<SceneBlock>, RenderDefau
         if a.blocks.is_some() {
             return Err(format!("{}: a block store's blocks are fixed when it is built; drop --blocks or rebuild it", dir.display()));
         }
-        let m = crate::store::open(dir).map_err(|e| e.to_string())?;
-        let blocks = (0..m.blocks.len()).map(|i| crate::store::load_block(dir, &m, i)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
+        let (m, blocks) = crate::store::load_all(dir).map_err(|e| e.to_string())?;
         return Ok((m.view()?, blocks, m.defaults.clone()));
     }
     let scene = match &a.scene {

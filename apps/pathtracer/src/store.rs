@@ -210,6 +210,13 @@ pub fn open(dir: &Path) -> Result<Manifest, InputError> {
     Ok(m)
 }
 
+/// Opens the store in `dir` and reads every block: the manifest and the blocks in order.
+pub fn load_all(dir: &Path) -> Result<(Manifest, Vec<SceneBlock>), InputError> {
+    let m = open(dir)?;
+    let blocks = (0..m.blocks.len()).map(|i| load_block(dir, &m, i)).collect::<Result<Vec<_>, _>>()?;
+    Ok((m, blocks))
+}
+
 /// Reads block `i`, checking its size, checksum and contents against the manifest.
 pub fn load_block(dir: &Path, m: &Manifest, i: usize) -> Result<SceneBlock, InputError> {
     let e = &m.blocks[i];

@@ -231,12 +231,13 @@ impl<'a> Executor<'a> {
     fn plan_round(&mut self) -> Result<(), RunError> {
         self.dirty = false;
         self.predict();
+        let now = self.clock.now();
+        let t0 = Instant::now();
+        // Part of planning (and charged as such): the blocks queued jobs read, for eviction.
         self.sched.demand.clear();
         for &j in self.jobs.queue() {
             self.sched.demand.extend(self.jobs.get(j).inputs.iter().copied());
         }
-        let now = self.clock.now();
-        let t0 = Instant::now();
         let before = self.sched.execs.len();
         let before_x = self.sched.transfers.len();
         let placed = {

@@ -143,7 +143,7 @@ pub struct ChartSpec {
 }
 
 /// One render of the sweep.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Default, Serialize)]
 pub struct RunResult {
     pub scheduler: String,
     pub param: String,
@@ -327,7 +327,6 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
         for point in &points {
             for repeat in 0..spec.repeats {
                 let tries: Vec<u32> = if spec.peak_clients.is_empty() { vec![spec.clients] } else { spec.peak_clients.clone() };
-                let first = results.runs.len();
                 let mut best: Option<(usize, f64)> = None;
                 for clients in tries {
                     let base = point.cluster.as_ref().unwrap_or(&cluster);
@@ -374,29 +373,11 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
                         cluster: run_cluster.name.clone(),
                         condition: point.condition.as_ref().map(|c| c.name.clone()).unwrap_or_default(),
                         clients,
-                        peak: false,
-                        finished: false,
-                        error: None,
-                        makespan_s: 0.0,
-                        rays: 0,
-                        rays_per_s: 0.0,
-                        weighted_rays_per_s: 0.0,
                         samples_requested: requested,
-                        samples_accumulated: 0,
+                        // Until the run says otherwise (a run that does not finish loses all).
                         samples_lost: requested,
-                        jobs_run: 0,
-                        transfers: 0,
-                        bytes_moved: 0,
-                        lan_utilization: 0.0,
-                        scheduler_s: 0.0,
-                        prediction_accuracy: 0.0,
-                        makespan_vs_gmb: 0.0,
-                        rel_mse: None,
-                        series: Vec::new(),
-                        time_to_90_s: 0.0,
-                        slave_to_slave_share: 0.0,
                         window_s: spec.window_s,
-                        wall_s: 0.0,
+                        ..RunResult::default()
                     };
                     match rendered {
                         Ok(r) => fill(&mut run, &r, &spec, reference.as_ref())?,
@@ -424,7 +405,6 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
                 if let Some((i, _)) = best {
                     results.runs[i].peak = true;
                 }
-                debug_assert!(results.runs.len() > first);
             }
         }
     }
@@ -438,8 +418,7 @@ fn scene_blocks(spec: &ExperimentSpec, resolve: &dyn Fn(&str) -> PathBuf) -> Res
     let (w, h) = (spec.resolution[0], spec.resolution[1]);
     if crate::store::is_store(&resolve(&spec.scene)) {
         let dir = resolve(&spec.scene);
-        let m = crate::store::open(&dir).map_err(|e| e.to_string())?;
-        let blocks = (0..m.blocks.len()).map(|i| crate::store::load_block(&dir, &m, i)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
+        let (m, blocks) = crate::store::load_all(&dir).map_err(|e| e.to_string())?;
         let mut view = m.view()?;
         view.camera = view.camera.resized(w, h).map_err(|e| e.to_string())?;
         return Ok((view, blocks));

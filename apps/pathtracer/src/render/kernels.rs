@@ -74,8 +74,6 @@ pub struct Shared {
     /// Completion tokens received per client over all its films, and the number due.
     pub closed: Vec<parking_lot::Mutex<u128>>,
     pub tokens: Vec<u128>,
-    /// Declared bytes per ray in a queue: `RAY_BYTES` times the settings' ray weight.
-    pub ray_bytes: u64,
 }
 
 impl std::fmt::Debug for Shared {
@@ -103,6 +101,13 @@ impl Shared {
     fn blocks(&self) -> &[DataId] {
         self.block_ids.get().expect("blocks added before the run")
     }
+    /// Declared bytes per ray in a queue: `RAY_BYTES` times the ray weight.
+    pub fn ray_bytes(&self) -> u64 {
+        RAY_BYTES * self.weight()
+    }
+    fn weight(&self) -> u64 {
+        self.settings.ray_weight.max(1)
+    }
     fn max_depth(&self) -> u32 {
         if self.settings.max_depth < 0 { u32::MAX } else { self.settings.max_depth as u32 }
     }
@@ -122,7 +127,7 @@ impl Shared {
     fn emit_rays(&self, ctx: &mut JobCtx, rays: &Rays, lists: Vec<Vec<u32>>) {
         let k = self.kinds();
         for (b, idx) in lists.into_iter().enumerate().filter(|(_, l)| !l.is_empty()) {
-            let size = Bytes(idx.len() as u64 * self.ray_bytes);
+            let size = Bytes(idx.len() as u64 * self.ray_bytes());
             let info = DataInfo { name: format!("rays{b}"), class: self.classes.rays, size, merge_key: b as u64, tag: None };
             let q = ctx.create(info, Arc::new(rays.gather(&idx)));
             ctx.spawn(SpawnReq {
@@ -138,7 +143,7 @@ impl Shared {
         if hits.is_empty() {
             return;
         }
-        let size = Bytes(hits.len() as u64 * self.ray_bytes);
+        let size = Bytes(hits.len() as u64 * self.ray_bytes());
         let info = DataInfo { name: "hits".into(), class: self.classes.hits, size, merge_key: 0, tag: None };
         let q = ctx.create(info, Arc::new(hits));
         ctx.spawn(SpawnReq { kind: self.kinds().shade, inputs: vec![q], after: vec![], output_estimate: Bytes(size.0 * 2) });
@@ -148,7 +153,7 @@ impl Shared {
     fn emit_shadows(&self, ctx: &mut JobCtx, shadows: &Shadows, lists: Vec<Vec<u32>>) {
         let k = self.kinds();
         for (b, idx) in lists.into_iter().enumerate().filter(|(_, l)| !l.is_empty()) {
-            let size = Bytes(idx.len() as u64 * self.ray_bytes);
+            let size = Bytes(idx.len() as u64 * self.ray_bytes());
             let info = DataInfo { name: format!("shadows{b}"), class: self.classes.shadows, size, merge_key: b as u64, tag: None };
             let q = ctx.create(info, Arc::new(shadows.gather(&idx)));
             ctx.spawn(SpawnReq { kind: k.shadow, inputs: vec![DataRef::Existing(self.blocks()[b]), q], after: vec![], output_estimate: size });
@@ -159,7 +164,7 @@ impl Shared {
         let k = self.kinds();
         let slot = self.node_slot.get(ctx.node).copied().flatten().expect("jobs run on nodes with compute devices, which have films");
         for (c, s) in splats.0.into_iter().enumerate().filter(|(_, s)| !s.is_empty()) {
-            let size = Bytes((s.add.len() as u64 * 16 + 32) * self.settings.ray_weight);
+            let size = Bytes((s.add.len() as u64 * 16 + 32) * self.weight());
             let info = DataInfo { name: format!("splats{c}"), class: self.classes.splats, size, merge_key: c as u64, tag: None };
             let s = ctx.create(info, Arc::new(s));
             ctx.spawn(SpawnReq {
@@ -186,7 +191,7 @@ impl Shared {
                 kind: self.kinds().generate,
                 inputs: vec![t],
                 after: vec![],
-                output_estimate: Bytes(pixels as u64 * spp * self.ray_bytes),
+                output_estimate: Bytes(pixels as u64 * spp * self.ray_bytes()),
             });
             first += pixels;
         }

@@ -231,7 +231,6 @@ pub fn render_requests(
         node_slot,
         closed: (0..requests.len()).map(|_| parking_lot::Mutex::new(0)).collect(),
         tokens,
-        ray_bytes: RAY_BYTES * settings.ray_weight.max(1),
     });
     let mut block_ids = Vec::new();
     let mut block_bytes = Vec::new();
@@ -290,14 +289,14 @@ pub fn render_requests(
     for e in &out.schedule.execs {
         if let (Some(at), true) = (e.actual, e.kind == kinds.intersect || e.kind == kinds.shadow) {
             let bytes = e.sizes.last().map_or(0, |b| b.0);
-            flow.traversals.push((at.end.0, bytes as f64 / shared.ray_bytes as f64));
+            flow.traversals.push((at.end.0, bytes as f64 / shared.ray_bytes() as f64));
         }
     }
     let is_block: std::collections::HashSet<DataId> = block_ids.iter().copied().collect();
+    let node = |m: MemId| dcg.nodes().get(dcg.memory(m).node).cloned().unwrap_or_default();
     for t in out.schedule.transfers.iter().filter(|t| is_block.contains(&t.data)) {
         if let Some(at) = t.actual {
             let c = dcg.channel(t.chan);
-            let node = |m: MemId| dcg.nodes().get(dcg.memory(m).node).cloned().unwrap_or_default();
             flow.block_transfers.push(BlockTransfer {
                 from_node: node(c.from),
                 to_node: node(c.to),
