@@ -53,8 +53,22 @@ pub struct BackendError {
 /// A finished E-job or T-job, reported by a unit to the executor.
 #[derive(Debug)]
 pub enum Event {
-    Exec { exec: u32, ctx: JobCtx, result: Result<(), String>, started: Instant, ended: Instant },
-    Transfer { transfer: u32, payload: Result<Payload, String>, started: Instant, ended: Instant },
+    Exec {
+        exec: u32,
+        ctx: JobCtx,
+        result: Result<(), String>,
+        started: Instant,
+        ended: Instant,
+    },
+    /// `io_bytes`: what the backend really moved through a device (read from a disk, sent
+    /// over a socket); 0 where it only hands a block over within this process.
+    Transfer {
+        transfer: u32,
+        payload: Result<Payload, String>,
+        io_bytes: u64,
+        started: Instant,
+        ended: Instant,
+    },
 }
 
 /// Where units report completions.

@@ -26,7 +26,10 @@ pub struct ChannelReport {
     pub name: String,
     pub kind: String,
     pub transfers: u64,
+    /// Declared bytes of the blocks carried (what the timing model sees).
     pub bytes: u64,
+    /// Bytes the backend really moved through a device: read from disk, sent over a socket.
+    pub io_bytes: u64,
     pub busy_s: f64,
     /// Bytes carried over what the channel's nominal bandwidth could carry in the makespan.
     pub utilization: f64,
@@ -45,6 +48,13 @@ pub struct MemoryReport {
     pub kind: String,
     pub capacity_bytes: u64,
     pub peak_bytes: u64,
+    /// E-job reads of replicable blocks here (a block read by several jobs counts each).
+    pub block_reads: u64,
+    /// Those whose copy had to be fetched: the first read after it arrived by transfer.
+    pub block_misses: u64,
+    /// `1 - misses / reads` (0 with no reads): how often the memory, as a cache of
+    /// replicable blocks, already held what a job needed.
+    pub hit_rate: f64,
 }
 
 #[derive(Debug, Clone, Serialize, Default)]

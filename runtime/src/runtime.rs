@@ -198,6 +198,17 @@ impl Runtime {
         id
     }
 
+    /// A block that exists at the start with a copy of its own in each memory: where memories
+    /// keep blocks differently (a disk memory holds an [`OnDisk`](crate::OnDisk) extent,
+    /// host RAM the block itself).
+    pub fn add_data_at(&mut self, info: DataInfo, copies: Vec<(MemId, Payload)>) -> DataId {
+        let id = self.data.add(info);
+        for (m, p) in copies {
+            self.initial.push((m, id, p));
+        }
+        id
+    }
+
     /// A block of data set `info.tag`, placed where the spec says that set starts.
     pub fn add_tagged(&mut self, info: DataInfo, payload: Payload) -> Result<DataId, RunError> {
         let tag = info.tag.clone().ok_or_else(|| RunError::Setup(format!("block `{}` has no data set tag", info.name)))?;

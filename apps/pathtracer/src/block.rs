@@ -6,6 +6,7 @@ use crate::kernel::Block;
 use crate::partition::Part;
 use crate::scene::Scene;
 use glam::Vec3;
+use std::io::Read;
 
 #[derive(Debug, Clone)]
 pub struct SceneBlock {
@@ -38,13 +39,12 @@ impl SceneBlock {
         out
     }
 
-    pub fn decode(index: usize, mut bytes: &[u8], materials: usize) -> Result<SceneBlock, String> {
-        let kernel = Block::decode(&mut bytes)?;
+    /// Reads what [`SceneBlock::encode`] wrote; materials must be below `materials`.
+    pub fn read(index: usize, r: &mut dyn Read, materials: usize) -> Result<SceneBlock, String> {
+        let kernel = Block::read(r)?;
         let n = kernel.len();
-        if bytes.len() != n * 2 {
-            return Err(format!("{} bytes of materials for {n} triangles", bytes.len()));
-        }
-        let material: Vec<u16> = bytemuck::pod_collect_to_vec(bytes);
+        let mut material = vec![0u16; n];
+        r.read_exact(bytemuck::cast_slice_mut(&mut material)).map_err(|e| format!("the materials: {e}"))?;
         if let Some(m) = material.iter().find(|&&m| m as usize >= materials) {
             return Err(format!("material {m} does not exist ({materials} in the manifest)"));
         }

@@ -1,7 +1,7 @@
 //! The `kairos` command line (DESIGN.md lists the whole contract).
 
 use crate::block::SceneBlock;
-use crate::render::{RenderSettings, Request, SceneView, render_requests};
+use crate::render::{Blocks, RenderSettings, Request, SceneView, render_requests};
 use crate::scene::RenderDefaults;
 use clap::{Parser, Subcommand};
 use kairos_runtime::{ClockKind, ClusterSpec, RunOptions, Seconds};
@@ -25,6 +25,8 @@ macro_rules! say_raw {
 
 /// The spec of this kind of machine, built in so `kairos render` needs no files.
 const WORKSTATION: &str = include_str!("../../../specs/clusters/workstation.toml");
+/// The same machine with a block store on its disk, read on demand: the default for stores.
+const WORKSTATION_DISK: &str = include_str!("../../../specs/clusters/workstation-disk.toml");
 
 #[derive(Parser, Debug)]
 #[command(name = "kairos", version, about = "Out-of-core path tracing on a heterogeneous task runtime")]
@@ -54,9 +56,15 @@ pub struct RenderArgs {
     /// a block store's are fixed when it is built.
     #[arg(long)]
     pub blocks: Option<usize>,
-    /// Cluster spec; default: this machine (two CPU workers).
+    /// Cluster spec; default: this machine (two CPU workers), with a block store read from
+    /// its disk on demand (specs/clusters/workstation-disk.toml).
     #[arg(long)]
     pub cluster: Option<PathBuf>,
+    /// Caps the host RAM that scene blocks, ray queues and films may take, e.g. `2GiB`
+    /// (the cluster must have one host memory). The process's peak resident memory stays
+    /// within it plus a fixed overhead (README: Out of core).
+    #[arg(long)]
+    pub mem_budget: Option<kairos_runtime::Bytes>,
     /// Scheduling policy; `help` lists them.
     #[arg(long, default_value = "gmb")]
     pub scheduler: String,
@@ -321,11 +329,17 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
         return Err(format!("{}: unknown image format; use .exr, .pfm (linear radiance) or .png (sRGB)", a.out.display()));
     }
     let clock: ClockKind = a.clock.parse()?;
-    let spec = match &a.cluster {
+    let (mut view, blocks, d) = load_scene(a)?;
+    let mut spec = match &a.cluster {
         Some(p) => ClusterSpec::load(p, registry).map_err(|e| e.to_string())?,
+        None if matches!(blocks, Blocks::Store { .. }) => {
+            ClusterSpec::parse(WORKSTATION_DISK, "specs/clusters/workstation-disk.toml".as_ref(), registry).map_err(|e| e.to_string())?
+        }
         None => ClusterSpec::parse(WORKSTATION, "specs/clusters/workstation.toml".as_ref(), registry).map_err(|e| e.to_string())?,
     };
-    let (mut view, blocks, d) = load_scene(a)?;
+    if let Some(b) = a.mem_budget {
+        crate::render::cap_host_memory(&mut spec, b)?;
+    }
     if view.lights.triangles.is_empty() {
         eprintln!("warning: the scene has no emitting surface; the image will be black");
     }
@@ -408,10 +422,47 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
         r.report.jobs_run,
         t.elapsed().as_secs_f64()
     );
+    for line in io_summary(&r.report) {
+        eprintln!("{line}");
+    }
     for p in &outs {
         say!("{}", p.display());
     }
     Ok(())
+}
+
+/// What a run read and how its memories did as caches, for runs that read a disk.
+fn io_summary(r: &kairos_runtime::Report) -> Vec<String> {
+    let mut out = Vec::new();
+    for c in r.channels.iter().filter(|c| c.io_bytes > 0) {
+        let s = c.busy_s.max(1e-9);
+        out.push(format!(
+            "channel {}: read {:.1} MiB in {} transfers, {:.1} s busy ({:.0} MB/s while reading, {:.0}% of the makespan)",
+            c.name,
+            c.io_bytes as f64 / (1 << 20) as f64,
+            c.transfers,
+            c.busy_s,
+            c.io_bytes as f64 / s / 1e6,
+            100.0 * c.busy_s / r.makespan_s.max(1e-9)
+        ));
+    }
+    if out.is_empty() {
+        return out;
+    }
+    for m in r.memories.iter().filter(|m| m.block_reads > 0) {
+        out.push(format!(
+            "memory {}: {} of {} block reads hit ({:.1}%), peak {} of {}",
+            m.name,
+            m.block_reads - m.block_misses,
+            m.block_reads,
+            100.0 * m.hit_rate,
+            kairos_runtime::Bytes(m.peak_bytes),
+            kairos_runtime::Bytes(m.capacity_bytes)
+        ));
+    }
+    let rays = r.app.get("rays_per_s").and_then(|v| v.as_f64()).unwrap_or(0.0);
+    out.push(format!("{:.3} M rays/s; peak resident memory {}", rays / 1e6, kairos_runtime::Bytes(r.peak_rss_bytes)));
+    out
 }
 
 /// Where client `k`'s image goes: OUT itself for the first, OUT-k.EXT for the others.
@@ -426,13 +477,15 @@ fn client_path(out: &std::path::Path, k: usize) -> PathBuf {
 
 /// The scene to render, in blocks: read from a block store, or loaded (or the default) and
 /// partitioned in memory.
-fn load_scene(a: &RenderArgs) -> Result<(SceneView, Vec<SceneBlock>, RenderDefaults), String> {
+fn load_scene(a: &RenderArgs) -> Result<(SceneView, Blocks, RenderDefaults), String> {
     if let Some(dir) = a.scene.as_deref().filter(|p| crate::store::is_store(p)) {
         if a.blocks.is_some() {
             return Err(format!("{}: a block store's blocks are fixed when it is built; drop --blocks or rebuild it", dir.display()));
         }
-        let (m, blocks) = crate::store::load_all(dir).map_err(|e| e.to_string())?;
-        return Ok((m.view()?, blocks, m.defaults.clone()));
+        let m = crate::store::open(dir).map_err(|e| e.to_string())?;
+        let view = m.view()?;
+        let d = m.defaults.clone();
+        return Ok((view, Blocks::Store { dir: dir.to_owned(), manifest: std::sync::Arc::new(m) }, d));
     }
     let scene = match &a.scene {
         Some(p) => crate::scene::load(p, &a.defines).map_err(|e| e.to_string())?,
@@ -446,9 +499,9 @@ fn load_scene(a: &RenderArgs) -> Result<(SceneView, Vec<SceneBlock>, RenderDefau
         return Err("--blocks 0: a scene needs at least one block".into());
     }
     let parts = crate::partition::partition(&scene.mesh, n);
-    let blocks = parts.iter().enumerate().map(|(i, p)| SceneBlock::build(&scene, i, p)).collect();
+    let blocks: Vec<SceneBlock> = parts.iter().enumerate().map(|(i, p)| SceneBlock::build(&scene, i, p)).collect();
     let d = scene.defaults.clone();
-    Ok((SceneView { materials: scene.materials, lights: scene.lights, camera: scene.camera }, blocks, d))
+    Ok((SceneView { materials: scene.materials, lights: scene.lights, camera: scene.camera }, blocks.into(), d))
 }
 
 fn scene_command(what: SceneCommand) -> Result<(), String> {

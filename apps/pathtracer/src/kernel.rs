@@ -7,6 +7,7 @@ use glam::{Vec3, Vec3A};
 use obvhs::cwbvh::CwBvh;
 use obvhs::ray::{Ray, RayHit};
 use obvhs::triangle::Triangle;
+use std::io::Read;
 use std::time::Duration;
 
 /// A scene block ready to trace: its triangles in BVH order and the mesh ids they came from.
@@ -114,43 +115,50 @@ impl Block {
         out.extend_from_slice(bytemuck::bytes_of(&self.bvh.total_aabb));
     }
 
-    /// Reads what [`Block::encode`] wrote from the front of `bytes`, advancing it. Errors
-    /// say what is short or inconsistent.
-    pub fn decode(bytes: &mut &[u8]) -> Result<Block, String> {
-        fn take<'a>(bytes: &mut &'a [u8], n: usize, what: &str) -> Result<&'a [u8], String> {
-            if bytes.len() < n {
-                return Err(format!("truncated in the {what} ({} bytes left, {n} needed)", bytes.len()));
-            }
-            let (head, rest) = bytes.split_at(n);
-            *bytes = rest;
-            Ok(head)
+    /// Reads what [`Block::encode`] wrote from `r`, each part straight into the vector that
+    /// keeps it (no second copy of the block in memory). Errors say what is short or
+    /// inconsistent.
+    pub fn read(r: &mut dyn Read) -> Result<Block, String> {
+        fn fill(r: &mut dyn Read, buf: &mut [u8], what: &str) -> Result<(), String> {
+            r.read_exact(buf).map_err(|e| format!("the {what}: {e}"))
         }
-        let u32s = |n: usize, what: &str, b: &mut &[u8]| -> Result<Vec<u32>, String> { Ok(bytemuck::pod_collect_to_vec(take(b, n * 4, what)?)) };
-        let head = u32s(3, "header", bytes)?;
+        fn pods<T: bytemuck::Pod>(r: &mut dyn Read, n: usize, what: &str) -> Result<Vec<T>, String> {
+            let mut v = vec![T::zeroed(); n];
+            fill(r, bytemuck::cast_slice_mut(&mut v), what)?;
+            Ok(v)
+        }
+        let head: Vec<u32> = pods(r, 3, "header")?;
         let (ntri, nnode, nprim) = (head[0] as usize, head[1] as usize, head[2] as usize);
         if nprim != ntri {
             return Err(format!("{nprim} primitive indices for {ntri} triangles"));
         }
-        let f: Vec<f32> = bytemuck::pod_collect_to_vec(take(bytes, 24, "bounds")?);
+        let f: Vec<f32> = pods(r, 6, "bounds")?;
         let (lo, hi) = (Vec3::from_slice(&f[0..3]), Vec3::from_slice(&f[3..6]));
-        let p: Vec<f32> = bytemuck::pod_collect_to_vec(take(bytes, ntri * 36, "triangles")?);
-        if p.iter().any(|v| !v.is_finite()) {
-            return Err("a triangle has a non-finite corner".into());
+        // Corners are 9 f32 on disk and 12 in memory (SIMD layout): converted in chunks.
+        let mut tris = Vec::with_capacity(ntri);
+        let mut chunk = vec![0f32; 9 * 16384];
+        while tris.len() < ntri {
+            let n = (ntri - tris.len()).min(16384);
+            fill(r, bytemuck::cast_slice_mut(&mut chunk[..9 * n]), "triangles")?;
+            if chunk[..9 * n].iter().any(|v| !v.is_finite()) {
+                return Err("a triangle has a non-finite corner".into());
+            }
+            tris.extend(chunk[..9 * n].chunks_exact(9).map(|c| Triangle {
+                v0: Vec3A::from_slice(&c[0..3]),
+                v1: Vec3A::from_slice(&c[3..6]),
+                v2: Vec3A::from_slice(&c[6..9]),
+            }));
         }
-        let tris = p
-            .chunks_exact(9)
-            .map(|c| Triangle { v0: Vec3A::from_slice(&c[0..3]), v1: Vec3A::from_slice(&c[3..6]), v2: Vec3A::from_slice(&c[6..9]) })
-            .collect();
-        let ids = u32s(ntri, "triangle ids", bytes)?;
-        let nodes: Vec<obvhs::cwbvh::node::CwBvhNode> = bytemuck::pod_collect_to_vec(take(bytes, nnode * 80, "BVH nodes")?);
-        let primitive_indices = u32s(nprim, "primitive indices", bytes)?;
+        let ids: Vec<u32> = pods(r, ntri, "triangle ids")?;
+        let nodes: Vec<obvhs::cwbvh::node::CwBvhNode> = pods(r, nnode, "BVH nodes")?;
+        let primitive_indices: Vec<u32> = pods(r, nprim, "primitive indices")?;
         if primitive_indices.iter().any(|&i| i as usize >= ntri)
             || nodes.iter().any(|n| n.child_base_idx as usize > nnode || n.primitive_base_idx as usize > nprim)
         {
             return Err("the BVH refers past its nodes or triangles".into());
         }
-        let total_aabb = bytemuck::pod_read_unaligned(take(bytes, std::mem::size_of::<obvhs::aabb::Aabb>(), "BVH bounds")?);
-        let bvh = CwBvh { nodes, primitive_indices, total_aabb, exact_node_aabbs: None, uses_spatial_splits: false };
+        let total_aabb: Vec<obvhs::aabb::Aabb> = pods(r, 1, "BVH bounds")?;
+        let bvh = CwBvh { nodes, primitive_indices, total_aabb: total_aabb[0], exact_node_aabbs: None, uses_spatial_splits: false };
         Ok(Block { tris, ids, bvh, lo, hi })
     }
 

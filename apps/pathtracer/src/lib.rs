@@ -24,13 +24,12 @@ pub fn registry() -> Registry {
     let mut r = Registry::new();
     kairos_backend_cpu::register(&mut r);
     kairos_backend_empty::register(&mut r);
+    kairos_backend_disk::register(&mut r);
     for (role, name, note) in [
         (Role::Compute, "wgpu", "the wgpu backend"),
         (Role::Compute, "opencl", "the OpenCL backend"),
         (Role::Memory, "gpu", "GPU memory of the wgpu or OpenCL backend"),
-        (Role::Memory, "disk", "the disk backend"),
         (Role::Channel, "pcie", "host<->GPU copies of the wgpu or OpenCL backend"),
-        (Role::Channel, "disk", "reads and writes of the disk backend"),
         (Role::Channel, "tcp", "the TCP backend"),
     ] {
         r.add_known(role, name, note);

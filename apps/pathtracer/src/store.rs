@@ -21,7 +21,9 @@ use crate::render::SceneView;
 use crate::scene::{Lights, Material, RenderDefaults, Scene};
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
+use std::io::Read;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 pub const FORMAT: &str = "kairos-block-store";
 pub const VERSION: u32 = 1;
@@ -219,27 +221,66 @@ pub fn load_all(dir: &Path) -> Result<(Manifest, Vec<SceneBlock>), InputError> {
 
 /// Reads block `i`, checking its size, checksum and contents against the manifest.
 pub fn load_block(dir: &Path, m: &Manifest, i: usize) -> Result<SceneBlock, InputError> {
+    let path: PathBuf = dir.join(&m.blocks[i].file);
+    let mut f = std::fs::File::open(&path).map_err(|err| io(&path, "read", err))?;
+    read_block(&mut f, m, i).map_err(|what| damaged(&path, what))
+}
+
+fn damaged(path: &Path, what: String) -> InputError {
+    InputError::new(path, "block", what, "the store is damaged; rebuild it with `kairos scene build`")
+}
+
+/// Block `i` as the disk backend holds it: its file, read on demand by the disk channel
+/// with the checks of [`load_block`].
+pub fn on_disk(dir: &Path, m: &Manifest, i: usize) -> kairos_runtime::OnDisk {
+    let path = dir.join(&m.blocks[i].file);
+    let (m2, p2) = (Arc::new(m.clone()), path.clone());
+    let load: kairos_runtime::ondisk::LoadFn = Arc::new(move |r: &mut dyn Read| {
+        let b = read_block(r, &m2, i).map_err(|what| damaged(&p2, what).to_string())?;
+        Ok(Arc::new(b) as kairos_runtime::Payload)
+    });
+    kairos_runtime::OnDisk { path, offset: 0, len: m.blocks[i].file_bytes, load }
+}
+
+/// Reads block `i` of `m` from `r` (a block file from its start), checking length and
+/// CRC-32 as it goes, so the block is built in place with no copy of its file in memory.
+pub fn read_block(r: &mut dyn Read, m: &Manifest, i: usize) -> Result<SceneBlock, String> {
     let e = &m.blocks[i];
-    let path: PathBuf = dir.join(&e.file);
-    let bytes = std::fs::read(&path).map_err(|err| io(&path, "read", err))?;
-    let bad = |what: String| InputError::new(&path, "block", what, "the store is damaged; rebuild it with `kairos scene build`");
-    if bytes.len() as u64 != e.file_bytes || crc32fast::hash(&bytes) != e.crc32 {
-        return Err(bad(format!(
-            "{} bytes with CRC-32 {:08x}; the manifest says {} bytes, {:08x}",
-            bytes.len(),
-            crc32fast::hash(&bytes),
-            e.file_bytes,
-            e.crc32
-        )));
+    let mut r = Checked { inner: r, crc: crc32fast::Hasher::new(), n: 0 };
+    let mut head = [0u8; 12];
+    r.read_exact(&mut head).map_err(|err| format!("the header: {err} ({} bytes; the manifest says {})", r.n, e.file_bytes))?;
+    if &head[..8] != MAGIC || u32::from_le_bytes(head[8..12].try_into().expect("4 bytes")) != VERSION {
+        return Err("not a kairos block file of this version".into());
     }
-    if bytes.len() < 12 || &bytes[..8] != MAGIC || u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes")) != VERSION {
-        return Err(bad("not a kairos block file of this version".into()));
+    let b = SceneBlock::read(i, &mut r, m.materials.len());
+    // Whatever the block's reader made of them, the bytes must be the manifest's.
+    let mut rest = Vec::new();
+    let _ = (&mut r).take(1 << 20).read_to_end(&mut rest);
+    let crc = r.crc.clone().finalize();
+    if r.n != e.file_bytes || crc != e.crc32 {
+        return Err(format!("{} bytes with CRC-32 {crc:08x}; the manifest says {} bytes, {:08x}", r.n, e.file_bytes, e.crc32));
     }
-    let b = SceneBlock::decode(i, &bytes[12..], m.materials.len()).map_err(bad)?;
+    let b = b?;
     if b.kernel.len() as u64 != e.triangles {
-        return Err(bad(format!("{} triangles; the manifest says {}", b.kernel.len(), e.triangles)));
+        return Err(format!("{} triangles; the manifest says {}", b.kernel.len(), e.triangles));
     }
     Ok(b)
+}
+
+/// A reader that counts and checksums what passes through it.
+struct Checked<'a> {
+    inner: &'a mut dyn Read,
+    crc: crc32fast::Hasher,
+    n: u64,
+}
+
+impl Read for Checked<'_> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let got = self.inner.read(buf)?;
+        self.crc.update(&buf[..got]);
+        self.n += got as u64;
+        Ok(got)
+    }
 }
 
 #[cfg(test)]

@@ -21,7 +21,7 @@ impl ChannelBackend for MemcpyChannel {
                     let started = Instant::now();
                     let payload = Ok(w.payload);
                     let ended = Instant::now();
-                    if events.send(Event::Transfer { transfer: w.transfer, payload, started, ended }).is_err() {
+                    if events.send(Event::Transfer { transfer: w.transfer, payload, io_bytes: 0, started, ended }).is_err() {
                         break;
                     }
                 }

@@ -34,7 +34,7 @@ impl ComputeUnit for Instant0 {
 impl ChannelUnit for Instant0 {
     fn submit(&mut self, w: TransferWork) {
         let now = Instant::now();
-        let _ = self.0.send(Event::Transfer { transfer: w.transfer, payload: Ok(w.payload), started: now, ended: now });
+        let _ = self.0.send(Event::Transfer { transfer: w.transfer, payload: Ok(w.payload), io_bytes: 0, started: now, ended: now });
     }
 }
 

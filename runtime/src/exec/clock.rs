@@ -30,6 +30,7 @@ pub enum Done {
     Transfer {
         transfer: u32,
         payload: Result<Payload, String>,
+        io_bytes: u64,
         started: Seconds,
         ended: Seconds,
     },
@@ -80,8 +81,8 @@ impl RealClock {
             Event::Exec { exec, ctx, result, started, ended } => {
                 Done::Exec { exec, ctx, result, started: self.secs(started), ended: self.secs(ended) }
             }
-            Event::Transfer { transfer, payload, started, ended } => {
-                Done::Transfer { transfer, payload, started: self.secs(started), ended: self.secs(ended) }
+            Event::Transfer { transfer, payload, io_bytes, started, ended } => {
+                Done::Transfer { transfer, payload, io_bytes, started: self.secs(started), ended: self.secs(ended) }
             }
         }
     }
@@ -188,7 +189,12 @@ impl Clock for VirtualClock {
             let mut out = Vec::new();
             for x in finished {
                 let (payload, started) = self.transfers.remove(&x).expect("transfer in flight");
-                out.push(Done::Transfer { transfer: x, payload: Ok(payload), started, ended: t });
+                // The work is real: a block on disk is read, though its time is the truth's.
+                let (payload, io_bytes) = match crate::ondisk::materialize(payload) {
+                    Ok((p, n)) => (Ok(p), n),
+                    Err(e) => (Err(e), 0),
+                };
+                out.push(Done::Transfer { transfer: x, payload, io_bytes, started, ended: t });
             }
             while let Some(&Reverse((end, _, e))) = self.pending.peek() {
                 if end > t {

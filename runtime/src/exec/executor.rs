@@ -59,6 +59,11 @@ pub(crate) struct Executor<'a> {
     /// Predicted jobs by the job they were predicted from.
     predicted_children: HashMap<JobId, Vec<JobId>>,
     predictions: (u64, u64),
+    /// Replicable copies that arrived by transfer and no job has read yet: the next read of
+    /// one is a cache miss of its memory.
+    fetched: HashSet<(MemId, DataId)>,
+    /// Per memory, E-job reads of replicable blocks, and those that were misses.
+    reads: Vec<(u64, u64)>,
     dirty: bool,
 }
 
@@ -121,6 +126,8 @@ impl<'a> Executor<'a> {
             predicted_for: HashSet::new(),
             predicted_children: HashMap::new(),
             predictions: (0, 0),
+            fetched: HashSet::new(),
+            reads: vec![(0, 0); dcg.memories().len()],
             dirty: true,
         }
     }
@@ -161,7 +168,9 @@ impl<'a> Executor<'a> {
             for d in done {
                 match d {
                     Done::Exec { exec, ctx, result, started, ended } => self.exec_done(exec, ctx, result, started, ended)?,
-                    Done::Transfer { transfer, payload, started, ended } => self.transfer_done(transfer, payload, started, ended)?,
+                    Done::Transfer { transfer, payload, io_bytes, started, ended } => {
+                        self.transfer_done(transfer, payload, io_bytes, started, ended)?
+                    }
                     Done::Wake => {}
                 }
             }
@@ -344,6 +353,11 @@ impl<'a> Executor<'a> {
                     )));
                 };
                 inputs.push(p);
+                if self.data.semantics(x) == Semantics::Replicable {
+                    let r = &mut self.reads[m.index()];
+                    r.0 += 1;
+                    r.1 += self.fetched.remove(&(m, x)) as u64;
+                }
             }
             self.add_used(m, ex.reserve.0 as i64);
             let job = ex.jobs[0];
@@ -704,7 +718,7 @@ impl<'a> Executor<'a> {
         self.release_hold(Task::Exec(e));
     }
 
-    fn transfer_done(&mut self, x: u32, payload: Result<Payload, String>, started: Seconds, ended: Seconds) -> Result<(), RunError> {
+    fn transfer_done(&mut self, x: u32, payload: Result<Payload, String>, io_bytes: u64, started: Seconds, ended: Seconds) -> Result<(), RunError> {
         let t = self.sched.transfers[x as usize].clone();
         let ch = self.dcg.channel(t.chan);
         let payload = payload.map_err(|m| RunError::Backend { message: format!("{}: {m}", ch.name) })?;
@@ -720,7 +734,11 @@ impl<'a> Executor<'a> {
         let cs = &mut self.chans[t.chan.index()];
         cs.transfers += 1;
         cs.bytes += t.size.0;
+        cs.io_bytes += io_bytes;
         cs.busy_s += (ended - started).0;
+        if self.data.semantics(t.data) == Semantics::Replicable {
+            self.fetched.insert((ch.to, t.data));
+        }
         self.stores[ch.to.index()].put(t.data, payload, t.size).map_err(|e| RunError::Backend { message: e.to_string() })?;
         if let Some(c) = self.sched.residency[ch.to.index()].get_mut(t.data) {
             c.ready = c.ready.min(ended);
@@ -807,7 +825,18 @@ impl<'a> Executor<'a> {
             .memories()
             .iter()
             .enumerate()
-            .map(|(i, m)| MemoryReport { name: m.name.clone(), kind: m.kind.clone(), capacity_bytes: m.capacity.0, peak_bytes: self.sched.peak[i] })
+            .map(|(i, m)| {
+                let (reads, misses) = self.reads[i];
+                MemoryReport {
+                    name: m.name.clone(),
+                    kind: m.kind.clone(),
+                    capacity_bytes: m.capacity.0,
+                    peak_bytes: self.sched.peak[i],
+                    block_reads: reads,
+                    block_misses: misses,
+                    hit_rate: if reads > 0 { 1.0 - misses as f64 / reads as f64 } else { 0.0 },
+                }
+            })
             .collect();
         let (predicted, confirmed) = self.predictions;
         Report {

@@ -20,10 +20,12 @@ use crate::block::SceneBlock;
 use crate::camera::Camera;
 use crate::partition::partition;
 use crate::scene::{Lights, Material, Scene};
+use crate::store::Manifest;
 use glam::Vec3;
 use kairos_runtime::*;
 use kernels::{Classes, Kinds, Shared};
 use queues::TOKENS_PER_SAMPLE;
+use std::path::PathBuf;
 use std::sync::Arc;
 
 #[derive(Clone, Debug)]
@@ -135,11 +137,76 @@ impl Rendered {
     }
 }
 
+/// The scene's blocks as a render takes them.
+#[derive(Clone, Debug)]
+pub enum Blocks {
+    /// Built (or read) into memory.
+    InMemory(Vec<Arc<SceneBlock>>),
+    /// A block store. A memory of kind `disk` that holds the scene keeps its files, and the
+    /// disk channel reads a block when a job needs it; any other memory that holds the scene
+    /// gets every block loaded before the run.
+    Store { dir: PathBuf, manifest: Arc<Manifest> },
+}
+
+impl From<Vec<SceneBlock>> for Blocks {
+    fn from(v: Vec<SceneBlock>) -> Blocks {
+        Blocks::InMemory(v.into_iter().map(Arc::new).collect())
+    }
+}
+
+impl Blocks {
+    pub fn len(&self) -> usize {
+        match self {
+            Blocks::InMemory(v) => v.len(),
+            Blocks::Store { manifest, .. } => manifest.blocks.len(),
+        }
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    fn bounds(&self, i: usize) -> (Vec3, Vec3) {
+        match self {
+            Blocks::InMemory(v) => (v[i].kernel.lo, v[i].kernel.hi),
+            Blocks::Store { manifest, .. } => (manifest.blocks[i].lo, manifest.blocks[i].hi),
+        }
+    }
+    /// What block `i` costs to hold in memory.
+    pub fn bytes(&self, i: usize) -> u64 {
+        match self {
+            Blocks::InMemory(v) => v[i].bytes(),
+            Blocks::Store { manifest, .. } => manifest.blocks[i].bytes,
+        }
+    }
+    /// Block `i` as memory `kind` keeps it.
+    fn payload(&self, i: usize, kind: &str, clock: ClockKind, loaded: &mut Option<Payload>) -> Result<Payload, RunError> {
+        match (self, kind) {
+            (Blocks::Store { dir, manifest }, "disk") => Ok(Arc::new(crate::store::on_disk(dir, manifest, i))),
+            (Blocks::InMemory(_), "disk") if clock == ClockKind::Real => Err(RunError::Setup(
+                "the cluster keeps the scene on a disk memory, and this scene is in memory: build a block store with \
+                 `kairos scene build` and render the store, or use a cluster whose RAM holds the scene"
+                    .into(),
+            )),
+            _ => {
+                if loaded.is_none() {
+                    let p: Payload = match self {
+                        Blocks::InMemory(v) => v[i].clone(),
+                        Blocks::Store { dir, manifest } => {
+                            Arc::new(crate::store::load_block(dir, manifest, i).map_err(|e| RunError::Setup(e.to_string()))?)
+                        }
+                    };
+                    *loaded = Some(p);
+                }
+                Ok(loaded.clone().expect("just set"))
+            }
+        }
+    }
+}
+
 /// Renders `scene`, partitioned into `settings.blocks` blocks in memory, on the cluster
 /// `spec` with `opts`.
 pub fn render(scene: Scene, settings: RenderSettings, spec: &ClusterSpec, registry: &Registry, opts: &RunOptions) -> Result<Rendered, RunError> {
     let parts = partition(&scene.mesh, settings.blocks.max(1));
-    let blocks = parts.iter().enumerate().map(|(i, p)| SceneBlock::build(&scene, i, p)).collect();
+    let blocks: Vec<SceneBlock> = parts.iter().enumerate().map(|(i, p)| SceneBlock::build(&scene, i, p)).collect();
     let view = SceneView { materials: scene.materials, lights: scene.lights, camera: scene.camera };
     render_blocks(view, blocks, settings, spec, registry, opts)
 }
@@ -148,7 +215,7 @@ pub fn render(scene: Scene, settings: RenderSettings, spec: &ClusterSpec, regist
 /// request: the view's camera at `settings.spp` and `settings.seed`.
 pub fn render_blocks(
     scene: SceneView,
-    blocks: Vec<SceneBlock>,
+    blocks: impl Into<Blocks>,
     settings: RenderSettings,
     spec: &ClusterSpec,
     registry: &Registry,
@@ -162,7 +229,7 @@ pub fn render_blocks(
 /// `settings.seed` are not used: each request brings its own.
 pub fn render_requests(
     scene: SceneView,
-    blocks: Vec<SceneBlock>,
+    blocks: impl Into<Blocks>,
     requests: Vec<Request>,
     settings: RenderSettings,
     spec: &ClusterSpec,
@@ -172,11 +239,11 @@ pub fn render_requests(
     if requests.is_empty() || requests.len() > u16::MAX as usize {
         return Err(RunError::Setup(format!("{} image requests: give from 1 to 65535", requests.len())));
     }
+    let blocks: Blocks = blocks.into();
     let mut rt = Runtime::new(spec);
-    let home =
-        *rt.dcg().holders("scene").first().ok_or_else(|| {
-            RunError::Setup(format!("no memory of cluster `{}` holds data set `scene`: add `holds = [\"scene\"]` to one", spec.name))
-        })?;
+    if rt.dcg().holders("scene").is_empty() {
+        return Err(RunError::Setup(format!("no memory of cluster `{}` holds data set `scene`: add `holds = [\"scene\"]` to one", spec.name)));
+    }
     let film_class = rt.add_data_class(DataClass { name: "film".into(), semantics: Semantics::Anchored, merge: None });
     // A film per client on every node with compute devices, in a memory of that node (its
     // host memory if it has one).
@@ -217,7 +284,7 @@ pub fn render_requests(
     let request_class = rt.add_data_class(DataClass { name: "image-request".into(), semantics: Semantics::Movable, merge: None });
     let scene_class = rt.add_data_class(DataClass { name: "block".into(), semantics: Semantics::Replicable, merge: None });
 
-    let bounds: Vec<(Vec3, Vec3)> = blocks.iter().map(|b| (b.kernel.lo, b.kernel.hi)).collect();
+    let bounds: Vec<(Vec3, Vec3)> = (0..blocks.len()).map(|i| blocks.bounds(i)).collect();
     let shared = Arc::new(Shared {
         materials: scene.materials,
         lights: scene.lights,
@@ -234,18 +301,22 @@ pub fn render_requests(
     });
     let mut block_ids = Vec::new();
     let mut block_bytes = Vec::new();
-    for (i, b) in blocks.into_iter().enumerate() {
-        debug_assert_eq!(b.index, i);
+    let holders = dcg.holders("scene");
+    for i in 0..blocks.len() {
         let info = DataInfo {
             name: format!("block{i}"),
             class: scene_class,
-            size: Bytes((b.bytes() as f64 * settings.block_scale.max(1e-9)).ceil() as u64),
+            size: Bytes((blocks.bytes(i) as f64 * settings.block_scale.max(1e-9)).ceil() as u64),
             merge_key: 0,
             tag: Some("scene".into()),
         };
         block_bytes.push(info.size);
-        block_ids.push(rt.add_tagged(info, Arc::new(b))?);
+        let mut loaded = None;
+        let copies =
+            holders.iter().map(|&m| Ok((m, blocks.payload(i, &dcg.memory(m).kind, opts.clock, &mut loaded)?))).collect::<Result<_, RunError>>()?;
+        block_ids.push(rt.add_data_at(info, copies));
     }
+    check_room(&dcg, &block_bytes, &film_homes, &requests, &settings, shared.ray_bytes())?;
     let _ = shared.block_ids.set(block_ids.clone());
 
     let backends: Vec<String> = vec!["cpu".into(), "empty".into()];
@@ -274,7 +345,8 @@ pub fn render_requests(
     let _ = shared.kinds.set(kinds);
     for c in 0..requests.len() {
         let info = DataInfo { name: format!("request{c}"), class: request_class, size: Bytes(16), merge_key: 0, tag: None };
-        let r = rt.add_data(info, Arc::new(c as u16), &[home]);
+        // Requests start where the first node's films are: a memory jobs run in.
+        let r = rt.add_data(info, Arc::new(c as u16), &[film_homes[0]]);
         rt.submit(JobSpec { kind: image_request, inputs: vec![r], output_estimate: Bytes(64), ..Default::default() });
     }
     let model = (opts.predict_depth > 0).then(|| predictor::RayFlow::new(&bounds, &block_ids, &block_bytes, kinds));
@@ -337,4 +409,62 @@ pub fn render_requests(
         report.app.insert("ray_prediction".into(), serde_json::to_value(m.report()).expect("serialisable"));
     }
     Ok(Rendered { images, report, trace, flow })
+}
+
+/// Refuses, before any work, a cluster where some memory that jobs run in cannot hold one
+/// job's inputs: the largest scene block, a generated ray queue with room for what tracing
+/// it produces, and the node's films.
+fn check_room(
+    dcg: &Dcg,
+    block_bytes: &[Bytes],
+    film_homes: &[MemId],
+    requests: &[Request],
+    settings: &RenderSettings,
+    ray_bytes: u64,
+) -> Result<(), RunError> {
+    let (largest, block) = block_bytes.iter().enumerate().map(|(i, b)| (b.0, i)).max().unwrap_or((0, 0));
+    let max_spp = requests.iter().map(|r| r.spp as u64).max().unwrap_or(1);
+    let queue = settings.tile.max(1) as u64 * max_spp * ray_bytes;
+    let films: u64 = requests.iter().map(|r| r.camera.width as u64 * r.camera.height as u64 * 24).sum();
+    let mut seen = std::collections::HashSet::new();
+    for c in dcg.computes() {
+        if !seen.insert(c.memory) {
+            continue;
+        }
+        let m = dcg.memory(c.memory);
+        let film = if film_homes.contains(&c.memory) { films } else { 0 };
+        let need = largest + 3 * queue + film;
+        if m.capacity.0 < need {
+            return Err(RunError::Setup(format!(
+                "memory `{}` ({}) cannot hold one job's inputs: scene block {block} ({}), a ray queue of {} rays with room for its \
+                 results ({}) and the films ({}) need {}; give it at least that (--mem-budget {}MiB), or cut the scene into more blocks",
+                m.name,
+                m.capacity,
+                Bytes(largest),
+                settings.tile as u64 * max_spp,
+                Bytes(3 * queue),
+                Bytes(film),
+                Bytes(need),
+                need.div_ceil(1 << 20)
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Caps the cluster's host memory at `budget` (`--mem-budget`). Refused for a cluster with
+/// no host memory or several, where one budget would not say which it caps.
+pub fn cap_host_memory(spec: &mut ClusterSpec, budget: Bytes) -> Result<(), String> {
+    let hosts: Vec<usize> = spec.memories.iter().enumerate().filter(|(_, m)| m.kind == "host").map(|(i, _)| i).collect();
+    match hosts[..] {
+        [i] => {
+            spec.memories[i].capacity = budget;
+            Ok(())
+        }
+        _ => Err(format!(
+            "--mem-budget caps the cluster's one host memory, and `{}` has {}: drop --mem-budget and set the capacities in the spec",
+            spec.name,
+            hosts.len()
+        )),
+    }
 }
