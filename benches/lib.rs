@@ -34,6 +34,7 @@ pub fn fig7_problem(root: &std::path::Path, blocks: usize, jobs: usize, seed: u6
     let dcg = Dcg::from_spec(&spec);
     // A reference core traces ~2 M incoherent rays/s: 16 ns a ray, 0.5 ns a queue byte.
     let kinds = vec![JobKind {
+        source: false,
         name: "intersect".into(),
         backends: vec!["cpu".into(), "wgpu".into()],
         gathers: false,

@@ -62,6 +62,7 @@ fn the_empty_backend_finishes_jobs_without_running_them() {
     let class = rt.add_data_class(DataClass { name: "x".into(), semantics: Semantics::Replicable, merge: None });
     let d = rt.add_data(DataInfo { name: "x".into(), class, size: Bytes(10), merge_key: 0, tag: None }, std::sync::Arc::new(()), &[m]);
     let kind = rt.add_kind(JobKind {
+        source: false,
         name: "never".into(),
         backends: vec!["empty".into()],
         gathers: false,

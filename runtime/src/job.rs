@@ -33,6 +33,11 @@ pub struct JobKind {
     /// Whether jobs of this kind may move [anchored](crate::data::Semantics::Anchored) inputs
     /// to where they run (a compose of per-node framebuffers); others run where those are.
     pub gathers: bool,
+    /// Whether jobs of this kind start new work from next to nothing (a tile of camera rays
+    /// from a tile id): they are placed only while the memory keeps room for two of the
+    /// largest replicable blocks beyond its live data, so the work they start cannot fill
+    /// the memory that draining it needs. Other kinds drain work and are never held back.
+    pub source: bool,
 }
 
 impl std::fmt::Debug for JobKind {

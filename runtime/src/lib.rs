@@ -39,6 +39,7 @@
 //! let sums = rt.add_data_class(DataClass { name: "sum".into(), semantics: Semantics::Movable, merge: None });
 //! let per_byte = |bytes_per_s: f64| ExecParams { setup: Seconds(1e-4), per_byte: vec![1.0 / bytes_per_s] };
 //! let double = rt.add_kind(JobKind {
+//!     source: false,
 //!     name: "double".into(),
 //!     backends: vec!["host".into()],
 //!     gathers: false,
@@ -51,6 +52,7 @@
 //!     cost: per_byte(1e9),
 //! });
 //! let sum = rt.add_kind(JobKind {
+//!     source: false,
 //!     name: "sum".into(),
 //!     backends: vec!["host".into()],
 //!     gathers: false,
@@ -79,6 +81,7 @@
 //! ```
 
 pub mod backend;
+pub mod calibrate;
 pub mod data;
 pub mod dcg;
 pub mod exec;

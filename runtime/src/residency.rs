@@ -20,7 +20,7 @@
 
 use crate::data::DataId;
 use crate::units::{Bytes, Seconds};
-use rustc_hash::{FxHashMap as HashMap, FxHashSet as HashSet};
+use rustc_hash::FxHashMap as HashMap;
 
 #[derive(Clone, Debug)]
 pub struct Copy {
@@ -123,6 +123,13 @@ impl Residency {
         self.doomed.contains_key(&d)
     }
 
+    /// Bytes that cannot be made room from by eviction: sole copies, reservations and
+    /// copies on their way out.
+    pub fn live(&self) -> Bytes {
+        let cached: Bytes = self.copies.values().filter(|c| c.evictable).map(|c| c.size).sum();
+        self.used() - cached
+    }
+
     pub fn reserve(&mut self, b: Bytes) {
         self.used += b;
     }
@@ -133,8 +140,8 @@ impl Residency {
     /// Victims that make room for `size` more bytes (never `keep`), and from when the room
     /// is there; `None` if evicting every evictable copy is not enough. With `now_only`,
     /// only copies no planned task reads are victims: the room is there at once.
-    /// `demand` holds the blocks queued jobs read.
-    pub fn plan_room(&self, size: Bytes, keep: Option<DataId>, now_only: bool, demand: &HashSet<DataId>) -> Option<(Seconds, Vec<DataId>)> {
+    /// `demand` holds the blocks queued jobs read, with the work waiting on each.
+    pub fn plan_room(&self, size: Bytes, keep: Option<DataId>, now_only: bool, demand: &HashMap<DataId, u64>) -> Option<(Seconds, Vec<DataId>)> {
         let total = self.used + self.doomed_bytes;
         if total + size <= self.capacity {
             return Some((Seconds::ZERO, Vec::new()));
@@ -159,7 +166,8 @@ impl Residency {
         // A release time that is not finite belongs to a reader still being planned.
         let mut cands: Vec<(&DataId, &Copy)> =
             self.copies.iter().filter(|(d, c)| c.evictable && c.release.0 < f64::MAX && Some(**d) != keep && (!now_only || c.pins == 0)).collect();
-        cands.sort_by(|a, b| (demand.contains(a.0).cmp(&demand.contains(b.0))).then(a.1.release.cmp(&b.1.release)).then(a.0.cmp(b.0)));
+        let wanted = |d: &DataId| demand.get(d).copied().unwrap_or(0);
+        cands.sort_by(|a, b| wanted(a.0).cmp(&wanted(b.0)).then(a.1.release.cmp(&b.1.release)).then(a.0.cmp(b.0)));
         let mut victims = Vec::new();
         for (d, c) in cands {
             victims.push(*d);
@@ -173,7 +181,7 @@ impl Residency {
     }
 
     /// From when `size` more bytes fit, without changing anything.
-    pub fn space_from(&self, size: Bytes, keep: Option<DataId>, demand: &HashSet<DataId>) -> Option<Seconds> {
+    pub fn space_from(&self, size: Bytes, keep: Option<DataId>, demand: &HashMap<DataId, u64>) -> Option<Seconds> {
         self.plan_room(size, keep, false, demand).map(|(t, _)| t)
     }
 }
@@ -192,11 +200,13 @@ mod tests {
         r.insert(DataId(1), copy(1.0));
         r.insert(DataId(2), copy(2.0));
         r.insert(DataId(3), copy(3.0));
-        let none = HashSet::default();
+        let none = HashMap::default();
         assert_eq!(r.plan_room(Bytes(10), None, false, &none).unwrap().1, vec![DataId(1)], "least recently needed first");
-        let demand: HashSet<DataId> = [DataId(1), DataId(2)].into_iter().collect();
+        let demand: HashMap<DataId, u64> = [(DataId(1), 5), (DataId(2), 9)].into_iter().collect();
         assert_eq!(r.plan_room(Bytes(10), None, false, &demand).unwrap().1, vec![DataId(3)], "an undemanded copy first");
-        let all: HashSet<DataId> = [DataId(1), DataId(2), DataId(3)].into_iter().collect();
-        assert_eq!(r.plan_room(Bytes(20), None, false, &all).unwrap().1, vec![DataId(1), DataId(2)], "then by release");
+        let all: HashMap<DataId, u64> = [(DataId(1), 7), (DataId(2), 7), (DataId(3), 7)].into_iter().collect();
+        assert_eq!(r.plan_room(Bytes(20), None, false, &all).unwrap().1, vec![DataId(1), DataId(2)], "equal demand: by release");
+        let most_wanted_first: HashMap<DataId, u64> = [(DataId(1), 90), (DataId(2), 3), (DataId(3), 40)].into_iter().collect();
+        assert_eq!(r.plan_room(Bytes(20), None, false, &most_wanted_first).unwrap().1, vec![DataId(2), DataId(3)], "the least demanded first");
     }
 }

@@ -81,9 +81,13 @@ pub struct Schedule {
     pub present: Vec<u64>,
     /// The most `present` ever was.
     pub peak: Vec<u64>,
-    /// Blocks that queued (not yet planned) jobs read, set before each planning round:
-    /// eviction spares them while it can.
-    pub demand: rustc_hash::FxHashSet<DataId>,
+    /// Blocks that queued (not yet planned) jobs read, with the bytes of the other inputs
+    /// waiting on each (the work a copy would serve), set before each planning round:
+    /// eviction takes the least demanded copies first.
+    pub demand: rustc_hash::FxHashMap<DataId, u64>,
+    /// Room source jobs leave free beyond live data: two of the largest replicable blocks
+    /// (see [`JobKind::source`](crate::job::JobKind::source)).
+    pub headroom: Bytes,
 }
 
 /// A violated schedule invariant.
@@ -126,6 +130,7 @@ impl Schedule {
             present: vec![0; dcg.memories().len()],
             peak: vec![0; dcg.memories().len()],
             demand: Default::default(),
+            headroom: Bytes::ZERO,
         }
     }
 

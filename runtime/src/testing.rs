@@ -67,6 +67,7 @@ pub fn ray_workload(rt: &mut Runtime, sizes: &[u64], homes: &[MemId], rays: u32,
     let kind_slot = Arc::new(Mutex::new(None::<KindId>));
     let ks = kind_slot.clone();
     let kind = rt.add_kind(JobKind {
+        source: false,
         name: "trace".into(),
         backends: backends.iter().map(|s| s.to_string()).collect(),
         gathers: false,

@@ -28,7 +28,7 @@ pub fn chrome_trace(dcg: &Dcg, sched: &Schedule, kind_names: &[String]) -> Value
             continue;
         }
         let name = &kind_names[e.kind.index()];
-        let args = json!({"jobs": e.jobs.iter().map(|j| j.0).collect::<Vec<_>>(), "predicted": e.predicted});
+        let args = json!({"jobs": e.jobs.iter().map(|j| j.0).collect::<Vec<_>>(), "predicted": e.predicted, "inputs": e.inputs.iter().map(|d| d.0).collect::<Vec<_>>(), "bytes": e.sizes.iter().map(|b| b.0).collect::<Vec<_>>(), "planned_at": e.planned_at.0});
         events.push(json!({"ph": "X", "pid": 2, "tid": e.device.0, "name": name, "ts": us(e.at.start.0), "dur": us(e.at.len().0), "args": args}));
         if let Some(a) = e.actual {
             events.push(json!({"ph": "X", "pid": 1, "tid": e.device.0, "name": name, "ts": us(a.start.0), "dur": us(a.len().0), "args": args}));

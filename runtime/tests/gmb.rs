@@ -129,6 +129,7 @@ fn a_job_whose_inputs_cannot_fit_together_is_refused() {
     let a = rt.add_data(DataInfo { name: "a".into(), class, size: Bytes(600 << 20), merge_key: 0, tag: None }, Arc::new(()), &[disk]);
     let c = rt.add_data(DataInfo { name: "c".into(), class, size: Bytes(600 << 20), merge_key: 0, tag: None }, Arc::new(()), &[disk]);
     let kind = rt.add_kind(JobKind {
+        source: false,
         name: "pair".into(),
         backends: vec!["cpu".into()],
         gathers: false,
@@ -163,6 +164,7 @@ fn aging_ends_starvation_with_a_small_horizon() {
         let left = Arc::new(std::sync::atomic::AtomicUsize::new(400));
         // Each local job spawns three more: the queue always holds young fetch-free jobs.
         let kind = rt.add_kind(JobKind {
+            source: false,
             name: "work".into(),
             backends: vec!["cpu".into()],
             gathers: false,
@@ -211,6 +213,7 @@ fn gmb_prefers_fetch_free_then_coarse_work() {
     let big = mk(&mut data, "big", 50_000_000);
     let remote = mk(&mut data, "remote", 50_000_000);
     let kinds = vec![JobKind {
+        source: false,
         name: "k".into(),
         backends: vec!["cpu".into()],
         gathers: false,
@@ -250,6 +253,7 @@ fn plan_window(k: f64, with_near: bool) -> (Vec<JobId>, [JobId; 3]) {
     let big = mk(&mut data, "big", 50_000_000);
     let remote = mk(&mut data, "remote", 50_000_000);
     let kinds = vec![JobKind {
+        source: false,
         name: "k".into(),
         backends: vec!["cpu".into()],
         gathers: false,
@@ -301,6 +305,7 @@ fn regression_room_on_the_way() {
 /// A kind that adds one to its movable (or anchored) `u64` input in place.
 fn add_one() -> JobKind {
     JobKind {
+        source: false,
         name: "add".into(),
         backends: vec!["cpu".into()],
         gathers: false,
@@ -363,6 +368,7 @@ fn anchored_blocks_stay_and_only_gathering_jobs_move_them() {
         let there = rt.add_data(info("film1"), Arc::new(100u64), &[m1]);
         let add = rt.add_kind(add_one());
         let sum = rt.add_kind(JobKind {
+            source: false,
             name: "sum".into(),
             backends: vec!["cpu".into()],
             gathers: true,

@@ -12,6 +12,7 @@ fn two_classes() -> (Dcg, Vec<JobKind>) {
     b.compute("a", "cpu", "class-a", m);
     b.compute("b", "cpu", "class-b", m);
     let kinds = vec![JobKind {
+        source: false,
         name: "k".into(),
         backends: vec!["cpu".into()],
         gathers: false,

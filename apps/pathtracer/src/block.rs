@@ -26,6 +26,14 @@ impl SceneBlock {
         SceneBlock { index, kernel, normal, material }
     }
 
+    /// A block of loose triangles: corners, ids and materials, in any order.
+    pub fn from_triangles(index: usize, corners: &[[Vec3; 3]], ids: &[u32], materials: &[u16]) -> SceneBlock {
+        let (kernel, order) = Block::from_triangles(corners, ids);
+        let normal = order.iter().map(|&i| (corners[i][1] - corners[i][0]).cross(corners[i][2] - corners[i][0]).normalize()).collect();
+        let material = order.iter().map(|&i| materials[i]).collect();
+        SceneBlock { index, kernel, normal, material }
+    }
+
     /// What the block costs to hold in memory: triangles, BVH, ids and shading data.
     pub fn bytes(&self) -> u64 {
         self.kernel.len() as u64 * BYTES_PER_TRIANGLE

@@ -143,6 +143,18 @@ pub enum Command {
         #[command(subcommand)]
         what: SceneCommand,
     },
+    /// Measure this machine: run each job kind at several sizes on each device class and
+    /// each channel at several transfer sizes, fit the timing model by least squares, print
+    /// the fit and write a cluster spec with it (for `kairos render --cluster FILE`).
+    Calibrate {
+        #[arg(long)]
+        cluster: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// The scene to run jobs on [default: the embedded default scene].
+        #[arg(long)]
+        scene: Option<PathBuf>,
+    },
     /// Cluster specs.
     Spec {
         #[command(subcommand)]
@@ -178,9 +190,16 @@ pub enum SceneCommand {
     /// Cut a scene into blocks on disk: a median-split kd-tree of about equal blocks, each
     /// with its own BVH, and a manifest.
     Build {
-        input: PathBuf,
-        #[arg(long, default_value_t = 8)]
-        blocks: usize,
+        /// A scene file, loaded whole.
+        #[arg(required_unless_present = "recipe", conflicts_with = "recipe")]
+        input: Option<PathBuf>,
+        /// A TOML scene whose `[[array]]`s copy real meshes, built block by block without
+        /// flattening them (specs/scenes/dragon-museum.toml).
+        #[arg(long)]
+        recipe: Option<PathBuf>,
+        /// Blocks [default: the scene's `[build] blocks`, else 8].
+        #[arg(long)]
+        blocks: Option<usize>,
         #[arg(long)]
         out: PathBuf,
         /// Sets a Mitsuba scene's `<default name=NAME>` parameter.
@@ -305,6 +324,23 @@ pub fn main(cli: Cli) -> ExitCode {
                 ExitCode::FAILURE
             }
         },
+        Command::Calibrate { cluster, out, scene } => {
+            let t = std::time::Instant::now();
+            let r = crate::calibrate::run(&cluster, scene.as_deref(), &registry, &|what| eprintln!("calibrating: {what}"))
+                .and_then(|(fit, text)| write_new(&out, &text).map(|()| fit));
+            match r {
+                Ok(fit) => {
+                    say_raw!("{}", fit.summary());
+                    eprintln!("calibrated in {:.1} s", t.elapsed().as_secs_f64());
+                    say!("{}", out.display());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
         Command::Spec { what: SpecCommand::Backends } => {
             say_raw!("backends:\n{}", registry.backend_help());
             ExitCode::SUCCESS
@@ -431,6 +467,13 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
     Ok(())
 }
 
+/// Writes `text` to `path` whole or not at all (through a file beside it).
+fn write_new(path: &std::path::Path, text: &str) -> Result<(), String> {
+    let tmp = path.with_extension("kairos-partial");
+    std::fs::write(&tmp, text).map_err(|e| format!("{}: cannot write: {e}", tmp.display()))?;
+    std::fs::rename(&tmp, path).map_err(|e| format!("{}: cannot write: {e}", path.display()))
+}
+
 /// What a run read and how its memories did as caches, for runs that read a disk.
 fn io_summary(r: &kairos_runtime::Report) -> Vec<String> {
     let mut out = Vec::new();
@@ -506,12 +549,53 @@ fn load_scene(a: &RenderArgs) -> Result<(SceneView, Blocks, RenderDefaults), Str
 
 fn scene_command(what: SceneCommand) -> Result<(), String> {
     match what {
-        SceneCommand::Build { input, blocks, out, defines } => {
+        SceneCommand::Build { recipe: Some(recipe), blocks, out, .. } => {
+            let t = std::time::Instant::now();
+            let r = crate::scene::toml_scene::load_recipe(&recipe).map_err(|e| e.to_string())?;
+            for w in &r.scene.warnings {
+                eprintln!("warning: {w}");
+            }
+            let n = blocks.or(r.blocks).unwrap_or(8);
+            let copies: u64 = r.arrays.iter().map(|a| a.mesh.triangles.len() as u64 * a.to_world.len() as u64).sum();
+            let total = r.scene.mesh.triangles.len() as u64 + copies;
+            let loaded = t.elapsed().as_secs_f64();
+            let bar = indicatif::ProgressBar::with_draw_target(Some(total), indicatif::ProgressDrawTarget::stderr());
+            bar.set_style(
+                indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {human_pos}/{human_len} triangles, {msg} (eta {eta})")
+                    .expect("a valid template")
+                    .progress_chars("=> "),
+            );
+            let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let built = crate::recipe::build(&r, &recipe, n, &out, threads, &|done, of, tris| {
+                bar.set_position(tris);
+                bar.set_message(format!("{done}/{of} blocks"));
+            })
+            .map_err(|e| e.to_string())?;
+            bar.finish_and_clear();
+            let m = &built.manifest;
+            if built.dropped > 0 {
+                eprintln!("warning: {}: {} triangles placed with zero area dropped", recipe.display(), built.dropped);
+            }
+            let bytes: u64 = m.blocks.iter().map(|b| b.file_bytes).sum();
+            eprintln!(
+                "{} triangles in {} blocks, {:.1} MiB on disk ({:.1} MiB in memory); read in {loaded:.2} s, built in {:.1} s",
+                m.triangles,
+                m.blocks.len(),
+                bytes as f64 / (1 << 20) as f64,
+                m.blocks.iter().map(|b| b.bytes).sum::<u64>() as f64 / (1 << 20) as f64,
+                t.elapsed().as_secs_f64() - loaded
+            );
+            say!("{}", out.display());
+            Ok(())
+        }
+        SceneCommand::Build { input, blocks, out, defines, .. } => {
+            let input = input.expect("clap requires the input without --recipe");
             let t = std::time::Instant::now();
             let scene = crate::scene::load(&input, &defines).map_err(|e| e.to_string())?;
             for w in &scene.warnings {
                 eprintln!("warning: {w}");
             }
+            let blocks = blocks.unwrap_or(8);
             let loaded = t.elapsed().as_secs_f64();
             let bar = indicatif::ProgressBar::with_draw_target(Some(blocks as u64), indicatif::ProgressDrawTarget::stderr());
             bar.set_style(

@@ -38,20 +38,26 @@ pub struct Hit {
 
 impl Block {
     pub fn build(mesh: &Mesh, part: &Part) -> Block {
-        let tris: Vec<Triangle> = part
-            .triangles
-            .iter()
-            .map(|&t| {
-                let [a, b, c] = mesh.corners(t as usize);
-                Triangle { v0: a.into(), v1: b.into(), v2: c.into() }
-            })
-            .collect();
+        let corners: Vec<[Vec3; 3]> = part.triangles.iter().map(|&t| mesh.corners(t as usize)).collect();
+        let (mut b, _) = Block::from_triangles(&corners, &part.triangles);
+        (b.lo, b.hi) = (part.lo, part.hi);
+        b
+    }
+
+    /// A block of these triangles (`ids[i]` names triangle `i`), and the order the BVH put
+    /// them in: slot `s` of the block holds input triangle `order[s]`.
+    pub fn from_triangles(corners: &[[Vec3; 3]], ids: &[u32]) -> (Block, Vec<usize>) {
+        let tris: Vec<Triangle> = corners.iter().map(|[a, b, c]| Triangle { v0: (*a).into(), v1: (*b).into(), v2: (*c).into() }).collect();
         let bvh = obvhs::cwbvh::builder::build_cwbvh_from_tris(&tris, obvhs::BvhBuildParams::medium_build(), &mut Duration::default());
-        // Triangles in the order the BVH's leaves index them.
         let order: Vec<usize> = bvh.primitive_indices.iter().map(|&i| i as usize).collect();
-        let ids = order.iter().map(|&i| part.triangles[i]).collect();
+        let ids = order.iter().map(|&i| ids[i]).collect();
         let tris = order.iter().map(|&i| tris[i]).collect();
-        Block { tris, ids, bvh, lo: part.lo, hi: part.hi }
+        let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+        for p in corners.iter().flatten() {
+            lo = lo.min(*p);
+            hi = hi.max(*p);
+        }
+        (Block { tris, ids, bvh, lo, hi }, order)
     }
 
     /// Mesh ids of the block's triangles, in BVH order.

@@ -4,6 +4,7 @@
 pub mod agreement;
 pub mod bench_trace;
 pub mod block;
+pub mod calibrate;
 pub mod camera;
 pub mod cli;
 pub mod experiment;
@@ -12,6 +13,7 @@ pub mod input_error;
 pub mod kernel;
 pub mod mesh;
 pub mod partition;
+pub mod recipe;
 pub mod render;
 pub mod scene;
 pub mod store;

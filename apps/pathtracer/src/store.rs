@@ -115,6 +115,12 @@ pub fn build(scene: &Scene, source: &Path, n: usize, dir: &Path, progress: &dyn 
     if n == 0 {
         return Err(InputError::new(dir, "--blocks", "zero blocks", "ask for at least one block"));
     }
+    build_into(dir, |staging| write_all(scene, source, n, staging, progress))
+}
+
+/// Runs `write` on a staging directory beside `dir` and swaps the result in once it is
+/// complete. A `dir` that exists must be empty or a block store.
+pub fn build_into(dir: &Path, write: impl FnOnce(&Path) -> Result<Manifest, InputError>) -> Result<Manifest, InputError> {
     if dir.exists() {
         let empty = std::fs::read_dir(dir).map_err(|e| io(dir, "list", e))?.next().is_none();
         if !empty && !dir.join(MANIFEST).exists() {
@@ -125,8 +131,7 @@ pub fn build(scene: &Scene, source: &Path, n: usize, dir: &Path, progress: &dyn 
     let staging = dir.with_file_name(format!(".{name}.building-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&staging);
     std::fs::create_dir_all(&staging).map_err(|e| io(&staging, "create", e))?;
-    let result = write_all(scene, source, n, &staging, progress);
-    let manifest = match result {
+    let manifest = match write(&staging) {
         Ok(m) => m,
         Err(e) => {
             let _ = std::fs::remove_dir_all(&staging);
@@ -147,27 +152,43 @@ pub fn build(scene: &Scene, source: &Path, n: usize, dir: &Path, progress: &dyn 
     Ok(manifest)
 }
 
+/// Writes block `b` as `block-NNNNN.kblk` in `dir`, on disk (synced) when this returns.
+pub fn write_block(dir: &Path, b: &SceneBlock) -> Result<BlockEntry, InputError> {
+    let mut bytes = Vec::with_capacity(b.bytes() as usize + 16);
+    bytes.extend_from_slice(MAGIC);
+    bytes.extend_from_slice(&VERSION.to_le_bytes());
+    bytes.extend_from_slice(&b.encode());
+    let file = format!("block-{:05}.kblk", b.index);
+    let path = dir.join(&file);
+    let write = || -> std::io::Result<()> {
+        let mut f = std::fs::File::create(&path)?;
+        std::io::Write::write_all(&mut f, &bytes)?;
+        f.sync_data()
+    };
+    write().map_err(|e| io(&path, "write", e))?;
+    Ok(BlockEntry {
+        file,
+        triangles: b.kernel.len() as u64,
+        file_bytes: bytes.len() as u64,
+        bytes: b.bytes(),
+        lo: b.kernel.lo,
+        hi: b.kernel.hi,
+        crc32: crc32fast::hash(&bytes),
+    })
+}
+
+/// Writes the manifest, last: a directory without one is no store.
+pub fn write_manifest(dir: &Path, manifest: &Manifest) -> Result<(), InputError> {
+    let path = dir.join(MANIFEST);
+    let json = serde_json::to_string_pretty(manifest).expect("a manifest serialises");
+    std::fs::write(&path, json).map_err(|e| io(&path, "write", e))
+}
+
 fn write_all(scene: &Scene, source: &Path, n: usize, dir: &Path, progress: &dyn Fn(usize, usize)) -> Result<Manifest, InputError> {
     let parts = partition(&scene.mesh, n);
     let mut blocks = Vec::with_capacity(parts.len());
     for (i, p) in parts.iter().enumerate() {
-        let b = SceneBlock::build(scene, i, p);
-        let mut bytes = Vec::with_capacity(b.bytes() as usize + 16);
-        bytes.extend_from_slice(MAGIC);
-        bytes.extend_from_slice(&VERSION.to_le_bytes());
-        bytes.extend_from_slice(&b.encode());
-        let file = format!("block-{i:05}.kblk");
-        let path = dir.join(&file);
-        std::fs::write(&path, &bytes).map_err(|e| io(&path, "write", e))?;
-        blocks.push(BlockEntry {
-            file,
-            triangles: b.kernel.len() as u64,
-            file_bytes: bytes.len() as u64,
-            bytes: b.bytes(),
-            lo: b.kernel.lo,
-            hi: b.kernel.hi,
-            crc32: crc32fast::hash(&bytes),
-        });
+        blocks.push(write_block(dir, &SceneBlock::build(scene, i, p))?);
         progress(i + 1, parts.len());
     }
     let manifest = Manifest {
@@ -181,9 +202,7 @@ fn write_all(scene: &Scene, source: &Path, n: usize, dir: &Path, progress: &dyn 
         defaults: scene.defaults.clone(),
         blocks,
     };
-    let path = dir.join(MANIFEST);
-    let json = serde_json::to_string_pretty(&manifest).expect("a manifest serialises");
-    std::fs::write(&path, json).map_err(|e| io(&path, "write", e))?;
+    write_manifest(dir, &manifest)?;
     Ok(manifest)
 }
 

@@ -82,6 +82,8 @@ impl<'a> Executor<'a> {
     ) -> Executor<'a> {
         let runnable = kinds.iter().map(|k| dcg.computes().iter().map(|d| k.backends.contains(&d.backend)).collect()).collect();
         let mut sched = sched;
+        let largest = (0..data.len() as u32).map(DataId).filter(|&d| data.semantics(d) == Semantics::Replicable).map(|d| data.size(d)).max();
+        sched.headroom = largest.map_or(Bytes::ZERO, |b| Bytes(2 * b.0));
         for (i, st) in stores.iter().enumerate() {
             let b = st.bytes().0 as i64;
             sched.add_present(MemId(i as u32), b);
@@ -245,7 +247,11 @@ impl<'a> Executor<'a> {
         // Part of planning (and charged as such): the blocks queued jobs read, for eviction.
         self.sched.demand.clear();
         for &j in self.jobs.queue() {
-            self.sched.demand.extend(self.jobs.get(j).inputs.iter().copied());
+            let job = self.jobs.get(j);
+            let total: u64 = job.inputs.iter().map(|&x| self.data.size(x).0).sum();
+            for &x in &job.inputs {
+                *self.sched.demand.entry(x).or_default() += (total - self.data.size(x).0).max(1);
+            }
         }
         let before = self.sched.execs.len();
         let before_x = self.sched.transfers.len();
@@ -610,6 +616,12 @@ impl<'a> Executor<'a> {
         let into = tj.inputs[pos];
         if !self.sched.residency[m.index()].contains(into) {
             self.merge_index.remove(&key);
+            return None;
+        }
+        // A merged job must still fit where it is, with a block's room to spare.
+        let others: u64 = tj.inputs.iter().filter(|&&x| x != into).map(|&x| self.data.size(x).0).sum();
+        let need = others + self.data.size(into).0 + info.size.0 + tj.output_estimate.0 + req.output_estimate.0;
+        if need + self.sched.headroom.0 / 2 > self.dcg.memory(m).capacity.0 {
             return None;
         }
         // Out of the store while merging, so the merge function may own the payload.

@@ -127,6 +127,18 @@ impl<'a> PlanCtx<'a> {
         self.memory_need(j) <= self.dcg.memory(m).capacity && self.anchors_allow(j, m)
     }
 
+    /// Whether memory `m` may take job `j` now as far as [source](crate::job::JobKind::source)
+    /// jobs are held back: always for other kinds; for a source, while its needs and two
+    /// of the largest replicable blocks fit beside the live data (or nothing is live).
+    pub fn admits(&self, j: JobId, m: MemId) -> bool {
+        let job = self.jobs.get(j);
+        if !self.kinds[job.kind.index()].source {
+            return true;
+        }
+        let live = self.sched.residency[m.index()].live();
+        live == Bytes::ZERO || live + self.memory_need(j) + self.sched.headroom <= self.dcg.memory(m).capacity
+    }
+
     /// Whether every anchored input of job `j` is in memory `m`, or `j`'s kind gathers them.
     pub fn anchors_allow(&self, j: JobId, m: MemId) -> bool {
         let job = self.jobs.get(j);
@@ -289,6 +301,13 @@ impl<'a> PlanCtx<'a> {
         self.check_fit(j, d)?;
         let m = self.dcg.compute(d).memory;
         let job = self.jobs.get(j).clone();
+        if !self.admits(j, m) {
+            return Err(PlaceError::Unreachable {
+                job: j,
+                data: job.inputs.first().copied().unwrap_or(DataId(0)),
+                memory: self.dcg.memory(m).name.clone(),
+            });
+        }
         let mut distinct = Vec::new();
         for &x in &job.inputs {
             if !distinct.contains(&x) {

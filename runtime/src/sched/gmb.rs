@@ -16,11 +16,16 @@ pub struct GmbConfig {
     /// Defaults to twice the horizon.
     pub aging: Option<Seconds>,
     pub route: RoutePolicy,
+    /// A job that must fetch a replicable block waits while its run would take less than
+    /// `batch` times the fetch (by the model, channel load ignored): it stays queued, so the
+    /// work that arrives for that block joins it, until it is worth the fetch, it ages, or
+    /// nothing else is planned anywhere. 0 turns the rule off.
+    pub batch: f64,
 }
 
 impl Default for GmbConfig {
     fn default() -> Self {
-        GmbConfig { horizon: Seconds(2.0), aging: None, route: RoutePolicy::Sdc }
+        GmbConfig { horizon: Seconds(2.0), aging: None, route: RoutePolicy::Sdc, batch: 1.0 }
     }
 }
 
@@ -295,6 +300,10 @@ impl Scheduler for Gmb {
         let bounds = Bounds::new(ctx);
         let mut exhausted = vec![false; ndev];
         let mut deferred: Vec<(DevId, JobId)> = Vec::new();
+        // Per device, the most worthwhile job held back by the batch rule: (device, group,
+        // exec time over fetch time, fetch time).
+        type Small = (DevId, usize, f64, f64);
+        let mut small: Vec<Small> = Vec::new();
         loop {
             let Some(d) = (0..ndev)
                 .map(|i| DevId(i as u32))
@@ -316,7 +325,12 @@ impl Scheduler for Gmb {
             let mut pending: Vec<(Seconds, usize)> = Vec::new();
             for gi in 0..groups.list.len() {
                 let g = &groups.list[gi];
-                if g.members.is_empty() || !ctx.can_run(g.kind, d) || g.need > mem_capacity || !ctx.anchors_allow(g.members[0], m) {
+                if g.members.is_empty()
+                    || !ctx.can_run(g.kind, d)
+                    || g.need > mem_capacity
+                    || !ctx.anchors_allow(g.members[0], m)
+                    || !ctx.admits(g.members[0], m)
+                {
                     continue;
                 }
                 let aged = ctx.now - g.oldest > aging;
@@ -350,6 +364,28 @@ impl Scheduler for Gmb {
             for (bound, gi) in pending {
                 let g = &groups.list[gi];
                 let aged = ctx.now - g.oldest > aging;
+                if !aged && self.cfg.batch > 0.0 {
+                    let class = ctx.dcg.compute(d).class;
+                    let rep = g.members[0];
+                    let fetch = ctx
+                        .jobs
+                        .get(rep)
+                        .inputs
+                        .iter()
+                        .filter(|&&x| ctx.data.semantics(x) == Semantics::Replicable && ctx.sched.ready_in(x, m).is_none())
+                        .map(|&x| (bounds.arrival(ctx, x, m) - ctx.now).0)
+                        .fold(0.0, f64::max);
+                    let exec = groups.list[gi].exec.entry(class.0).or_insert_with(|| ctx.exec_time(rep, class)).0;
+                    if exec.0 < self.cfg.batch * fetch {
+                        let worth = exec.0 / fetch;
+                        if small.iter().all(|s: &Small| s.0 != d || s.2 < worth) {
+                            small.retain(|s| s.0 != d);
+                            small.push((d, gi, worth, fetch));
+                        }
+                        continue;
+                    }
+                }
+                let g = &groups.list[gi];
                 if let Some(b) = &best {
                     if b.aged && !aged {
                         break;
@@ -445,6 +481,27 @@ impl Scheduler for Gmb {
                     Ok(_) | Err(PlaceError::Unreachable { .. }) => {}
                     Err(e) => return Err(e),
                 }
+            }
+        }
+        // A small batch waits while something planned may add to it, but not for a channel
+        // that would idle: the most worthwhile one is fetched whenever its route is free
+        // (its arrival is the load-blind bound), and all are placed when nothing at all is
+        // planned.
+        let all_idle = ctx.placed.is_empty() && (0..ndev).all(|i| ctx.device_free(DevId(i as u32)) <= ctx.now);
+        small.sort_by(|a, b| b.2.total_cmp(&a.2));
+        for (d, gi, _, fetch) in small {
+            let Some(&j) = groups.list[gi].members.first() else { continue };
+            if ctx.jobs.get(j).state != crate::job::JobState::Queued {
+                continue;
+            }
+            let m = ctx.dcg.compute(d).memory;
+            let free_route = ctx.inputs_arrival(j, m, self.cfg.route).is_some_and(|(t, _, _)| (t - ctx.now).0 <= 1.1 * fetch + 1e-6);
+            if !(all_idle || free_route) {
+                continue;
+            }
+            match ctx.place(j, d, self.cfg.route) {
+                Ok(_) | Err(PlaceError::Unreachable { .. }) => {}
+                Err(e) => return Err(e),
             }
         }
         Ok(())

@@ -58,11 +58,13 @@ pub struct SchedOptions {
     /// The planning horizon `k` (Sec. 4.2).
     pub horizon: Seconds,
     pub seed: u64,
+    /// GMB's batch factor ([`GmbConfig::batch`]).
+    pub batch: f64,
 }
 
 impl Default for SchedOptions {
     fn default() -> Self {
-        SchedOptions { horizon: Seconds(2.0), seed: 1 }
+        SchedOptions { horizon: Seconds(2.0), seed: 1, batch: GmbConfig::default().batch }
     }
 }
 
@@ -72,7 +74,7 @@ pub type SchedulerFactory = fn(&SchedOptions) -> Box<dyn Scheduler>;
 /// Registers the schedulers of this crate.
 pub fn register(r: &mut crate::backend::Registry) {
     r.add_scheduler("gmb", "Greedy Makespan Balancing with SDC routing (Son & Yoon, HPG 2017)", |o| {
-        Box::new(Gmb::new(GmbConfig { horizon: o.horizon, ..GmbConfig::default() }))
+        Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: o.batch, ..GmbConfig::default() }))
     });
     r.add_scheduler("budge", "image-space decomposition over nodes, queue priority by fill and residency (Budge et al., CGF 2009)", |o| {
         Box::new(Budge::new(o.horizon))

@@ -35,7 +35,7 @@ impl ExecParams {
         c.extend((0..dims).map(|i| self.per_byte.get(i).copied().unwrap_or(0.0)));
         c
     }
-    fn from_coef(c: &[f64]) -> ExecParams {
+    pub(crate) fn from_coef(c: &[f64]) -> ExecParams {
         ExecParams { setup: Seconds(c[0]), per_byte: c[1..].to_vec() }
     }
     /// Every constant times `k`.

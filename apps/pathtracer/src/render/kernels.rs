@@ -27,6 +27,9 @@ use std::sync::{Arc, OnceLock};
 
 /// Bytes a ray occupies in a queue (what the timing model and the predictor see).
 pub const RAY_BYTES: u64 = 96;
+/// A splat's declared bytes, and a splat set's besides them.
+const SPLAT_BYTES: u64 = 16;
+const SPLATS_HEADER: u64 = 32;
 /// Offset of secondary ray origins along the normal, and camera rays' near clip.
 const EPS: f32 = 1e-4;
 
@@ -134,7 +137,7 @@ impl Shared {
                 kind: k.intersect,
                 inputs: vec![DataRef::Existing(self.blocks()[b]), q],
                 after: vec![],
-                output_estimate: Bytes(size.0 * 2),
+                output_estimate: self.output_bound(idx.len() as u64, 2),
             });
         }
     }
@@ -143,10 +146,11 @@ impl Shared {
         if hits.is_empty() {
             return;
         }
-        let size = Bytes(hits.len() as u64 * self.ray_bytes());
+        let n = hits.len() as u64;
+        let size = Bytes(n * self.ray_bytes());
         let info = DataInfo { name: "hits".into(), class: self.classes.hits, size, merge_key: 0, tag: None };
         let q = ctx.create(info, Arc::new(hits));
-        ctx.spawn(SpawnReq { kind: self.kinds().shade, inputs: vec![q], after: vec![], output_estimate: Bytes(size.0 * 2) });
+        ctx.spawn(SpawnReq { kind: self.kinds().shade, inputs: vec![q], after: vec![], output_estimate: self.output_bound(n, 2) });
     }
 
     /// Queues `shadows[idx]` for each block's `shadow`.
@@ -156,15 +160,27 @@ impl Shared {
             let size = Bytes(idx.len() as u64 * self.ray_bytes());
             let info = DataInfo { name: format!("shadows{b}"), class: self.classes.shadows, size, merge_key: b as u64, tag: None };
             let q = ctx.create(info, Arc::new(shadows.gather(&idx)));
-            ctx.spawn(SpawnReq { kind: k.shadow, inputs: vec![DataRef::Existing(self.blocks()[b]), q], after: vec![], output_estimate: size });
+            ctx.spawn(SpawnReq {
+                kind: k.shadow,
+                inputs: vec![DataRef::Existing(self.blocks()[b]), q],
+                after: vec![],
+                output_estimate: self.output_bound(idx.len() as u64, 1),
+            });
         }
+    }
+
+    /// What a job over `n` rays can create at most: `rays_each` rays per ray (hits,
+    /// forwarded, shadow or continued rays) and a splat per ray, in a set per client.
+    /// Memory is granted against it, so it must bound what really comes out.
+    fn output_bound(&self, n: u64, rays_each: u64) -> Bytes {
+        Bytes(rays_each * n * self.ray_bytes() + (n * SPLAT_BYTES + SPLATS_HEADER * self.requests.len() as u64) * self.weight())
     }
 
     fn emit_splats(&self, ctx: &mut JobCtx, splats: SplatSet) {
         let k = self.kinds();
         let slot = self.node_slot.get(ctx.node).copied().flatten().expect("jobs run on nodes with compute devices, which have films");
         for (c, s) in splats.0.into_iter().enumerate().filter(|(_, s)| !s.is_empty()) {
-            let size = Bytes((s.add.len() as u64 * 16 + 32) * self.weight());
+            let size = Bytes((s.add.len() as u64 * SPLAT_BYTES + SPLATS_HEADER) * self.weight());
             let info = DataInfo { name: format!("splats{c}"), class: self.classes.splats, size, merge_key: c as u64, tag: None };
             let s = ctx.create(info, Arc::new(s));
             ctx.spawn(SpawnReq {

@@ -107,6 +107,9 @@ pub struct Rendered {
     pub trace: serde_json::Value,
     /// What ran when, for experiments that chart a run over time.
     pub flow: Flow,
+    /// The schedule as it ran, and the job kinds' names by id (for calibration).
+    pub schedule: Schedule,
+    pub kinds: Vec<String>,
 }
 
 /// A run over time: block traversals by the time they ended, and scene-block transfers.
@@ -325,6 +328,8 @@ pub fn render_requests(
     let kind = |rt: &mut Runtime, name: &str, f: fn(&Shared, &mut JobCtx) -> Result<(), String>, setup: f64, per_byte: Vec<f64>| {
         let s = shared.clone();
         rt.add_kind(JobKind {
+            // Generating camera rays starts new paths: held back while memory is short.
+            source: name == "generate",
             name: name.into(),
             backends: backends.clone(),
             // Only compose moves films (anchored): the films of a client meet for it.
@@ -408,7 +413,7 @@ pub fn render_requests(
     if let Some(m) = &model {
         report.app.insert("ray_prediction".into(), serde_json::to_value(m.report()).expect("serialisable"));
     }
-    Ok(Rendered { images, report, trace, flow })
+    Ok(Rendered { images, report, trace, flow, schedule: out.schedule, kinds: kind_names })
 }
 
 /// Refuses, before any work, a cluster where some memory that jobs run in cannot hold one

@@ -32,6 +32,25 @@
 //!
 //! A transform is `matrix` (16 numbers, row-major) or any of `scale` (a number or three),
 //! `rotate` and `translate`, applied in that order.
+//!
+//! An `[[array]]` places copies of one shape on a grid, each turned about y a little more
+//! than the last; `kairos scene build --recipe` builds such a scene block by block without
+//! ever holding its copies flattened (`specs/scenes/dragon-museum.toml`):
+//!
+//! ```toml
+//! [[array]]
+//! type = "mesh"                 # as for [[shape]]; a mesh must be .ply or .ply.gz
+//! file = "dragon.ply.gz"
+//! material = "jade"
+//! transform = { scale = 7 }     # each copy's own transform, before it is placed
+//! count = [12, 10]              # copies along x and along z
+//! spacing = [2.0, 2.0]          # between neighbours
+//! origin = [-11, 0, -9]         # where the first copy stands
+//! turn = 37                     # degrees about y, added copy by copy (default 0)
+//!
+//! [build]
+//! blocks = 128                  # the default of `kairos scene build --blocks`
+//! ```
 
 use super::{Material, RenderDefaults, Scene, SceneBuilder};
 use crate::camera::{Camera, FovAxis};
@@ -52,6 +71,51 @@ struct RawScene {
     materials: BTreeMap<String, Spanned<RawMaterial>>,
     #[serde(default)]
     shape: Vec<Spanned<RawShape>>,
+    #[serde(default)]
+    array: Vec<Spanned<RawArray>>,
+    #[serde(default)]
+    build: RawBuild,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct RawBuild {
+    blocks: Option<usize>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawArray {
+    #[serde(rename = "type")]
+    kind: Spanned<String>,
+    file: Option<Spanned<String>>,
+    material: Spanned<String>,
+    #[serde(default)]
+    transform: RawTransform,
+    count: [u32; 2],
+    spacing: [f32; 2],
+    origin: [f32; 3],
+    #[serde(default)]
+    turn: f32,
+}
+
+/// Copies of one mesh, as an `[[array]]` places them.
+#[derive(Clone, Debug)]
+pub struct Instances {
+    pub mesh: std::sync::Arc<crate::mesh::Mesh>,
+    pub material: u16,
+    /// Object to world, one per copy.
+    pub to_world: Vec<Mat4>,
+}
+
+/// A scene whose arrays are kept as copies of their meshes, not flattened: `scene` holds the
+/// shapes, `arrays` the rest.
+#[derive(Debug)]
+pub struct Recipe {
+    pub scene: Scene,
+    pub arrays: Vec<Instances>,
+    /// `[build] blocks`.
+    pub blocks: Option<usize>,
 }
 
 #[derive(Deserialize)]
@@ -170,6 +234,19 @@ pub fn load(path: &Path) -> Result<Scene, InputError> {
 }
 
 pub fn parse(path: &Path, text: &str) -> Result<Scene, InputError> {
+    parse_with(path, text, true).map(|r| r.scene)
+}
+
+/// Reads a scene file keeping its arrays as instances (`kairos scene build --recipe`).
+pub fn load_recipe(path: &Path) -> Result<Recipe, InputError> {
+    let text = std::fs::read_to_string(path).map_err(|e| InputError::new(path, "file", format!("cannot read: {e}"), "check the path"))?;
+    parse_with(path, &text, false)
+}
+
+/// The copies above this many triangles in all make a scene to build with `--recipe`.
+const FLAT_LIMIT: u64 = 50_000_000;
+
+fn parse_with(path: &Path, text: &str, flatten: bool) -> Result<Recipe, InputError> {
     let at = |span: std::ops::Range<usize>| line_col(text, span.start);
     let raw: RawScene = toml::from_str(text).map_err(|e| {
         let place = e.span().map_or_else(|| "file".to_string(), at);
@@ -183,6 +260,73 @@ pub fn parse(path: &Path, text: &str) -> Result<Scene, InputError> {
         ids.insert(name.as_str(), b.material(mat, path, &at(m.span()))?);
     }
     let dir = path.parent().unwrap_or(Path::new("."));
+    let mut arrays = Vec::new();
+    let mut copied = 0u64;
+    for array in &raw.array {
+        let a = array.get_ref();
+        let place = at(array.span());
+        let material = *ids.get(a.material.get_ref().as_str()).ok_or_else(|| {
+            let known: Vec<&str> = ids.keys().copied().collect();
+            InputError::new(
+                path,
+                at(a.material.span()),
+                format!("unknown material `{}`", a.material.get_ref()),
+                format!("defined: {}", known.join(", ")),
+            )
+        })?;
+        let mesh = match (a.kind.get_ref().as_str(), &a.file) {
+            ("rectangle", None) => super::shapes::rectangle(),
+            ("cube", None) => super::shapes::cube(),
+            ("mesh", Some(file)) => {
+                let f = dir.join(file.get_ref());
+                if !f.exists() {
+                    return Err(InputError::new(
+                        path,
+                        at(file.span()),
+                        format!("mesh file {} does not exist", f.display()),
+                        "paths are relative to the scene file; scripts/fetch-meshes.sh fetches the meshes the project's scenes use",
+                    ));
+                }
+                crate::mesh::load(&f).map_err(|e| InputError::new(path, at(file.span()), e.to_string(), "arrays take .ply or .ply.gz meshes"))?.0
+            }
+            (other, _) => {
+                return Err(InputError::new(
+                    path,
+                    at(a.kind.span()),
+                    format!("`{other}` cannot be arrayed here"),
+                    "use \"rectangle\", \"cube\" or \"mesh\" with a file",
+                ));
+            }
+        };
+        let base =
+            a.transform.matrix().map_err(|m| InputError::new(path, &place, m, "see the transform forms in the scene format's documentation"))?;
+        if a.count[0] == 0 || a.count[1] == 0 || !(a.spacing[0].is_finite() && a.spacing[1].is_finite() && a.turn.is_finite()) {
+            return Err(InputError::new(
+                path,
+                &place,
+                "an array needs a count of at least 1 each way and finite spacing and turn",
+                "fix count, spacing or turn",
+            ));
+        }
+        let mut to_world = Vec::new();
+        for j in 0..a.count[1] {
+            for i in 0..a.count[0] {
+                let k = (j * a.count[0] + i) as f32;
+                let at = Vec3::from(a.origin) + Vec3::new(i as f32 * a.spacing[0], 0.0, j as f32 * a.spacing[1]);
+                to_world.push(Mat4::from_translation(at) * Mat4::from_rotation_y((a.turn * k).to_radians()) * base);
+            }
+        }
+        copied += mesh.triangles.len() as u64 * to_world.len() as u64;
+        if flatten && copied > FLAT_LIMIT {
+            return Err(InputError::new(
+                path,
+                &place,
+                format!("the arrays copy more than {FLAT_LIMIT} triangles, too many to hold flattened in memory"),
+                format!("build it block by block: kairos scene build --recipe {} --out DIR, and render DIR", path.display()),
+            ));
+        }
+        arrays.push(Instances { mesh: std::sync::Arc::new(mesh), material, to_world });
+    }
     for shape in &raw.shape {
         let s = shape.get_ref();
         let place = at(shape.span());
@@ -240,7 +384,14 @@ pub fn parse(path: &Path, text: &str) -> Result<Scene, InputError> {
         max_depth: raw.render.max_depth,
         rr_depth: raw.render.rr_depth,
     };
-    b.finish(path, camera, defaults)
+    if flatten {
+        for a in arrays.drain(..) {
+            for m in &a.to_world {
+                b.add_mesh(&a.mesh, *m, |_| a.material, path, "array")?;
+            }
+        }
+    }
+    Ok(Recipe { scene: b.finish(path, camera, defaults)?, arrays, blocks: raw.build.blocks })
 }
 
 #[cfg(test)]
