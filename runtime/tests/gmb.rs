@@ -143,13 +143,15 @@ fn a_job_whose_inputs_cannot_fit_together_is_refused() {
 
 /// Sec. 4.3: with a tiny horizon, fetch-free jobs that keep arriving win every round and a
 /// job that needs a fetch starves until they stop. Aging serves it once it has waited.
+/// (The paper's GMB: the batch rule, which would fetch the job's block while the route is
+/// free, is off.)
 #[test]
 fn aging_ends_starvation_with_a_small_horizon() {
     fn gmb_starving(_: &kairos_runtime::sched::SchedOptions) -> Box<dyn Scheduler> {
-        Box::new(Gmb::new(GmbConfig { horizon: Seconds(0.01), aging: Some(Seconds(1e9)), ..GmbConfig::default() }))
+        Box::new(Gmb::new(GmbConfig { horizon: Seconds(0.01), aging: Some(Seconds(1e9)), batch: 0.0, ..GmbConfig::default() }))
     }
     fn gmb_aging(_: &kairos_runtime::sched::SchedOptions) -> Box<dyn Scheduler> {
-        Box::new(Gmb::new(GmbConfig { horizon: Seconds(0.01), aging: Some(Seconds(0.05)), ..GmbConfig::default() }))
+        Box::new(Gmb::new(GmbConfig { horizon: Seconds(0.01), aging: Some(Seconds(0.05)), batch: 0.0, ..GmbConfig::default() }))
     }
     let finish_of_remote = |name: &str, f: kairos_runtime::sched::SchedulerFactory| -> (f64, f64) {
         let mut b = DcgBuilder::default();
@@ -238,7 +240,8 @@ fn gmb_prefers_fetch_free_then_coarse_work() {
 }
 
 /// One device by `near`; `remote` arrives from `far` after 0.5 s. Plans one round with
-/// horizon `k` over the jobs on the named blocks; returns the jobs placed, in order.
+/// horizon `k` (and the batch rule off) over the jobs on the named blocks; returns the jobs
+/// placed, in order.
 fn plan_window(k: f64, with_near: bool) -> (Vec<JobId>, [JobId; 3]) {
     let mut b = DcgBuilder::default();
     let near = b.memory("near", "host", Bytes(1 << 32));
@@ -271,9 +274,59 @@ fn plan_window(k: f64, with_near: bool) -> (Vec<JobId>, [JobId; 3]) {
     let (js, jb) = if with_near { (submit(small), submit(big)) } else { (jr, jr) };
     let runnable = vec![vec![true]];
     let mut ctx = PlanCtx::new(Seconds::ZERO, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
-    Gmb::new(GmbConfig { horizon: Seconds(k), ..GmbConfig::default() }).plan(&mut ctx).unwrap();
+    Gmb::new(GmbConfig { horizon: Seconds(k), batch: 0.0, ..GmbConfig::default() }).plan(&mut ctx).unwrap();
     sched.validate(&dcg, &|_, _| true).unwrap();
     (sched.execs.iter().map(|e| e.jobs[0]).collect(), [jr, js, jb])
+}
+
+/// The batch rule: two blocks on `far`, each 0.5 s away; a job on `a` that runs 1.06 s (worth
+/// its fetch) and, if `cheap`, one on `b` that runs 0.06 s (not). Returns what one round
+/// with `batch` placed.
+fn plan_batch(batch: f64, worth: bool, cheap: bool) -> (Vec<JobId>, JobId, JobId) {
+    let mut b = DcgBuilder::default();
+    let near = b.memory("near", "host", Bytes(1 << 32));
+    let far = b.memory("far", "host", Bytes(1 << 32));
+    b.channel(far, near, Seconds(1e-3), BytesPerSec(100e6));
+    b.compute("d", "cpu", "core", near);
+    let dcg = b.build();
+    let mut data = DataTable::default();
+    let class = data.add_class(DataClass { name: "b".into(), semantics: Semantics::Replicable, merge: None });
+    let a = data.add(DataInfo { name: "a".into(), class, size: Bytes(50_000_000), merge_key: 0, tag: None });
+    let bb = data.add(DataInfo { name: "b".into(), class, size: Bytes(50_000_000), merge_key: 0, tag: None });
+    let kind = |name: &str, per_byte: f64| JobKind {
+        source: false,
+        name: name.into(),
+        backends: vec!["cpu".into()],
+        gathers: false,
+        host: Arc::new(|_| Ok(())),
+        cost: ExecParams { setup: Seconds(1e-2), per_byte: vec![per_byte] },
+    };
+    let kinds = vec![kind("heavy", 2.1e-8), kind("light", 1e-9)];
+    let model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
+    let mut sched = Schedule::new(&dcg);
+    for d in [a, bb] {
+        sched.place_initial(far, d, data.size(d), false, Seconds::ZERO).unwrap();
+    }
+    let mut jobs = kairos_runtime::job::JobTable::default();
+    let mut submit = |k: u16, x| jobs.submit(JobSpec { kind: KindId(k), inputs: vec![x], ..Default::default() }, None, false, Seconds::ZERO);
+    let ja = if worth { submit(0, a) } else { JobId(u64::MAX) };
+    let jb = if cheap { submit(1, bb) } else { JobId(u64::MAX) };
+    let runnable = vec![vec![true], vec![true]];
+    let mut ctx = PlanCtx::new(Seconds::ZERO, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
+    Gmb::new(GmbConfig { horizon: Seconds(10.0), batch, ..GmbConfig::default() }).plan(&mut ctx).unwrap();
+    sched.validate(&dcg, &|_, _| true).unwrap();
+    (sched.execs.iter().map(|e| e.jobs[0]).collect(), ja, jb)
+}
+
+#[test]
+fn gmb_holds_back_a_fetch_not_worth_it_while_the_route_is_busy() {
+    let (placed, ja, _) = plan_batch(1.0, true, true);
+    assert_eq!(placed, vec![ja], "the cheap job waits: the channel is fetching `a`, and its run is shorter than its fetch");
+    let (placed, ja, jb) = plan_batch(0.0, true, true);
+    assert_eq!(placed.len(), 2, "without the rule both are planned");
+    assert!(placed.contains(&ja) && placed.contains(&jb));
+    let (placed, _, jb) = plan_batch(1.0, false, true);
+    assert_eq!(placed, vec![jb], "alone, with the route free, it is fetched anyway");
 }
 
 #[test]

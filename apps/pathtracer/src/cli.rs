@@ -84,6 +84,11 @@ pub struct RenderArgs {
     /// The planning horizon k in seconds (Sec. 4.2): devices are planned this far ahead.
     #[arg(long, default_value_t = 2.0)]
     pub horizon: f64,
+    /// GMB's batch factor: a job that must fetch a block waits while its run would take less
+    /// than this many times the fetch, unless the disk or link would otherwise idle (0: off,
+    /// the paper's GMB).
+    #[arg(long, default_value_t = 1.0)]
+    pub batch: f64,
     /// Depth of job prediction (Sec. 5.2; 0: off).
     #[arg(long, default_value_t = 0)]
     pub predict_depth: usize,
@@ -429,6 +434,10 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
     }
     opts.sched.horizon = Seconds(a.horizon);
     opts.sched.seed = a.seed;
+    if !(a.batch >= 0.0 && a.batch.is_finite()) {
+        return Err(format!("--batch {}: give a factor of 0 (off) or more", a.batch));
+    }
+    opts.sched.batch = a.batch;
     let t = std::time::Instant::now();
     let r = render_requests(view, blocks, requests, settings, &spec, registry, &opts);
     stop.store(true, std::sync::atomic::Ordering::Relaxed);

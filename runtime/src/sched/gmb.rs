@@ -16,10 +16,11 @@ pub struct GmbConfig {
     /// Defaults to twice the horizon.
     pub aging: Option<Seconds>,
     pub route: RoutePolicy,
-    /// A job that must fetch a replicable block waits while its run would take less than
-    /// `batch` times the fetch (by the model, channel load ignored): it stays queued, so the
-    /// work that arrives for that block joins it, until it is worth the fetch, it ages, or
-    /// nothing else is planned anywhere. 0 turns the rule off.
+    /// A job that must fetch a replicable block, and whose run would take less than `batch`
+    /// times the fetch (by the model, channel load ignored), is not planned while the fetch
+    /// would queue behind others on its route: it stays queued, so work that arrives for
+    /// that block joins it, until it is worth the fetch, its route is free, it ages, or
+    /// nothing at all is planned. 0 turns the rule off (the paper's GMB).
     pub batch: f64,
 }
 
@@ -301,8 +302,8 @@ impl Scheduler for Gmb {
         let mut exhausted = vec![false; ndev];
         let mut deferred: Vec<(DevId, JobId)> = Vec::new();
         // Per device, the most worthwhile job held back by the batch rule: (device, group,
-        // exec time over fetch time, fetch time).
-        type Small = (DevId, usize, f64, f64);
+        // exec time over fetch time, load-blind arrival of its inputs).
+        type Small = (DevId, usize, f64, Seconds);
         let mut small: Vec<Small> = Vec::new();
         loop {
             let Some(d) = (0..ndev)
@@ -361,11 +362,16 @@ impl Scheduler for Gmb {
                 }
             }
             pending.sort_by_key(|a| a.0);
-            for (bound, gi) in pending {
-                let g = &groups.list[gi];
-                let aged = ctx.now - g.oldest > aging;
-                if !aged && self.cfg.batch > 0.0 {
-                    let class = ctx.dcg.compute(d).class;
+            // The batch rule: how much of its fetch each job's run is worth, where less than
+            // the batch factor; only the most worthwhile of these may take a free route.
+            let mut worth: HashMap<usize, f64> = HashMap::default();
+            if self.cfg.batch > 0.0 {
+                let class = ctx.dcg.compute(d).class;
+                for &(_, gi) in &pending {
+                    let g = &groups.list[gi];
+                    if ctx.now - g.oldest > aging {
+                        continue;
+                    }
                     let rep = g.members[0];
                     let fetch = ctx
                         .jobs
@@ -377,14 +383,15 @@ impl Scheduler for Gmb {
                         .fold(0.0, f64::max);
                     let exec = groups.list[gi].exec.entry(class.0).or_insert_with(|| ctx.exec_time(rep, class)).0;
                     if exec.0 < self.cfg.batch * fetch {
-                        let worth = exec.0 / fetch;
-                        if small.iter().all(|s: &Small| s.0 != d || s.2 < worth) {
-                            small.retain(|s| s.0 != d);
-                            small.push((d, gi, worth, fetch));
-                        }
-                        continue;
+                        worth.insert(gi, exec.0 / fetch);
                     }
                 }
+            }
+            let best_small = worth.iter().map(|(&gi, &w)| (w, gi)).max_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1))).map(|x| x.1);
+            for (bound, gi) in pending {
+                let g = &groups.list[gi];
+                let aged = ctx.now - g.oldest > aging;
+                let small_worth = worth.get(&gi).copied();
                 let g = &groups.list[gi];
                 if let Some(b) = &best {
                     if b.aged && !aged {
@@ -427,6 +434,17 @@ impl Scheduler for Gmb {
                         t
                     }
                 };
+                // Not worth its fetch, and not the most worthwhile such job with a free route:
+                // it waits, queued, for more work to join it.
+                if let Some(worth) = small_worth
+                    && (best_small != Some(gi) || (arrival - ctx.now).0 > 1.1 * (bound - ctx.now).0 + 1e-6)
+                {
+                    if small.iter().all(|s: &Small| s.0 != d || s.2 < worth) {
+                        small.retain(|s| s.0 != d);
+                        small.push((d, gi, worth, bound));
+                    }
+                    continue;
+                }
                 self.consider(ctx, &mut groups, gi, d, arrival, aged, &mut best);
             }
             // A job that could not start within the window (its inputs arrive after
@@ -483,25 +501,19 @@ impl Scheduler for Gmb {
                 }
             }
         }
-        // A small batch waits while something planned may add to it, but not for a channel
-        // that would idle: the most worthwhile one is fetched whenever its route is free
-        // (its arrival is the load-blind bound), and all are placed when nothing at all is
-        // planned.
-        let all_idle = ctx.placed.is_empty() && (0..ndev).all(|i| ctx.device_free(DevId(i as u32)) <= ctx.now);
-        small.sort_by(|a, b| b.2.total_cmp(&a.2));
-        for (d, gi, _, fetch) in small {
-            let Some(&j) = groups.list[gi].members.first() else { continue };
-            if ctx.jobs.get(j).state != crate::job::JobState::Queued {
-                continue;
-            }
-            let m = ctx.dcg.compute(d).memory;
-            let free_route = ctx.inputs_arrival(j, m, self.cfg.route).is_some_and(|(t, _, _)| (t - ctx.now).0 <= 1.1 * fetch + 1e-6);
-            if !(all_idle || free_route) {
-                continue;
-            }
-            match ctx.place(j, d, self.cfg.route) {
-                Ok(_) | Err(PlaceError::Unreachable { .. }) => {}
-                Err(e) => return Err(e),
+        // Small batches wait while something planned may add to them; when nothing at all
+        // is planned, each device's most worthwhile one is placed.
+        if ctx.placed.is_empty() && (0..ndev).all(|i| ctx.device_free(DevId(i as u32)) <= ctx.now) {
+            small.sort_by(|a, b| b.2.total_cmp(&a.2));
+            for (d, gi, _, _) in small {
+                let Some(&j) = groups.list[gi].members.first() else { continue };
+                if ctx.jobs.get(j).state != crate::job::JobState::Queued {
+                    continue;
+                }
+                match ctx.place(j, d, self.cfg.route) {
+                    Ok(_) | Err(PlaceError::Unreachable { .. }) => {}
+                    Err(e) => return Err(e),
+                }
             }
         }
         Ok(())

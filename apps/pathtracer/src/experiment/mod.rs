@@ -24,6 +24,9 @@
 //! window_s = 10                          # slave-to-slave share over transfers begun this early
 //! reference_spp = 256                    # relMSE against a render at this many spp
 //! sweep = { param = "horizon", values = [0.05, 0.2, 2] }   # horizon | predict_depth | clients | spp
+//! # or: sweep = { param = "mem_budget", values = [1.0, 0.5, 0.25, 0.1] }: the host memory
+//! #     capped at each share of the scene's bytes (the cluster keeps the scene on its
+//! #     disk), after an in-core run with the scene loaded into RAM first (`vs_in_core`)
 //! # or: sweep = { param = "nodes", node_sets = [["A1"], ["A1", "A2"]] }  (charted by set size)
 //! # or: sweep = { param = "condition" } with [[conditions]] (conditions.rs; charted by index)
 //! chart = { y = "rays_per_s", log_x = true }   # also x = "makespan_s" (a run field), log_y, series = true
@@ -34,7 +37,7 @@ pub mod conditions;
 pub mod measure;
 
 use crate::block::SceneBlock;
-use crate::render::{RenderSettings, Rendered, Request, SceneView, render_requests};
+use crate::render::{Blocks, RenderSettings, Rendered, Request, SceneView, render_requests};
 use conditions::Condition;
 use kairos_runtime::{ClockKind, ClusterSpec, Registry, RunOptions, Seconds};
 use serde::{Deserialize, Serialize};
@@ -190,6 +193,19 @@ pub struct RunResult {
     pub slave_to_slave_share: f64,
     pub window_s: f64,
     pub wall_s: f64,
+    /// The cap on host memory (`mem_budget` sweeps; 0 in core or elsewhere).
+    pub mem_budget_bytes: u64,
+    /// Bytes read from disk memories, the disk channels' busy time and its share of the
+    /// makespan, and the rate read over the makespan.
+    pub disk_bytes_read: u64,
+    pub disk_busy_s: f64,
+    pub disk_utilization: f64,
+    pub disk_read_mb_s: f64,
+    /// Host memory as a cache of scene blocks: reads that found the block there.
+    pub hit_rate: f64,
+    pub peak_rss_bytes: u64,
+    /// `rays_per_s` over the in-core run's at the same scheduler and repeat (`mem_budget`).
+    pub vs_in_core: f64,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -225,8 +241,11 @@ pub fn load(path: &Path) -> Result<ExperimentSpec, String> {
         format!("{}: {place}: {}\n  help: see specs/experiments/horizon.toml", path.display(), e.message().trim())
     })?;
     let param = spec.sweep.param.as_str();
-    if !matches!(param, "horizon" | "predict_depth" | "clients" | "spp" | "nodes" | "condition") {
-        return Err(err(path, format!("sweep param `{param}` is not one of horizon, predict_depth, clients, spp, nodes, condition")));
+    if !matches!(param, "horizon" | "predict_depth" | "clients" | "spp" | "nodes" | "condition" | "mem_budget") {
+        return Err(err(path, format!("sweep param `{param}` is not one of horizon, predict_depth, clients, spp, nodes, condition, mem_budget")));
+    }
+    if param == "mem_budget" && spec.sweep.values.iter().any(|&v| !(v > 0.0 && v.is_finite())) {
+        return Err(err(path, "mem_budget values are positive shares of the scene's bytes, e.g. 0.25"));
     }
     if param == "nodes" && (spec.sweep.node_sets.is_empty() || !spec.sweep.values.is_empty()) {
         return Err(err(path, "a sweep over nodes gives `node_sets` (lists of node names) and no `values`"));
@@ -270,6 +289,26 @@ struct Point {
     value: f64,
     cluster: Option<ClusterSpec>,
     condition: Option<Condition>,
+    budget: Option<kairos_runtime::Bytes>,
+}
+
+/// The condition name of a `mem_budget` sweep's in-core run.
+const IN_CORE: &str = "in-core";
+
+/// `cluster` with the scene loaded into its host memory before the run, not kept on disk.
+fn in_core(cluster: &ClusterSpec) -> ClusterSpec {
+    let mut c = cluster.clone();
+    for m in &mut c.memories {
+        if m.kind == "host" {
+            if !m.holds.iter().any(|h| h == "scene") {
+                m.holds.push("scene".into());
+            }
+        } else {
+            m.holds.retain(|h| h != "scene");
+        }
+    }
+    c.name = format!("{} (in core)", c.name);
+    c
 }
 
 /// Runs every (scheduler, value, repeat) of the experiment in `path`, writing results and
@@ -285,17 +324,17 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
             return Err(err(path, format!("unknown scheduler `{s}`; `kairos render --scheduler help` lists them")));
         }
     }
-    let (view, template) = scene_blocks(&spec, &resolve)?;
+    let (view, template, scene_triangles) = scene_blocks(&spec, &resolve)?;
     let camera = view.camera.clone();
-    let block_bytes: u64 = template.iter().map(|b| b.bytes()).sum();
-    let largest = template.iter().map(|b| b.bytes()).max().unwrap_or(0);
+    let block_bytes: u64 = (0..template.len()).map(|i| template.bytes(i)).sum();
+    let largest = (0..template.len()).map(|i| template.bytes(i)).max().unwrap_or(0);
     let declared = |b: u64| (b as f64 * spec.block_scale).ceil() as u64;
     let mut results = Results {
         schema: SCHEMA,
         experiment: spec.name.clone(),
         title: spec.title.clone(),
         scene: spec.scene.clone(),
-        scene_triangles: template.iter().map(|b| b.material.len() as u64).sum(),
+        scene_triangles,
         blocks: template.len(),
         block_bytes,
         block_scale: spec.block_scale,
@@ -312,12 +351,30 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
             .sweep
             .node_sets
             .iter()
-            .map(|set| cluster.subset(set).map(|c| Point { value: set.len() as f64, cluster: Some(c), condition: None }).map_err(|e| err(path, e)))
+            .map(|set| {
+                cluster
+                    .subset(set)
+                    .map(|c| Point { value: set.len() as f64, cluster: Some(c), condition: None, budget: None })
+                    .map_err(|e| err(path, e))
+            })
             .collect::<Result<_, _>>()?,
-        "condition" => {
-            spec.conditions.iter().enumerate().map(|(i, c)| Point { value: i as f64, cluster: None, condition: Some(c.clone()) }).collect()
+        "condition" => spec
+            .conditions
+            .iter()
+            .enumerate()
+            .map(|(i, c)| Point { value: i as f64, cluster: None, condition: Some(c.clone()), budget: None })
+            .collect(),
+        "mem_budget" => {
+            let mut v = vec![Point { value: 0.0, cluster: Some(in_core(&cluster)), condition: None, budget: None }];
+            for &share in &spec.sweep.values {
+                let mut c = cluster.clone();
+                let b = kairos_runtime::Bytes((share * declared(block_bytes) as f64).ceil() as u64);
+                crate::render::cap_host_memory(&mut c, b).map_err(|e| err(path, e))?;
+                v.push(Point { value: share, cluster: Some(c), condition: None, budget: Some(b) });
+            }
+            v
         }
-        _ => spec.sweep.values.iter().map(|&v| Point { value: v, cluster: None, condition: None }).collect(),
+        _ => spec.sweep.values.iter().map(|&v| Point { value: v, cluster: None, condition: None, budget: None }).collect(),
     };
     let reference = match spec.reference_spp {
         Some(spp) => Some(reference_image(&spec, &view, &template, spp, registry)?),
@@ -371,7 +428,12 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
                         value: point.value,
                         repeat,
                         cluster: run_cluster.name.clone(),
-                        condition: point.condition.as_ref().map(|c| c.name.clone()).unwrap_or_default(),
+                        condition: match (&point.condition, spec.sweep.param.as_str(), point.budget) {
+                            (Some(c), _, _) => c.name.clone(),
+                            (None, "mem_budget", None) => IN_CORE.into(),
+                            _ => String::new(),
+                        },
+                        mem_budget_bytes: point.budget.map_or(0, |b| b.0),
                         clients,
                         samples_requested: requested,
                         // Until the run says otherwise (a run that does not finish loses all).
@@ -409,19 +471,22 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
         }
     }
     relate_to_gmb(&mut results.runs);
+    relate_to_in_core(&mut results.runs);
     write(&spec, &results, out)?;
     Ok(results)
 }
 
-/// The scene in blocks, and what kernels need of it besides.
-fn scene_blocks(spec: &ExperimentSpec, resolve: &dyn Fn(&str) -> PathBuf) -> Result<(SceneView, Vec<SceneBlock>), String> {
+/// The scene in blocks (a block store stays on disk, read as runs need it), what kernels
+/// need of it besides, and its triangles.
+fn scene_blocks(spec: &ExperimentSpec, resolve: &dyn Fn(&str) -> PathBuf) -> Result<(SceneView, Blocks, u64), String> {
     let (w, h) = (spec.resolution[0], spec.resolution[1]);
     if crate::store::is_store(&resolve(&spec.scene)) {
         let dir = resolve(&spec.scene);
-        let (m, blocks) = crate::store::load_all(&dir).map_err(|e| e.to_string())?;
+        let m = crate::store::open(&dir).map_err(|e| e.to_string())?;
         let mut view = m.view()?;
         view.camera = view.camera.resized(w, h).map_err(|e| e.to_string())?;
-        return Ok((view, blocks));
+        let triangles = m.triangles;
+        return Ok((view, Blocks::Store { dir, manifest: std::sync::Arc::new(m) }, triangles));
     }
     let scene = match spec.scene.as_str() {
         "default" => crate::scene::default_scene(w, h).map_err(|e| e.to_string())?,
@@ -429,25 +494,20 @@ fn scene_blocks(spec: &ExperimentSpec, resolve: &dyn Fn(&str) -> PathBuf) -> Res
     };
     let camera = scene.camera.resized(w, h).map_err(|e| e.to_string())?;
     let parts = crate::partition::partition(&scene.mesh, spec.blocks.max(1));
-    let blocks = parts.iter().enumerate().map(|(i, p)| SceneBlock::build(&scene, i, p)).collect();
-    Ok((SceneView { materials: scene.materials, lights: scene.lights, camera }, blocks))
+    let blocks: Vec<SceneBlock> = parts.iter().enumerate().map(|(i, p)| SceneBlock::build(&scene, i, p)).collect();
+    let triangles = scene.mesh.triangles.len() as u64;
+    Ok((SceneView { materials: scene.materials, lights: scene.lights, camera }, blocks.into(), triangles))
 }
 
 /// The first client's image at `spp` on one core of this machine (the same image any
 /// cluster and scheduler give: images do not depend on scheduling).
-fn reference_image(
-    spec: &ExperimentSpec,
-    view: &SceneView,
-    blocks: &[SceneBlock],
-    spp: u32,
-    registry: &Registry,
-) -> Result<crate::render::Image, String> {
+fn reference_image(spec: &ExperimentSpec, view: &SceneView, blocks: &Blocks, spp: u32, registry: &Registry) -> Result<crate::render::Image, String> {
     const SINGLE_CORE: &str = include_str!("../../../../specs/clusters/single-core.toml");
     let cluster = ClusterSpec::parse(SINGLE_CORE, "specs/clusters/single-core.toml".as_ref(), registry).map_err(|e| e.to_string())?;
     let settings = RenderSettings { spp, max_depth: spec.max_depth, blocks: blocks.len(), seed: 999_983, ..RenderSettings::default() };
     let req = Request { camera: view.camera.clone(), spp, seed: 999_983 };
     let opts = RunOptions { clock: ClockKind::Real, ..RunOptions::default() };
-    let r = render_requests(view.clone(), blocks.to_vec(), vec![req], settings, &cluster, registry, &opts)
+    let r = render_requests(view.clone(), blocks.clone(), vec![req], settings, &cluster, registry, &opts)
         .map_err(|e| format!("reference render: {e}"))?;
     Ok(r.images.into_iter().next().expect("one request, one image"))
 }
@@ -481,7 +541,29 @@ fn fill(run: &mut RunResult, r: &Rendered, spec: &ExperimentSpec, reference: Opt
     if let Some(reference) = reference {
         run.rel_mse = Some(crate::image_io::compare(reference, r.image())?.rel_mse);
     }
+    for c in r.report.channels.iter().filter(|c| c.kind == "disk") {
+        run.disk_bytes_read += c.io_bytes;
+        run.disk_busy_s += c.busy_s;
+    }
+    if run.makespan_s > 0.0 {
+        run.disk_utilization = run.disk_busy_s / run.makespan_s;
+        run.disk_read_mb_s = run.disk_bytes_read as f64 / run.makespan_s / 1e6;
+    }
+    run.hit_rate = r.report.memories.iter().filter(|m| m.kind == "host" && m.block_reads > 0).map(|m| m.hit_rate).next().unwrap_or(0.0);
+    run.peak_rss_bytes = r.report.peak_rss_bytes;
     Ok(())
+}
+
+/// Fills `vs_in_core` for a `mem_budget` sweep: over the in-core run of the same scheduler
+/// and repeat.
+fn relate_to_in_core(runs: &mut [RunResult]) {
+    let base: Vec<(String, u32, f64)> =
+        runs.iter().filter(|r| r.condition == IN_CORE && r.finished).map(|r| (r.scheduler.clone(), r.repeat, r.rays_per_s)).collect();
+    for r in runs.iter_mut().filter(|r| r.finished) {
+        if let Some(b) = base.iter().find(|b| b.0 == r.scheduler && b.1 == r.repeat).filter(|b| b.2 > 0.0) {
+            r.vs_in_core = r.rays_per_s / b.2;
+        }
+    }
 }
 
 /// Fills `makespan_vs_gmb` for peak runs: over GMB's peak run at the same point and repeat.
@@ -505,7 +587,7 @@ fn field(r: &RunResult, name: &str) -> Option<f64> {
 fn series(spec: &ExperimentSpec, results: &Results) -> Vec<chart::Series> {
     let mut out = Vec::new();
     for sched in &spec.schedulers {
-        let runs: Vec<&RunResult> = results.runs.iter().filter(|r| &r.scheduler == sched && r.peak && r.finished).collect();
+        let runs: Vec<&RunResult> = results.runs.iter().filter(|r| &r.scheduler == sched && r.peak && r.finished && r.condition != IN_CORE).collect();
         let mut points: Vec<(f64, f64)> = Vec::new();
         if spec.chart.series {
             // Repeats and points side by side would tangle: the first run's series.
@@ -523,6 +605,18 @@ fn series(spec: &ExperimentSpec, results: &Results) -> Vec<chart::Series> {
                     points.push((xs.iter().sum::<f64>() / xs.len() as f64, ys.iter().sum::<f64>() / ys.len() as f64));
                 }
             }
+        }
+        // A budget sweep's in-core run, drawn across the budgets for reference.
+        let base: Vec<f64> = results
+            .runs
+            .iter()
+            .filter(|r| &r.scheduler == sched && r.finished && r.condition == IN_CORE)
+            .filter_map(|r| field(r, &spec.chart.y))
+            .collect();
+        if !base.is_empty() && !points.is_empty() {
+            let y = base.iter().sum::<f64>() / base.len() as f64;
+            let (lo, hi) = points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| (a.0.min(p.0), a.1.max(p.0)));
+            out.push(chart::Series { name: format!("{sched} in core"), points: vec![(lo, y), (hi, y)] });
         }
         out.push(chart::Series { name: sched.clone(), points });
     }

@@ -207,7 +207,7 @@ impl Shared {
                 kind: self.kinds().generate,
                 inputs: vec![t],
                 after: vec![],
-                output_estimate: Bytes(pixels as u64 * spp * self.ray_bytes()),
+                output_estimate: self.output_bound(pixels as u64 * spp, 1),
             });
             first += pixels;
         }
