@@ -12,8 +12,6 @@ use std::io::Read;
 pub struct SceneBlock {
     pub index: usize,
     pub kernel: Block,
-    /// Unit geometric normal per triangle (winding order), BVH order.
-    pub normal: Vec<Vec3>,
     /// Material per triangle, BVH order.
     pub material: Vec<u16>,
 }
@@ -21,22 +19,27 @@ pub struct SceneBlock {
 impl SceneBlock {
     pub fn build(scene: &Scene, index: usize, part: &Part) -> SceneBlock {
         let kernel = Block::build(&scene.mesh, part);
-        let normal = kernel.ids().iter().map(|&t| scene.normal(t as usize)).collect();
         let material = kernel.ids().iter().map(|&t| scene.material_of[t as usize]).collect();
-        SceneBlock { index, kernel, normal, material }
+        SceneBlock { index, kernel, material }
     }
 
     /// A block of loose triangles: corners, ids and materials, in any order.
     pub fn from_triangles(index: usize, corners: &[[Vec3; 3]], ids: &[u32], materials: &[u16]) -> SceneBlock {
         let (kernel, order) = Block::from_triangles(corners, ids);
-        let normal = order.iter().map(|&i| (corners[i][1] - corners[i][0]).cross(corners[i][2] - corners[i][0]).normalize()).collect();
         let material = order.iter().map(|&i| materials[i]).collect();
-        SceneBlock { index, kernel, normal, material }
+        SceneBlock { index, kernel, material }
     }
 
-    /// What the block costs to hold in memory: triangles, BVH, ids and shading data.
+    /// What the block costs to hold in memory: triangles, BVH, ids and materials.
     pub fn bytes(&self) -> u64 {
-        self.kernel.len() as u64 * BYTES_PER_TRIANGLE
+        self.kernel.heap_bytes() + self.material.len() as u64 * 2 + std::mem::size_of::<SceneBlock>() as u64
+    }
+
+    /// The unit geometric normal of the block's triangle `local` (BVH order), from its
+    /// winding: computed where a ray hits, not kept per triangle.
+    pub fn normal(&self, local: usize) -> Vec3 {
+        let [a, b, c] = self.kernel.corners(local);
+        (b - a).cross(c - a).normalize()
     }
 
     /// The block-store encoding: the kernel's, then one u16 material per triangle.
@@ -56,16 +59,6 @@ impl SceneBlock {
         if let Some(m) = material.iter().find(|&&m| m as usize >= materials) {
             return Err(format!("material {m} does not exist ({materials} in the manifest)"));
         }
-        let normal = (0..n)
-            .map(|t| {
-                let [a, b, c] = kernel.corners(t);
-                (b - a).cross(c - a).normalize()
-            })
-            .collect();
-        Ok(SceneBlock { index, kernel, normal, material })
+        Ok(SceneBlock { index, kernel, material })
     }
 }
-
-/// Bytes per triangle in memory: corners (48 in SIMD layout), BVH share (~24), id, normal,
-/// material.
-pub const BYTES_PER_TRIANGLE: u64 = 96;

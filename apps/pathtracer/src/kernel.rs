@@ -75,6 +75,14 @@ impl Block {
         self.tris.len()
     }
 
+    /// Bytes its vectors hold: triangles, ids, BVH nodes and primitive indices.
+    pub fn heap_bytes(&self) -> u64 {
+        (self.tris.len() * std::mem::size_of::<Triangle>()
+            + self.ids.len() * 4
+            + self.bvh.nodes.len() * std::mem::size_of::<obvhs::cwbvh::node::CwBvhNode>()
+            + self.bvh.primitive_indices.len() * 4) as u64
+    }
+
     pub fn is_empty(&self) -> bool {
         self.tris.is_empty()
     }

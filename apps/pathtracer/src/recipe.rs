@@ -5,10 +5,13 @@
 //! each block gathers its triangles from the pieces whose bounds meet its region, builds its
 //! BVH and is written before the next is begun.
 //!
+//! The shapes' large triangles (a hall's floor and walls) are cut into smaller ones first
+//! (emitters excepted), so that no block's bounds span the scene.
+//!
 //! Invariants: regions are half-open boxes `[lo, hi)` that tile space, so every triangle
 //! (by its centroid) lands in exactly one block; triangle ids count through the pieces in
-//! order (the shapes first, then each array copy by copy), so a recipe always builds the
-//! same store.
+//! order (the shapes' emitters, the rest of the shapes, then each array copy by copy), so a
+//! recipe always builds the same store.
 
 use crate::block::SceneBlock;
 use crate::input_error::InputError;
@@ -22,6 +25,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Centroids sampled for the kd-tree's splits, about.
 const SAMPLES: u64 = 2_000_000;
+/// The shapes' triangles are cut until no edge is longer than the scene's diagonal over this.
+const TESSELLATE: f32 = 64.0;
 
 /// One mesh in world space: a shape set or one copy of an array.
 struct Piece {
@@ -156,18 +161,63 @@ pub fn build(
     Ok(Built { manifest, dropped })
 }
 
+/// Cuts the shapes' triangles longer than `limit` along an edge into four (midpoints),
+/// until none is: a floor or wall of two triangles would give the block holding it bounds
+/// the size of the scene, and every ray would visit that block.
+fn tessellate(mesh: &Mesh, material_of: &[u16], limit: f32) -> (Mesh, Vec<u16>) {
+    let mut out = Mesh { positions: Vec::new(), triangles: Vec::new() };
+    let mut mats = Vec::new();
+    let mut stack: Vec<([Vec3; 3], u16)> = (0..mesh.triangles.len()).map(|t| (mesh.corners(t), material_of[t])).collect();
+    stack.reverse();
+    while let Some((c, m)) = stack.pop() {
+        let longest = (c[1] - c[0]).length().max((c[2] - c[1]).length()).max((c[0] - c[2]).length());
+        if longest <= limit {
+            let base = out.positions.len() as u32;
+            out.positions.extend_from_slice(&c);
+            out.triangles.push([base, base + 1, base + 2]);
+            mats.push(m);
+            continue;
+        }
+        let (ab, bc, ca) = ((c[0] + c[1]) * 0.5, (c[1] + c[2]) * 0.5, (c[2] + c[0]) * 0.5);
+        // Each quarter keeps the winding (and so the facing) of the whole.
+        for q in [[c[0], ab, ca], [ab, c[1], bc], [ca, bc, c[2]], [ab, bc, ca]] {
+            stack.push((q, m));
+        }
+    }
+    (out, mats)
+}
+
 fn pieces(recipe: &Recipe, source: &Path) -> Result<Vec<Piece>, InputError> {
     let s = &recipe.scene;
     let (lo, hi) = s.mesh.bounds();
-    let mut out = vec![Piece {
-        mesh: Arc::new(s.mesh.clone()),
-        to_world: Mat4::IDENTITY,
-        material: Materials::Each(Arc::new(s.material_of.clone())),
-        first_id: 0,
-        lo,
-        hi,
-    }];
-    let mut next = s.mesh.triangles.len() as u64;
+    // Emitters keep their triangles (the manifest lists them as the scene gave them).
+    let emits = |m: u16| s.materials[m as usize].emission.max_element() > 0.0;
+    let limit = (hi - lo).length() / TESSELLATE;
+    let mut plain = Mesh { positions: s.mesh.positions.clone(), triangles: Vec::new() };
+    let mut plain_mats = Vec::new();
+    let mut lit = Mesh { positions: s.mesh.positions.clone(), triangles: Vec::new() };
+    let mut lit_mats = Vec::new();
+    for (t, &m) in s.mesh.triangles.iter().zip(&s.material_of) {
+        if emits(m) {
+            lit.triangles.push(*t);
+            lit_mats.push(m);
+        } else {
+            plain.triangles.push(*t);
+            plain_mats.push(m);
+        }
+    }
+    let (plain, plain_mats) = tessellate(&plain, &plain_mats, limit);
+    let mut out = Vec::new();
+    let mut next = 0u64;
+    for (mesh, mats) in [(lit, lit_mats), (plain, plain_mats)] {
+        if mesh.triangles.is_empty() {
+            continue;
+        }
+        let (lo, hi) = mesh.bounds();
+        let n = mesh.triangles.len() as u64;
+        out.push(Piece { mesh: Arc::new(mesh), to_world: Mat4::IDENTITY, material: Materials::Each(Arc::new(mats)), first_id: next as u32, lo, hi });
+        next += n;
+    }
     for a in &recipe.arrays {
         let (mlo, mhi) = a.mesh.bounds();
         for m in &a.to_world {
@@ -325,31 +375,56 @@ mod tests {
     }
 
     #[test]
-    fn a_recipe_store_holds_each_triangle_of_the_flattened_scene_once() {
+    fn a_recipe_store_holds_the_flattened_scene_once_with_its_large_triangles_cut() {
         let (dir, r) = recipe([3, 2]);
         let flat = crate::scene::toml_scene::load(&dir.join("r.toml")).unwrap();
         let out = dir.join("store");
         let built = build(&r, &dir.join("r.toml"), 7, &out, 2, &|_, _, _| {}).unwrap();
         let m = built.manifest;
         assert_eq!(built.dropped, 0);
-        assert_eq!(m.triangles as usize, flat.mesh.triangles.len(), "every triangle of the flattened scene in the store");
         assert!((5..=7).contains(&m.blocks.len()), "{} blocks", m.blocks.len());
-        assert_eq!(m.emitters.len(), flat.lights.triangles.len());
-        // Each triangle exactly once, and where the flattened scene has it.
-        let mut seen = vec![0u8; flat.mesh.triangles.len()];
+        assert_eq!(m.emitters.len(), flat.lights.triangles.len(), "emitters are not cut");
+        let copies: usize = r.arrays.iter().map(|a| a.mesh.triangles.len() * a.to_world.len()).sum();
+        let shapes = m.triangles as usize - copies;
+        let flat_shapes = r.scene.mesh.triangles.len();
+        assert!(shapes > flat_shapes, "the floor was cut: {shapes} triangles from {flat_shapes}");
+        let (lo, hi) = flat.mesh.bounds();
+        let limit = (hi - lo).length() / TESSELLATE;
+        let area = |c: [Vec3; 3]| 0.5 * (c[1] - c[0]).cross(c[2] - c[0]).length() as f64;
+        let (mut seen, mut cut) = (vec![0u8; flat.mesh.triangles.len()], vec![0u8; shapes]);
+        let mut shape_area = vec![0f64; flat.materials.len()];
         for i in 0..m.blocks.len() {
             let b = store::load_block(&out, &m, i).unwrap();
             for (s, &id) in b.kernel.ids().iter().enumerate() {
-                seen[id as usize] += 1;
-                let want = flat.mesh.corners(id as usize);
                 let got = b.kernel.corners(s);
-                for k in 0..3 {
-                    assert!((want[k] - got[k]).length() < 1e-5, "triangle {id}: {want:?} vs {got:?}");
+                let id = id as usize;
+                if id < shapes {
+                    cut[id] += 1;
+                    shape_area[b.material[s] as usize] += area(got);
+                    let emits = flat.materials[b.material[s] as usize].emission.max_element() > 0.0;
+                    let longest = (got[1] - got[0]).length().max((got[2] - got[1]).length()).max((got[0] - got[2]).length());
+                    assert!(emits || longest <= limit * 1.0001, "a shape triangle {longest} long, over {limit}");
+                    continue;
                 }
-                assert_eq!(b.material[s], flat.material_of[id as usize]);
+                // Copies: exactly the flattened scene's triangles, ids shifted by the cut.
+                let f = id - shapes + flat_shapes;
+                seen[f] += 1;
+                let want = flat.mesh.corners(f);
+                for k in 0..3 {
+                    assert!((want[k] - got[k]).length() < 1e-5, "triangle {f}: {want:?} vs {got:?}");
+                }
+                assert_eq!(b.material[s], flat.material_of[f]);
             }
         }
-        assert!(seen.iter().all(|&c| c == 1), "each triangle in exactly one block");
+        assert!(seen[flat_shapes..].iter().all(|&c| c == 1), "each copied triangle in exactly one block");
+        assert!(cut.iter().all(|&c| c == 1), "each cut triangle in exactly one block");
+        let mut want_area = vec![0f64; flat.materials.len()];
+        for t in 0..flat_shapes {
+            want_area[flat.material_of[t] as usize] += area(flat.mesh.corners(t));
+        }
+        for (k, (a, w)) in shape_area.iter().zip(&want_area).enumerate() {
+            assert!((a - w).abs() <= 1e-4 * w.max(1.0), "material {k}: shapes of area {a} in the store, {w} in the scene");
+        }
         let sizes: Vec<u64> = m.blocks.iter().map(|b| b.triangles).collect();
         let (min, max) = (*sizes.iter().min().unwrap(), *sizes.iter().max().unwrap());
         assert!(max < 3 * min, "blocks of about equal size: {sizes:?}");

@@ -278,7 +278,7 @@ impl Shared {
             let (o, d) = (q.origin[i], q.dir[i]);
             if let Some(h) = block.kernel.closest(o, d, EPS, q.hit_t[i]) {
                 q.hit_t[i] = h.t;
-                q.hit_normal[i] = block.normal[h.local as usize];
+                q.hit_normal[i] = block.normal(h.local as usize);
                 q.hit_material[i] = block.material[h.local as usize];
             }
             let t = q.hit_t[i];
