@@ -92,6 +92,12 @@ pub struct Report {
 }
 
 /// The process's peak resident set (VmHWM), where the OS reports it.
+/// Starts the peak resident set over from what is resident now (Linux: `clear_refs` 5), so
+/// a run's report gives its own peak, not an earlier run's of the same process.
+pub fn reset_peak_rss() {
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+}
+
 pub fn peak_rss_bytes() -> u64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()

@@ -272,6 +272,7 @@ impl Runtime {
         let scheduler = registry.scheduler(&opts.scheduler, &opts.sched).ok_or_else(|| RunError::UnknownScheduler(opts.scheduler.clone()))?;
 
         let mut sched = Schedule::new(&dcg);
+        crate::report::reset_peak_rss();
         let epoch = Instant::now();
         let (clock, mut stores): (Box<dyn Clock>, Vec<Box<dyn MemoryStore>>) = match opts.clock {
             ClockKind::Virtual => {

@@ -28,6 +28,7 @@ impl ChannelBackend for DiskChannel {
             .spawn(move || {
                 let mut files = Files::default();
                 for w in rx {
+                    crate::give_back_freed_heap();
                     let started = Instant::now();
                     let (payload, io_bytes) = match read(&mut files, &w.payload) {
                         Ok((p, n)) => (Ok(p), n),

@@ -39,3 +39,18 @@ pub fn storage_read_bytes() -> Option<u64> {
     let s = std::fs::read_to_string("/proc/self/io").ok()?;
     s.lines().find_map(|l| l.strip_prefix("read_bytes:")).and_then(|v| v.trim().parse().ok())
 }
+
+/// Returns the heap's free pages to the system before a block is read into it: blocks and
+/// ray queues freed in any order leave free pages inside the heap that it would keep
+/// resident, and the memory budget counts what the process holds.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+#[allow(unsafe_code)]
+pub fn give_back_freed_heap() {
+    // SAFETY: malloc_trim only releases memory the allocator holds free; it is thread-safe.
+    unsafe {
+        libc::malloc_trim(0);
+    }
+}
+
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+pub fn give_back_freed_heap() {}

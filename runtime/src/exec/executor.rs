@@ -62,6 +62,8 @@ pub(crate) struct Executor<'a> {
     /// Replicable copies that arrived by transfer and no job has read yet: the next read of
     /// one is a cache miss of its memory.
     fetched: HashSet<(MemId, DataId)>,
+    /// A channel finished its last planned transfer since the last planning round.
+    channel_freed: bool,
     /// Per memory, E-job reads of replicable blocks, and those that were misses.
     reads: Vec<(u64, u64)>,
     dirty: bool,
@@ -129,6 +131,7 @@ impl<'a> Executor<'a> {
             predicted_children: HashMap::new(),
             predictions: (0, 0),
             fetched: HashSet::new(),
+            channel_freed: false,
             reads: vec![(0, 0); dcg.memories().len()],
             dirty: true,
         }
@@ -192,8 +195,11 @@ impl<'a> Executor<'a> {
         }
     }
 
+    /// Jobs wait and a device has no planned work, or a channel has just run out of it
+    /// (a fetch the scheduler held back may go now).
     fn wants_plan(&self) -> bool {
-        !self.jobs.queue().is_empty() && self.sched.devices.iter().enumerate().any(|(i, tl)| tl.idle() && self.running_dev[i].is_none())
+        !self.jobs.queue().is_empty()
+            && (self.channel_freed || self.sched.devices.iter().enumerate().any(|(i, tl)| tl.idle() && self.running_dev[i].is_none()))
     }
 
     fn finished(&self) -> bool {
@@ -241,6 +247,7 @@ impl<'a> Executor<'a> {
 
     fn plan_round(&mut self) -> Result<(), RunError> {
         self.dirty = false;
+        self.channel_freed = false;
         self.predict();
         let now = self.clock.now();
         let t0 = Instant::now();
@@ -609,7 +616,17 @@ impl<'a> Executor<'a> {
         let key: MergeKey = (req.kind, others?, pos, info.class.0, info.merge_key, m);
         let target = *self.merge_index.get(&key)?;
         let tj = self.jobs.get(target);
-        if tj.state != JobState::Queued || tj.predicted {
+        // A job planned on a device of this memory and not started yet takes new work too:
+        // rays that arrive while its block is fetched join the fetch's batch.
+        let planned = match tj.state {
+            JobState::Queued => None,
+            JobState::Planned => self.jobs.exec_of(target).filter(|&e| {
+                let ex = &self.sched.execs[e as usize];
+                ex.state == TaskState::Planned && !ex.predicted && ex.jobs.len() == 1 && self.dcg.compute(ex.device).memory == m
+            }),
+            _ => None,
+        };
+        if tj.predicted || (tj.state != JobState::Queued && planned.is_none()) {
             self.merge_index.remove(&key);
             return None;
         }
@@ -624,18 +641,32 @@ impl<'a> Executor<'a> {
         if need + self.sched.headroom.0 / 2 > self.dcg.memory(m).capacity.0 {
             return None;
         }
+        // A planned job's reservation grows by the spawn's estimate: that must fit now.
+        let extra = if planned.is_some() { req.output_estimate } else { Bytes::ZERO };
+        let r = &self.sched.residency[m.index()];
+        if planned.is_some() && r.used() + info.size + extra > r.capacity {
+            return None;
+        }
         // Out of the store while merging, so the merge function may own the payload.
         let old = self.stores[m.index()].remove(into)?;
         let add = payloads[ci].clone()?;
-        self.jobs.get_mut(target).output_estimate += req.output_estimate;
         let new_size = self.data.size(into) + info.size;
         if !self.sched.resize(m, into, new_size, *budget) {
             let old_size = self.data.size(into);
             self.stores[m.index()].put(into, old, old_size).ok()?;
             return None;
         }
+        self.jobs.get_mut(target).output_estimate += req.output_estimate;
         if info.size <= *budget {
             *budget -= info.size;
+        }
+        if let Some(e) = planned {
+            self.sched.residency[m.index()].reserve(extra);
+            let ex = &mut self.sched.execs[e as usize];
+            ex.reserve += extra;
+            if let Some(k) = ex.inputs.iter().position(|&x| x == into) {
+                ex.sizes[k] = new_size;
+            }
         }
         let merge = self.data.class(info.class).merge.clone().expect("mergeable class has a merge function");
         let merged = merge(vec![old, add]);
@@ -764,6 +795,7 @@ impl<'a> Executor<'a> {
             self.drop_payload(ch.from, t.data);
         }
         self.release_hold(Task::Transfer(x));
+        self.channel_freed |= self.sched.channels[t.chan.index()].idle();
         self.dirty = true;
         Ok(())
     }

@@ -25,7 +25,8 @@ use kairos_runtime::*;
 use std::f32::consts::PI;
 use std::sync::{Arc, OnceLock};
 
-/// Bytes a ray occupies in a queue (what the timing model and the predictor see).
+/// Bytes a ray occupies in a queue (what the timing model and the predictor see): a path
+/// ray holds 86, a shadow ray 60, and a merged queue up to 10% more (`queues::append_tight`).
 pub const RAY_BYTES: u64 = 96;
 /// A splat's declared bytes, and a splat set's besides them.
 const SPLAT_BYTES: u64 = 16;
@@ -137,7 +138,8 @@ impl Shared {
                 kind: k.intersect,
                 inputs: vec![DataRef::Existing(self.blocks()[b]), q],
                 after: vec![],
-                output_estimate: self.output_bound(idx.len() as u64, 2),
+                // Hits and forwarded rays, and the queue's working copy.
+                output_estimate: self.output_bound(idx.len() as u64, 3),
             });
         }
     }
@@ -164,7 +166,8 @@ impl Shared {
                 kind: k.shadow,
                 inputs: vec![DataRef::Existing(self.blocks()[b]), q],
                 after: vec![],
-                output_estimate: self.output_bound(idx.len() as u64, 1),
+                // The queue's working copy, and splats.
+                output_estimate: self.output_bound(idx.len() as u64, 2),
             });
         }
     }

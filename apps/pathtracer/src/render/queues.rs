@@ -6,6 +6,16 @@ use glam::Vec3;
 use kairos_runtime::Payload;
 use std::sync::Arc;
 
+/// Appends with at most 10% spare capacity (not `Vec`'s doubling): a queue's declared bytes
+/// (`RAY_BYTES` a ray) must bound what it holds, merged many times over.
+fn append_tight<T: Copy>(v: &mut Vec<T>, more: &[T]) {
+    let need = v.len() + more.len();
+    if v.capacity() < need {
+        v.reserve_exact(need + need / 10 - v.len());
+    }
+    v.extend_from_slice(more);
+}
+
 /// Declares a SoA queue of `$item` with one `Vec` per field, and its push/get/append.
 macro_rules! soa {
     ($(#[$m:meta])* $queue:ident of $item:ident { $($(#[$fm:meta])* $field:ident: $ty:ty),* $(,)? }) => {
@@ -31,7 +41,7 @@ macro_rules! soa {
                 $item { $($field: self.$field[i]),* }
             }
             pub fn append(&mut self, other: &$queue) {
-                $(self.$field.extend_from_slice(&other.$field);)*
+                $(append_tight(&mut self.$field, &other.$field);)*
             }
             pub fn iter(&self) -> impl Iterator<Item = $item> + '_ {
                 (0..self.len()).map(|i| self.get(i))
@@ -116,7 +126,7 @@ impl Splats {
         self.add.is_empty() && self.finished == 0 && self.rays == 0 && self.closed == 0
     }
     fn append(&mut self, o: &Splats) {
-        self.add.extend_from_slice(&o.add);
+        append_tight(&mut self.add, &o.add);
         self.finished += o.finished;
         self.rays += o.rays;
         self.closed += o.closed;
