@@ -3,9 +3,10 @@
 //!
 //! ## Eviction policy
 //! When a block must come in and the memory is full, replicable copies are chosen as victims
-//! among those no queued job reads first (evicting a block that waiting rays need only brings
-//! it back later: LRU over a cyclic working set larger than the memory misses every time),
-//! then in order of their release time (the planned end of their last planned reader; least
+//! in order of the queued work that reads them (none first: evicting a block that waiting
+//! rays need only brings it back later, and LRU over a cyclic working set larger than the
+//! memory misses every time; then the least demanded, by the bytes of the other inputs
+//! waiting on it), then in order of their release time (the planned end of their last planned reader; least
 //! recently needed first). A victim leaves the plan at once — nothing new is planned to read
 //! it here — and leaves the memory when its last planned reader has finished. The block that
 //! is coming in waits for that moment. Never evicted: a home copy (where a data set starts,

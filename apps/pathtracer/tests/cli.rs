@@ -124,3 +124,28 @@ fn bench_trace_reports_rates_apart_from_the_build() {
     assert_eq!(code, 1);
     assert!(err.contains("nothing.obj"), "{err}");
 }
+
+#[test]
+fn calibrate_fits_every_kind_and_the_disk_and_writes_a_spec_that_renders() {
+    let dir = std::env::temp_dir().join(format!("kairos-calibrate-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("calibrated.toml");
+    let (code, stdout, err) = kairos(&["calibrate", "--cluster", "specs/clusters/workstation-disk.toml", "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    for kind in ["generate", "intersect", "shade", "shadow", "accumulate"] {
+        assert!(stdout.lines().any(|l| l.starts_with("exec") && l.contains(kind) && l.contains("median error")), "no fit for {kind}:\n{stdout}");
+    }
+    assert!(stdout.lines().any(|l| l.starts_with("channel local.disk->local.ram") && l.contains("bandwidth")), "{stdout}");
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(text.starts_with("# Calibrated by") && text.contains("[[timing.exec]]") && text.contains("kind = \"intersect\""), "{text}");
+    let (code, _, err) = kairos(&["spec", "check", out.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let (img, store) = (dir.join("c.png"), dir.join("store"));
+    let (code, _, err) = kairos(&["scene", "build", "scenes/cornell-box.toml", "--blocks", "2", "--out", store.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let args =
+        ["render", store.to_str().unwrap(), "--cluster", out.to_str().unwrap(), "--res", "16x16", "--spp", "1", "--out", img.to_str().unwrap()];
+    let (code, _, err) = kairos(&args);
+    assert_eq!(code, 0, "a calibrated spec renders: {err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -280,3 +280,46 @@ fn relmse_falls_as_samples_grow() {
     let e: Vec<f64> = r["runs"].as_array().unwrap().iter().map(|x| x["rel_mse"].as_f64().unwrap()).collect();
     assert!(e[0] > 2.0 * e[1] && e[1] > 0.0, "{e:?}");
 }
+
+/// A memory-budget sweep: an in-core run first, then the budgets, each reading the store
+/// from disk, related to the in-core run.
+#[test]
+fn a_budget_sweep_reads_the_disk_and_relates_to_in_core() {
+    let dir = std::env::temp_dir().join(format!("kairos-budget-sweep-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let store = dir.join("store");
+    let (code, _, err) = kairos(&["scene", "build", "scenes/cornell-box.toml", "--blocks", "4", "--out", store.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let file = dir.join("budget.toml");
+    let text = format!(
+        "name = \"budget\"\ntitle = \"Budget\"\nscene = \"{}\"\ncluster = \"{}\"\nclock = \"real\"\nresolution = [24, 24]\nspp = 2\n\
+         schedulers = [\"gmb\"]\nsweep = {{ param = \"mem_budget\", values = [1.0, 0.6] }}\nchart = {{ y = \"rays_per_s\" }}\n",
+        store.display(),
+        root().join("specs/clusters/workstation-disk.toml").display()
+    );
+    std::fs::write(&file, text).unwrap();
+    let out = dir.join("out");
+    let (code, _, err) = kairos(&["experiment", file.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let runs = r["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 3, "in core, then two budgets");
+    let in_core = &runs[0];
+    assert_eq!(in_core["condition"], "in-core");
+    assert_eq!((in_core["disk_bytes_read"].as_u64(), in_core["mem_budget_bytes"].as_u64()), (Some(0), Some(0)), "in core reads nothing");
+    assert!((in_core["vs_in_core"].as_f64().unwrap() - 1.0).abs() < 1e-12);
+    let scene = r["declared_block_bytes"].as_u64().unwrap();
+    for (run, share) in runs[1..].iter().zip([1.0, 0.6]) {
+        assert_eq!(run["samples_lost"], 0);
+        assert_eq!(run["mem_budget_bytes"].as_u64().unwrap(), (share * scene as f64).ceil() as u64);
+        assert!(run["disk_bytes_read"].as_u64().unwrap() > 0, "a budget run reads its blocks from disk");
+        let u = run["disk_utilization"].as_f64().unwrap();
+        assert!(u > 0.0 && u <= 1.0, "disk utilisation {u}");
+        assert!(run["vs_in_core"].as_f64().unwrap() > 0.0);
+        assert!(run["hit_rate"].as_f64().unwrap() > 0.0);
+    }
+    let svg = std::fs::read_to_string(out.join("chart.svg")).unwrap();
+    assert!(svg.contains("gmb in core"), "the in-core run is drawn for reference");
+    let _ = std::fs::remove_dir_all(&dir);
+}

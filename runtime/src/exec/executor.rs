@@ -62,8 +62,6 @@ pub(crate) struct Executor<'a> {
     /// Replicable copies that arrived by transfer and no job has read yet: the next read of
     /// one is a cache miss of its memory.
     fetched: HashSet<(MemId, DataId)>,
-    /// A channel finished its last planned transfer since the last planning round.
-    channel_freed: bool,
     /// Per memory, E-job reads of replicable blocks, and those that were misses.
     reads: Vec<(u64, u64)>,
     dirty: bool,
@@ -131,7 +129,6 @@ impl<'a> Executor<'a> {
             predicted_children: HashMap::new(),
             predictions: (0, 0),
             fetched: HashSet::new(),
-            channel_freed: false,
             reads: vec![(0, 0); dcg.memories().len()],
             dirty: true,
         }
@@ -195,11 +192,8 @@ impl<'a> Executor<'a> {
         }
     }
 
-    /// Jobs wait and a device has no planned work, or a channel has just run out of it
-    /// (a fetch the scheduler held back may go now).
     fn wants_plan(&self) -> bool {
-        !self.jobs.queue().is_empty()
-            && (self.channel_freed || self.sched.devices.iter().enumerate().any(|(i, tl)| tl.idle() && self.running_dev[i].is_none()))
+        !self.jobs.queue().is_empty() && self.sched.devices.iter().enumerate().any(|(i, tl)| tl.idle() && self.running_dev[i].is_none())
     }
 
     fn finished(&self) -> bool {
@@ -247,7 +241,6 @@ impl<'a> Executor<'a> {
 
     fn plan_round(&mut self) -> Result<(), RunError> {
         self.dirty = false;
-        self.channel_freed = false;
         self.predict();
         let now = self.clock.now();
         let t0 = Instant::now();
@@ -616,13 +609,19 @@ impl<'a> Executor<'a> {
         let key: MergeKey = (req.kind, others?, pos, info.class.0, info.merge_key, m);
         let target = *self.merge_index.get(&key)?;
         let tj = self.jobs.get(target);
-        // A job planned on a device of this memory and not started yet takes new work too:
-        // rays that arrive while its block is fetched join the fetch's batch.
+        // A job planned on a device of this memory, not started, whose block is still on its
+        // way takes new work too: rays that arrive while a block is fetched join the fetch's
+        // batch. (Once the block is there, new work makes a new job that another device of
+        // the memory may take.)
+        let now = self.clock.now();
         let planned = match tj.state {
             JobState::Queued => None,
             JobState::Planned => self.jobs.exec_of(target).filter(|&e| {
                 let ex = &self.sched.execs[e as usize];
-                ex.state == TaskState::Planned && !ex.predicted && ex.jobs.len() == 1 && self.dcg.compute(ex.device).memory == m
+                let fetching = ex.inputs.iter().any(|&x| {
+                    self.data.semantics(x) == Semantics::Replicable && self.sched.residency[m.index()].get(x).is_some_and(|c| c.ready > now)
+                });
+                ex.state == TaskState::Planned && !ex.predicted && ex.jobs.len() == 1 && self.dcg.compute(ex.device).memory == m && fetching
             }),
             _ => None,
         };
@@ -795,7 +794,6 @@ impl<'a> Executor<'a> {
             self.drop_payload(ch.from, t.data);
         }
         self.release_hold(Task::Transfer(x));
-        self.channel_freed |= self.sched.channels[t.chan.index()].idle();
         self.dirty = true;
         Ok(())
     }

@@ -54,6 +54,9 @@ struct Group {
     /// Per memory: a lower bound on that, or the exact time when every input is there
     /// already (`true`). Depends only on where the inputs are, not on channel load.
     bound: HashMap<MemId, (Seconds, bool)>,
+    /// Per (memory, device class): the batch rule's run over fetch where below the batch
+    /// factor (cached like `bound`: it depends on where the inputs are).
+    worth: HashMap<(MemId, u16), Option<f64>>,
     /// Per device class: exec time and setup ratio of the representative (cached).
     exec: HashMap<u16, (Seconds, f64)>,
     after: Seconds,
@@ -105,6 +108,7 @@ impl Groups {
                 oldest: job.enqueued,
                 sig: None,
                 bound: HashMap::default(),
+                worth: HashMap::default(),
                 exec: HashMap::default(),
                 after: Seconds::ZERO,
                 need: crate::units::Bytes::ZERO,
@@ -131,6 +135,7 @@ impl Groups {
         let g = &mut self.list[gi];
         g.sig = None;
         g.bound.clear();
+        g.worth.clear();
         g.exec.clear();
         g.after = g.members.first().map_or(Seconds::ZERO, |&j| ctx.after_ready(j));
         g.need = g.members.first().map_or(crate::units::Bytes::ZERO, |&j| ctx.memory_need(j));
@@ -151,6 +156,7 @@ impl Groups {
             for &g in self.by_data.get(d).map(|v| v.as_slice()).unwrap_or(&[]) {
                 self.list[g].sig = None;
                 self.list[g].bound.clear();
+                self.list[g].worth.clear();
             }
         }
     }
@@ -176,6 +182,8 @@ fn signature(ctx: &PlanCtx<'_>, j: JobId) -> u64 {
 struct Choice {
     aged: bool,
     start: Seconds,
+    /// A [source](crate::job::JobKind::source) job: it wins ties on start.
+    source: bool,
     ratio: f64,
     group: usize,
     oldest: Seconds,
@@ -231,7 +239,8 @@ impl Bounds {
 impl Gmb {
     /// Scores group `gi` on device `d` with its inputs there at `arrival`, keeping the better
     /// of it and `best`: aged before young (the longest waiting first), then the earliest
-    /// start (fetch-free jobs all start when the device is free), then the smallest
+    /// start (fetch-free jobs all start when the device is free), then source jobs (not in
+    /// the paper: new paths first make the largest batches), then the smallest
     /// `T_setup / T_exec`.
     #[allow(clippy::too_many_arguments)]
     fn consider(&self, ctx: &PlanCtx<'_>, groups: &mut Groups, gi: usize, d: DevId, arrival: Seconds, aged: bool, best: &mut Option<Choice>) {
@@ -240,7 +249,8 @@ impl Gmb {
         let g = &mut groups.list[gi];
         let rep = g.members[0];
         let (_, ratio) = *g.exec.entry(class.0).or_insert_with(|| ctx.exec_time(rep, class));
-        let c = Choice { aged, start: free.max(arrival).max(g.after), ratio, group: gi, oldest: g.oldest };
+        let source = ctx.kinds[g.kind.index()].source;
+        let c = Choice { aged, start: free.max(arrival).max(g.after), source, ratio, group: gi, oldest: g.oldest };
         let better = match best {
             None => true,
             Some(b) => {
@@ -250,6 +260,9 @@ impl Gmb {
                     c.oldest < b.oldest
                 } else if (c.start.0 - b.start.0).abs() > 1e-9 {
                     c.start < b.start
+                } else if c.source != b.source {
+                    // Paths started as early as memory admits make the largest batches.
+                    c.source
                 } else {
                     c.ratio < b.ratio
                 }
@@ -368,22 +381,29 @@ impl Scheduler for Gmb {
             if self.cfg.batch > 0.0 {
                 let class = ctx.dcg.compute(d).class;
                 for &(_, gi) in &pending {
-                    let g = &groups.list[gi];
-                    if ctx.now - g.oldest > aging {
+                    if ctx.now - groups.list[gi].oldest > aging {
                         continue;
                     }
-                    let rep = g.members[0];
-                    let fetch = ctx
-                        .jobs
-                        .get(rep)
-                        .inputs
-                        .iter()
-                        .filter(|&&x| ctx.data.semantics(x) == Semantics::Replicable && ctx.sched.ready_in(x, m).is_none())
-                        .map(|&x| (bounds.arrival(ctx, x, m) - ctx.now).0)
-                        .fold(0.0, f64::max);
-                    let exec = groups.list[gi].exec.entry(class.0).or_insert_with(|| ctx.exec_time(rep, class)).0;
-                    if exec.0 < self.cfg.batch * fetch {
-                        worth.insert(gi, exec.0 / fetch);
+                    let w = match groups.list[gi].worth.get(&(m, class.0)) {
+                        Some(&w) => w,
+                        None => {
+                            let rep = groups.list[gi].members[0];
+                            let fetch = ctx
+                                .jobs
+                                .get(rep)
+                                .inputs
+                                .iter()
+                                .filter(|&&x| ctx.data.semantics(x) == Semantics::Replicable && ctx.sched.ready_in(x, m).is_none())
+                                .map(|&x| (bounds.arrival(ctx, x, m) - ctx.now).0)
+                                .fold(0.0, f64::max);
+                            let exec = groups.list[gi].exec.entry(class.0).or_insert_with(|| ctx.exec_time(rep, class)).0;
+                            let w = (exec.0 < self.cfg.batch * fetch).then(|| exec.0 / fetch);
+                            groups.list[gi].worth.insert((m, class.0), w);
+                            w
+                        }
+                    };
+                    if let Some(w) = w {
+                        worth.insert(gi, w);
                     }
                 }
             }
@@ -392,6 +412,17 @@ impl Scheduler for Gmb {
                 let g = &groups.list[gi];
                 let aged = ctx.now - g.oldest > aging;
                 let small_worth = worth.get(&gi).copied();
+                // Not worth its fetch, and not the most worthwhile such job: it waits, queued,
+                // for more work to join it (no route needed to know that).
+                if let Some(w) = small_worth
+                    && best_small != Some(gi)
+                {
+                    if small.iter().all(|s: &Small| s.0 != d || s.2 < w) {
+                        small.retain(|s| s.0 != d);
+                        small.push((d, gi, w, bound));
+                    }
+                    continue;
+                }
                 let g = &groups.list[gi];
                 if let Some(b) = &best {
                     if b.aged && !aged {
@@ -406,7 +437,8 @@ impl Scheduler for Gmb {
                         let class = ctx.dcg.compute(d).class;
                         let rep = g.members[0];
                         let ratio = groups.list[gi].exec.entry(class.0).or_insert_with(|| ctx.exec_time(rep, class)).1;
-                        if lo.0 >= b.start.0 - 1e-9 && ratio >= b.ratio {
+                        let source = ctx.kinds[groups.list[gi].kind.index()].source;
+                        if lo.0 >= b.start.0 - 1e-9 && ratio >= b.ratio && (b.source || !source) {
                             continue;
                         }
                     }
@@ -434,10 +466,9 @@ impl Scheduler for Gmb {
                         t
                     }
                 };
-                // Not worth its fetch, and not the most worthwhile such job with a free route:
-                // it waits, queued, for more work to join it.
+                // The most worthwhile small job, but its route is busy: it waits too.
                 if let Some(worth) = small_worth
-                    && (best_small != Some(gi) || (arrival - ctx.now).0 > 1.1 * (bound - ctx.now).0 + 1e-6)
+                    && (arrival - ctx.now).0 > 1.1 * (bound - ctx.now).0 + 1e-6
                 {
                     if small.iter().all(|s: &Small| s.0 != d || s.2 < worth) {
                         small.retain(|s| s.0 != d);
