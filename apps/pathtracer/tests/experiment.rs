@@ -282,7 +282,8 @@ fn relmse_falls_as_samples_grow() {
 }
 
 /// A memory-budget sweep: an in-core run first, then the budgets, each reading the store
-/// from disk, related to the in-core run.
+/// from disk, related to the in-core run. (The box's blocks are small beside one tile's
+/// rays, so the budgets are shares above 1.)
 #[test]
 fn a_budget_sweep_reads_the_disk_and_relates_to_in_core() {
     let dir = std::env::temp_dir().join(format!("kairos-budget-sweep-{}", std::process::id()));
@@ -294,7 +295,7 @@ fn a_budget_sweep_reads_the_disk_and_relates_to_in_core() {
     let file = dir.join("budget.toml");
     let text = format!(
         "name = \"budget\"\ntitle = \"Budget\"\nscene = \"{}\"\ncluster = \"{}\"\nclock = \"real\"\nresolution = [24, 24]\nspp = 2\n\
-         schedulers = [\"gmb\"]\nsweep = {{ param = \"mem_budget\", values = [1.0, 0.6] }}\nchart = {{ y = \"rays_per_s\" }}\n",
+         schedulers = [\"gmb\"]\nsweep = {{ param = \"mem_budget\", values = [4.0, 3.0] }}\nchart = {{ y = \"rays_per_s\" }}\n",
         store.display(),
         root().join("specs/clusters/workstation-disk.toml").display()
     );
@@ -310,7 +311,7 @@ fn a_budget_sweep_reads_the_disk_and_relates_to_in_core() {
     assert_eq!((in_core["disk_bytes_read"].as_u64(), in_core["mem_budget_bytes"].as_u64()), (Some(0), Some(0)), "in core reads nothing");
     assert!((in_core["vs_in_core"].as_f64().unwrap() - 1.0).abs() < 1e-12);
     let scene = r["declared_block_bytes"].as_u64().unwrap();
-    for (run, share) in runs[1..].iter().zip([1.0, 0.6]) {
+    for (run, share) in runs[1..].iter().zip([4.0, 3.0]) {
         assert_eq!(run["samples_lost"], 0);
         assert_eq!(run["mem_budget_bytes"].as_u64().unwrap(), (share * scene as f64).ceil() as u64);
         assert!(run["disk_bytes_read"].as_u64().unwrap() > 0, "a budget run reads its blocks from disk");

@@ -67,9 +67,9 @@ fn a_scene_four_times_the_budget_renders_the_in_core_image_within_the_budget() {
     let manifest = json(&store.join("manifest.json"));
     let sizes: Vec<u64> = manifest["blocks"].as_array().unwrap().iter().map(|b| b["bytes"].as_u64().unwrap()).collect();
     let (largest, scene_bytes) = (*sizes.iter().max().unwrap(), sizes.iter().sum::<u64>());
-    // Two blocks, and room for one tile's rays (4096 pixels × 2 spp × 96 bytes, three times)
-    // and the film.
-    let budget = 2 * largest + 3 * 4096 * 2 * 96 + 48 * 48 * 24;
+    // Two blocks, and room for one tile's rays (48×48 pixels × 2 spp × 96 bytes, four times:
+    // the queue, its working copy, hits and forwarded rays) and the film.
+    let budget = 2 * largest + 4 * 48 * 48 * 2 * 96 + 48 * 48 * 24;
     assert!(
         scene_bytes > 4 * budget && scene_bytes > budget + FIXED_OVERHEAD,
         "the scene ({scene_bytes} B) must dwarf the budget ({budget} B) and the overhead"

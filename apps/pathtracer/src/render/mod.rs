@@ -429,7 +429,9 @@ fn check_room(
 ) -> Result<(), RunError> {
     let (largest, block) = block_bytes.iter().enumerate().map(|(i, b)| (b.0, i)).max().unwrap_or((0, 0));
     let max_spp = requests.iter().map(|r| r.spp as u64).max().unwrap_or(1);
-    let queue = settings.tile.max(1) as u64 * max_spp * ray_bytes;
+    let pixels = requests.iter().map(|r| r.camera.width as u64 * r.camera.height as u64).max().unwrap_or(1);
+    let tile = (settings.tile.max(1) as u64).min(pixels);
+    let queue = tile * max_spp * ray_bytes;
     let films: u64 = requests.iter().map(|r| r.camera.width as u64 * r.camera.height as u64 * 24).sum();
     let mut seen = std::collections::HashSet::new();
     for c in dcg.computes() {
@@ -438,7 +440,8 @@ fn check_room(
         }
         let m = dcg.memory(c.memory);
         let film = if film_homes.contains(&c.memory) { films } else { 0 };
-        let need = largest + 3 * queue + film;
+        // The queue, its working copy, and the hits and rays tracing it creates.
+        let need = largest + 4 * queue + film;
         if m.capacity.0 < need {
             return Err(RunError::Setup(format!(
                 "memory `{}` ({}) cannot hold one job's inputs: scene block {block} ({}), a ray queue of {} rays with room for its \
@@ -446,8 +449,8 @@ fn check_room(
                 m.name,
                 m.capacity,
                 Bytes(largest),
-                settings.tile as u64 * max_spp,
-                Bytes(3 * queue),
+                tile * max_spp,
+                Bytes(4 * queue),
                 Bytes(film),
                 Bytes(need),
                 need.div_ceil(1 << 20)
