@@ -125,12 +125,7 @@ pub struct Fitted {
 }
 
 fn errors(samples: &[Sample], coef: &[f64]) -> (f64, f64) {
-    let mut e: Vec<f64> = samples.iter().filter(|s| s.y > 0.0).map(|s| ((fit::predict(coef, &s.x) - s.y) / s.y).abs()).collect();
-    if e.is_empty() {
-        return (0.0, 0.0);
-    }
-    e.sort_by(f64::total_cmp);
-    (e[e.len() / 2], e[((e.len() - 1) as f64 * 0.9).round() as usize])
+    fit::median_and_p90(&mut fit::rel_errors(samples, coef))
 }
 
 fn range(samples: &[Sample]) -> (f64, f64) {

@@ -191,11 +191,7 @@ impl Runtime {
 
     /// A block that exists at the start, with copies in `places` (its home copies).
     pub fn add_data(&mut self, info: DataInfo, payload: Payload, places: &[MemId]) -> DataId {
-        let id = self.data.add(info);
-        for &m in places {
-            self.initial.push((m, id, payload.clone()));
-        }
-        id
+        self.add_data_at(info, places.iter().map(|&m| (m, payload.clone())).collect())
     }
 
     /// A block that exists at the start with a copy of its own in each memory: where memories

@@ -1,5 +1,5 @@
 //! Block stores: a scene cut into blocks on disk, written by `kairos scene build` and read by
-//! `kairos render DIR` (and, in time, by the disk backend).
+//! `kairos render DIR` (through the disk backend, block by block as jobs need them).
 //!
 //! A store is a directory holding `manifest.json` and one `block-NNNNN.kblk` per block.
 //! The manifest carries the format name and version, the source, the scene-wide small data
@@ -229,13 +229,6 @@ pub fn open(dir: &Path) -> Result<Manifest, InputError> {
         return Err(InputError::new(&path, "blocks", "the blocks do not hold the scene's triangles", "rebuild the store"));
     }
     Ok(m)
-}
-
-/// Opens the store in `dir` and reads every block: the manifest and the blocks in order.
-pub fn load_all(dir: &Path) -> Result<(Manifest, Vec<SceneBlock>), InputError> {
-    let m = open(dir)?;
-    let blocks = (0..m.blocks.len()).map(|i| load_block(dir, &m, i)).collect::<Result<Vec<_>, _>>()?;
-    Ok((m, blocks))
 }
 
 /// Reads block `i`, checking its size, checksum and contents against the manifest.

@@ -4,8 +4,8 @@ use kairos_runtime::OnDisk;
 use kairos_runtime::backend::{BackendError, MemoryBackend, MemoryStore};
 use kairos_runtime::data::{DataId, Payload};
 use kairos_runtime::dcg::MemoryDevice;
+use kairos_runtime::exec::store::HeapStore;
 use kairos_runtime::units::Bytes;
-use std::collections::HashMap;
 
 #[derive(Debug)]
 pub struct DiskMemory;
@@ -15,14 +15,14 @@ impl MemoryBackend for DiskMemory {
         "blocks in files, read on demand (page cache dropped after each read)"
     }
     fn open(&self, mem: &MemoryDevice) -> Result<Box<dyn MemoryStore>, BackendError> {
-        Ok(Box::new(DiskStore { name: mem.name.clone(), blocks: HashMap::new(), bytes: Bytes::ZERO }))
+        Ok(Box::new(DiskStore { name: mem.name.clone(), extents: HeapStore::default() }))
     }
 }
 
+/// The extents, kept as any payload is: only what `put` accepts differs.
 struct DiskStore {
     name: String,
-    blocks: HashMap<DataId, (Payload, Bytes)>,
-    bytes: Bytes,
+    extents: HeapStore,
 }
 
 impl MemoryStore for DiskStore {
@@ -38,21 +38,15 @@ impl MemoryStore for DiskStore {
         if let Ok(f) = std::fs::File::open(&extent.path) {
             let _ = crate::forget_pages(&f, extent.offset, extent.len);
         }
-        if let Some((_, old)) = self.blocks.insert(d, (payload, size)) {
-            self.bytes -= old;
-        }
-        self.bytes += size;
-        Ok(())
+        self.extents.put(d, payload, size)
     }
     fn get(&self, d: DataId) -> Option<Payload> {
-        self.blocks.get(&d).map(|b| b.0.clone())
+        self.extents.get(d)
     }
     fn remove(&mut self, d: DataId) -> Option<Payload> {
-        let (p, s) = self.blocks.remove(&d)?;
-        self.bytes -= s;
-        Some(p)
+        self.extents.remove(d)
     }
     fn bytes(&self) -> Bytes {
-        self.bytes
+        self.extents.bytes()
     }
 }

@@ -177,6 +177,18 @@ fn signature(ctx: &PlanCtx<'_>, j: JobId) -> u64 {
     h.finish()
 }
 
+/// A job held back by the batch rule: (device, group, exec time over fetch time, load-blind
+/// arrival of its inputs).
+type Small = (DevId, usize, f64, Seconds);
+
+/// Keeps, per device, the most worthwhile job held back.
+fn hold_back(small: &mut Vec<Small>, s: Small) {
+    if small.iter().all(|o| o.0 != s.0 || o.2 < s.2) {
+        small.retain(|o| o.0 != s.0);
+        small.push(s);
+    }
+}
+
 /// The best candidate so far for one device.
 #[derive(Clone, Copy, Debug)]
 struct Choice {
@@ -314,9 +326,6 @@ impl Scheduler for Gmb {
         let bounds = Bounds::new(ctx);
         let mut exhausted = vec![false; ndev];
         let mut deferred: Vec<(DevId, JobId)> = Vec::new();
-        // Per device, the most worthwhile job held back by the batch rule: (device, group,
-        // exec time over fetch time, load-blind arrival of its inputs).
-        type Small = (DevId, usize, f64, Seconds);
         let mut small: Vec<Small> = Vec::new();
         loop {
             let Some(d) = (0..ndev)
@@ -417,10 +426,7 @@ impl Scheduler for Gmb {
                 if let Some(w) = small_worth
                     && best_small != Some(gi)
                 {
-                    if small.iter().all(|s: &Small| s.0 != d || s.2 < w) {
-                        small.retain(|s| s.0 != d);
-                        small.push((d, gi, w, bound));
-                    }
+                    hold_back(&mut small, (d, gi, w, bound));
                     continue;
                 }
                 let g = &groups.list[gi];
@@ -467,13 +473,10 @@ impl Scheduler for Gmb {
                     }
                 };
                 // The most worthwhile small job, but its route is busy: it waits too.
-                if let Some(worth) = small_worth
+                if let Some(w) = small_worth
                     && (arrival - ctx.now).0 > 1.1 * (bound - ctx.now).0 + 1e-6
                 {
-                    if small.iter().all(|s: &Small| s.0 != d || s.2 < worth) {
-                        small.retain(|s| s.0 != d);
-                        small.push((d, gi, worth, bound));
-                    }
+                    hold_back(&mut small, (d, gi, w, bound));
                     continue;
                 }
                 self.consider(ctx, &mut groups, gi, d, arrival, aged, &mut best);

@@ -79,6 +79,18 @@ pub fn predict(coef: &[f64], x: &[f64]) -> f64 {
 }
 
 /// Median of the values (reorders them). Empty input gives 0.
+/// |predicted − measured| / measured for each sample measured above zero.
+pub fn rel_errors(samples: &[Sample], coef: &[f64]) -> Vec<f64> {
+    samples.iter().filter(|s| s.y > 0.0).map(|s| ((predict(coef, &s.x) - s.y) / s.y).abs()).collect()
+}
+
+/// The median and the 90th percentile (nearest rank) of `v`, which it sorts; 0 for none.
+pub fn median_and_p90(v: &mut [f64]) -> (f64, f64) {
+    let med = median(v);
+    let p90 = if v.is_empty() { 0.0 } else { v[((v.len() - 1) as f64 * 0.9).round() as usize] };
+    (med, p90)
+}
+
 pub fn median(v: &mut [f64]) -> f64 {
     if v.is_empty() {
         return 0.0;

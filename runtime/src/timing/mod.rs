@@ -132,8 +132,7 @@ fn scale_prior(v: &[Sample], prior: &[f64]) -> Vec<f64> {
 }
 
 fn median_rel_err(v: &[Sample], c: &[f64]) -> f64 {
-    let mut e: Vec<f64> = v.iter().filter(|s| s.y > 0.0).map(|s| ((fit::predict(c, &s.x) - s.y) / s.y).abs()).collect();
-    fit::median(&mut e)
+    fit::median(&mut fit::rel_errors(v, c))
 }
 
 /// The planning model: what schedulers believe about times.
@@ -280,8 +279,7 @@ impl TimingModel {
 
     pub fn error(&self) -> ModelError {
         let mut e: Vec<f64> = self.rel_errors.iter().copied().collect();
-        let med = fit::median(&mut e);
-        let p90 = if e.is_empty() { 0.0 } else { e[((e.len() - 1) as f64 * 0.9).round() as usize] };
+        let (med, p90) = fit::median_and_p90(&mut e);
         ModelError { samples: self.observed, median_rel_error: med, p90_rel_error: p90 }
     }
 
