@@ -41,20 +41,20 @@ pub struct RenderArgs {
     /// with the Stanford bunny.
     pub scene: Option<PathBuf>,
     /// Samples per pixel [default: the scene's, else 16].
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub spp: Option<u32>,
     /// Image size, WIDTHxHEIGHT [default: the scene's, else 256x256].
     #[arg(long, value_parser = parse_res)]
     pub res: Option<(u32, u32)>,
     /// Maximum path segments (Mitsuba's max_depth; -1: unlimited) [default: the scene's, else 5].
-    #[arg(long, allow_hyphen_values = true)]
+    #[arg(long, allow_hyphen_values = true, value_parser = clap::value_parser!(i32).range(-1..))]
     pub max_depth: Option<i32>,
     /// Sets a Mitsuba scene's `<default name=NAME>` parameter, e.g. `-D spp=64`.
     #[arg(short = 'D', long = "define", value_parser = parse_define)]
     pub defines: Vec<(String, String)>,
     /// Scene blocks (median-split kd-tree) for a scene partitioned in memory [default: 8];
     /// a block store's are fixed when it is built.
-    #[arg(long)]
+    #[arg(long, value_parser = parse_blocks)]
     pub blocks: Option<usize>,
     /// Cluster spec; default: this machine (two CPU workers), with a block store read from
     /// its disk on demand (specs/clusters/workstation-disk.toml).
@@ -94,11 +94,11 @@ pub struct RenderArgs {
     pub predict_depth: usize,
     /// Image requests in flight at once: client k sees the scene from its camera orbited by
     /// 5·k degrees about the target, with seed SEED + k; its image goes to OUT-k.EXT.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
     pub clients: u16,
     /// Each traced ray stands for this many rays: queues declare this many times their
     /// bytes to the timing model and channels (for the virtual clock; the image is the same).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
     pub ray_weight: u64,
     /// Scene blocks declare this many times their bytes (to capacities and channels), to
     /// model blocks of the paper's sizes with a smaller real scene.
@@ -114,6 +114,14 @@ fn parse_res(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("`{s}` is not WIDTHxHEIGHT, e.g. 256x256"))?;
     let p = |v: &str| v.trim().parse::<u32>().ok().filter(|&n| n > 0 && n <= 16384).ok_or_else(|| format!("`{v}` is not a size from 1 to 16384"));
     Ok((p(w)?, p(h)?))
+}
+
+fn parse_blocks(s: &str) -> Result<usize, String> {
+    s.trim()
+        .parse::<usize>()
+        .ok()
+        .filter(|&n| (1..=u16::MAX as usize).contains(&n))
+        .ok_or_else(|| format!("`{s}` is not a block count from 1 to 65535"))
 }
 
 fn parse_define(s: &str) -> Result<(String, String), String> {
@@ -289,6 +297,10 @@ pub fn main(cli: Cli) -> ExitCode {
             }
         },
         Command::Experiment { file, out } => {
+            if let Err(e) = crate::outputs::check_dir_or_creatable(&out, "--out") {
+                eprintln!("error: {e}");
+                return ExitCode::FAILURE;
+            }
             let t = std::time::Instant::now();
             let r = crate::experiment::run(&file, &out, &registry, &|r| {
                 let what = if r.condition.is_empty() { format!("{}={}", r.param, r.value) } else { r.condition.clone() };
@@ -330,6 +342,10 @@ pub fn main(cli: Cli) -> ExitCode {
             }
         },
         Command::Calibrate { cluster, out, scene } => {
+            if let Err(e) = crate::outputs::check_file(&out, "--out") {
+                eprintln!("error: {e}");
+                return ExitCode::FAILURE;
+            }
             let t = std::time::Instant::now();
             let r = crate::calibrate::run(&cluster, scene.as_deref(), &registry, &|what| eprintln!("calibrating: {what}"))
                 .and_then(|(fit, text)| write_new(&out, &text).map(|()| fit));
@@ -364,11 +380,36 @@ impl RenderArgs {
     }
 }
 
-fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(), String> {
+/// Everything about the arguments that can be checked before the scene is read: a render
+/// is never lost to an argument that was wrong from the start.
+fn check_render_args(a: &RenderArgs) -> Result<(), String> {
     let ext = a.out.extension().map(|e| e.to_string_lossy().to_lowercase()).unwrap_or_default();
     if !matches!(ext.as_str(), "png" | "pfm" | "exr") {
         return Err(format!("{}: unknown image format; use .exr, .pfm (linear radiance) or .png (sRGB)", a.out.display()));
     }
+    if !(a.block_scale > 0.0 && a.block_scale.is_finite()) {
+        return Err(format!("--block-scale {}: give a positive scale", a.block_scale));
+    }
+    if !(a.horizon > 0.0 && a.horizon.is_finite()) {
+        return Err(format!("--horizon {}: give a positive number of seconds", a.horizon));
+    }
+    if !(a.batch >= 0.0 && a.batch.is_finite()) {
+        return Err(format!("--batch {}: give a factor of 0 (off) or more", a.batch));
+    }
+    for k in 0..a.clients as usize {
+        crate::outputs::check_file(&client_path(&a.out, k), "--out")?;
+    }
+    if let Some(p) = &a.report {
+        crate::outputs::check_file(p, "--report")?;
+    }
+    if let Some(p) = &a.trace {
+        crate::outputs::check_file(p, "--trace")?;
+    }
+    Ok(())
+}
+
+fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(), String> {
+    check_render_args(a)?;
     let clock: ClockKind = a.clock.parse()?;
     let (mut view, blocks, d) = load_scene(a)?;
     let mut spec = match &a.cluster {
@@ -381,12 +422,24 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
     if let Some(b) = a.mem_budget {
         crate::render::cap_host_memory(&mut spec, b)?;
     }
-    if view.lights.triangles.is_empty() {
-        eprintln!("warning: the scene has no emitting surface; the image will be black");
+    if !view.lights.any() {
+        eprintln!("warning: the scene has no emitting surface and no environment; the image will be black");
     }
     let res = a.res.or(d.resolution).unwrap_or((256, 256));
     let spp = a.spp.or(d.spp).unwrap_or(16);
     let max_depth = a.max_depth.or(d.max_depth).unwrap_or(5);
+    if spp == 0 {
+        return Err(format!(
+            "{}: the scene asks for 0 samples per pixel; give --spp N (N ≥ 1)",
+            a.scene.as_deref().unwrap_or("scene".as_ref()).display()
+        ));
+    }
+    if max_depth < -1 {
+        return Err(format!(
+            "{}: max_depth {max_depth}; give --max-depth -1 (unlimited) or a depth of 0 or more",
+            a.scene.as_deref().unwrap_or("scene".as_ref()).display()
+        ));
+    }
     if (res.0, res.1) != (view.camera.width, view.camera.height) {
         view.camera = view.camera.resized(res.0, res.1).map_err(|e| format!("camera: {e}"))?;
     }
@@ -424,19 +477,10 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
             }
         })
     };
-    if a.ray_weight == 0 || !(a.block_scale > 0.0 && a.block_scale.is_finite()) {
-        return Err(format!("--ray-weight {} --block-scale {}: give a weight of at least 1 and a positive scale", a.ray_weight, a.block_scale));
-    }
     let mut opts =
         RunOptions { clock, scheduler: a.scheduler.clone(), predict_depth: a.predict_depth, stand_in: a.stand_in.clone(), ..RunOptions::default() };
-    if !(a.horizon > 0.0 && a.horizon.is_finite()) {
-        return Err(format!("--horizon {}: give a positive number of seconds", a.horizon));
-    }
     opts.sched.horizon = Seconds(a.horizon);
     opts.sched.seed = a.seed;
-    if !(a.batch >= 0.0 && a.batch.is_finite()) {
-        return Err(format!("--batch {}: give a factor of 0 (off) or more", a.batch));
-    }
     opts.sched.batch = a.batch;
     let t = std::time::Instant::now();
     let r = render_requests(view, blocks, requests, settings, &spec, registry, &opts);
@@ -445,15 +489,21 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
     bar.finish_and_clear();
     let r = r.map_err(|e| e.to_string())?;
     let outs: Vec<PathBuf> = (0..r.images.len()).map(|k| client_path(&a.out, k)).collect();
+    // Every output is tried (and rescued) before the first failure is reported.
+    let mut failed = Vec::new();
     for (p, img) in outs.iter().zip(&r.images) {
-        crate::image_io::write(p, img).map_err(|e| e.to_string())?;
+        failed.extend(crate::outputs::write_or_rescue(p, &|p| crate::image_io::write(p, img).map_err(|e| e.to_string())).err());
     }
     if let Some(p) = &a.report {
         let json = serde_json::to_string_pretty(&r.report).map_err(|e| e.to_string())?;
-        std::fs::write(p, json).map_err(|e| format!("{}: {e}", p.display()))?;
+        failed.extend(crate::outputs::write_or_rescue(p, &|p| std::fs::write(p, &json).map_err(|e| format!("{}: {e}", p.display()))).err());
     }
     if let Some(p) = &a.trace {
-        std::fs::write(p, r.trace.to_string()).map_err(|e| format!("{}: {e}", p.display()))?;
+        let text = r.trace.to_string();
+        failed.extend(crate::outputs::write_or_rescue(p, &|p| std::fs::write(p, &text).map_err(|e| format!("{}: {e}", p.display()))).err());
+    }
+    if !failed.is_empty() {
+        return Err(failed.join("\nerror: "));
     }
     eprintln!(
         "rendered {}x{} at {} spp with `{}` on `{}` ({} clock): makespan {:.3} s, {} jobs, {:.2} s wall",
@@ -547,9 +597,6 @@ fn load_scene(a: &RenderArgs) -> Result<(SceneView, Blocks, RenderDefaults), Str
         eprintln!("warning: {w}");
     }
     let n = a.blocks.unwrap_or(8);
-    if n == 0 {
-        return Err("--blocks 0: a scene needs at least one block".into());
-    }
     let parts = crate::partition::partition(&scene.mesh, n);
     let blocks: Vec<SceneBlock> = parts.iter().enumerate().map(|(i, p)| SceneBlock::build(&scene, i, p)).collect();
     let d = scene.defaults.clone();

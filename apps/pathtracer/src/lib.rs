@@ -12,6 +12,7 @@ pub mod image_io;
 pub mod input_error;
 pub mod kernel;
 pub mod mesh;
+pub mod outputs;
 pub mod partition;
 pub mod recipe;
 pub mod render;

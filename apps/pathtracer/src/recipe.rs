@@ -151,6 +151,7 @@ pub fn build(
             triangles: blocks.iter().map(|b| b.triangles).sum(),
             materials: scene.materials.clone(),
             emitters,
+            environment: recipe.scene.lights.environment,
             camera: scene.camera.describe(),
             defaults: scene.defaults.clone(),
             blocks,

@@ -40,6 +40,9 @@ pub struct Manifest {
     pub triangles: u64,
     pub materials: Vec<Material>,
     pub emitters: Vec<Emitter>,
+    /// The constant environment's radiance (absent: none).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub environment: Vec3,
     pub camera: CameraDesc,
     pub defaults: RenderDefaults,
     pub blocks: Vec<BlockEntry>,
@@ -69,7 +72,8 @@ pub struct BlockEntry {
 impl Manifest {
     pub fn view(&self) -> Result<SceneView, String> {
         let camera = self.camera.build().map_err(|e| format!("camera: {e}"))?;
-        let lights = Lights::from_emitters(self.emitters.iter().map(|e| (e.corners, e.radiance)));
+        let mut lights = Lights::from_emitters(self.emitters.iter().map(|e| (e.corners, e.radiance)));
+        lights.environment = self.environment;
         Ok(SceneView { materials: self.materials.clone(), lights, camera })
     }
 
@@ -102,6 +106,10 @@ impl Manifest {
         }
         s
     }
+}
+
+fn is_zero(v: &Vec3) -> bool {
+    *v == Vec3::ZERO
 }
 
 fn io(path: &Path, what: &str, e: std::io::Error) -> InputError {
@@ -198,6 +206,7 @@ fn write_all(scene: &Scene, source: &Path, n: usize, dir: &Path, progress: &dyn 
         triangles: scene.mesh.triangles.len() as u64,
         materials: scene.materials.clone(),
         emitters: scene.lights.triangles.iter().zip(&scene.lights.radiance).map(|(&corners, &radiance)| Emitter { corners, radiance }).collect(),
+        environment: scene.lights.environment,
         camera: scene.camera.describe(),
         defaults: scene.defaults.clone(),
         blocks,

@@ -86,6 +86,33 @@ fn render_refuses_bad_arguments_clearly() {
     let (code, _, err) = kairos(&["render", "--clock", "sundial"]);
     assert_eq!(code, 1);
     assert!(err.contains("unknown clock"), "{err}");
+    for (args, want) in [
+        (&["--spp", "0"][..], "'0' for '--spp"),
+        (&["--clients", "0"][..], "'0' for '--clients"),
+        (&["--blocks", "0"][..], "not a block count"),
+        (&["--max-depth", "-2"][..], "'-2' for '--max-depth"),
+        (&["--ray-weight", "0"][..], "'0' for '--ray-weight"),
+    ] {
+        let (code, _, err) = kairos(&[&["render"][..], args].concat());
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains(want) && !err.contains("internal error"), "{args:?}: {err}");
+    }
+}
+
+/// Outputs are checked before the render starts: a frame that would take minutes is never
+/// rendered only to fail on its write.
+#[test]
+fn render_refuses_an_output_it_cannot_write_before_any_work() {
+    for flag in ["--out", "--report", "--trace"] {
+        let path = if flag == "--out" { "/nonexistent/dir/x.png" } else { "/nonexistent/dir/x.json" };
+        let (code, _, err) = kairos(&["render", "--res", "4096x4096", "--spp", "256", flag, path]);
+        assert_eq!(code, 1, "{flag}: {err}");
+        assert!(err.contains(&format!("{flag} {path}")) && err.contains("does not exist"), "{flag}: {err}");
+        assert!(!err.contains("rendered"), "{flag}: it rendered first: {err}");
+    }
+    let (code, _, err) = kairos(&["experiment", "specs/experiments/fig8.toml", "--out", "/proc/kairos-results"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("--out /proc/kairos-results") && !err.contains("runs in"), "{err}");
 }
 
 #[test]

@@ -58,9 +58,33 @@ fn an_obj_brings_its_mtl_and_a_framing_camera() {
     std::fs::write(d.join("room.toml"), toml).unwrap();
     let s = load(&d.join("room.toml"), &[]).unwrap();
     assert_eq!(s.lights.triangles.len(), 2, "materials of the OBJ's MTL");
-    std::fs::write(d.join("bad.obj"), "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl gold\nf 1 2 3\n").unwrap();
-    let e = load(&d.join("bad.obj"), &[]).unwrap_err();
-    assert!(e.to_string().contains("bad.obj: usemtl gold: material `gold` is defined in no MTL"), "{e}");
+    // What OBJ tools do with a material or a library that is not there: warn, naming the
+    // line, and give its faces the default grey.
+    std::fs::write(d.join("gold.obj"), "mtllib m.mtl\nmtllib nowhere.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl gold\nf 1 2 3\n").unwrap();
+    let s = load(&d.join("gold.obj"), &[]).unwrap();
+    let at = |line: usize| format!("{}:{line}: ", d.join("gold.obj").display());
+    assert!(s.warnings.iter().any(|w| w.starts_with(&at(2)) && w.contains("nowhere.mtl")), "{:?}", s.warnings);
+    assert!(s.warnings.iter().any(|w| w.starts_with(&at(6)) && w.contains("usemtl gold")), "{:?}", s.warnings);
+    assert_eq!(s.materials[s.material_of[0] as usize].albedo, glam::Vec3::splat(0.5));
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// A bare mesh brings no light: it is shown under a constant white sky, which a mesh that
+/// emits (an OBJ with `Ke`) does not get.
+#[test]
+fn a_bare_mesh_is_lit_by_a_default_environment() {
+    let d = temp("bare");
+    let ply = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\n\
+               property list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n";
+    std::fs::write(d.join("tri.ply"), ply).unwrap();
+    let s = load(&d.join("tri.ply"), &[]).unwrap();
+    assert_eq!(s.lights.environment, glam::Vec3::splat(kairos_pathtracer::scene::DEFAULT_ENVIRONMENT));
+    let img = image(s, 8, 4);
+    let mean = img.rgb.iter().map(|p| p[1] as f64).sum::<f64>() / img.rgb.len() as f64;
+    assert!(mean > 0.3, "a bare mesh renders lit: mean {mean}");
+    std::fs::write(d.join("lamp.mtl"), "newmtl lamp\nKd 0 0 0\nKe 4 4 4\n").unwrap();
+    std::fs::write(d.join("lamp.obj"), "mtllib lamp.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl lamp\nf 1 2 3\n").unwrap();
+    assert_eq!(load(&d.join("lamp.obj"), &[]).unwrap().lights.environment, glam::Vec3::ZERO);
     let _ = std::fs::remove_dir_all(&d);
 }
 

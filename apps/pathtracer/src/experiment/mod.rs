@@ -624,9 +624,12 @@ fn series(spec: &ExperimentSpec, results: &Results) -> Vec<chart::Series> {
 }
 
 fn write(spec: &ExperimentSpec, results: &Results, out: &Path) -> Result<(), String> {
-    std::fs::create_dir_all(out).map_err(|e| err(out, e))?;
     let json = serde_json::to_string_pretty(results).expect("results serialise");
-    std::fs::write(out.join("results.json"), json).map_err(|e| err(&out.join("results.json"), e))?;
+    // The runs are the expensive part: their results are saved elsewhere if `out` fails.
+    crate::outputs::write_or_rescue(&out.join("results.json"), &|p| {
+        std::fs::create_dir_all(p.parent().unwrap_or(Path::new("."))).map_err(|e| err(out, e))?;
+        std::fs::write(p, &json).map_err(|e| err(p, e))
+    })?;
     let x_label = if spec.chart.series { "time_s".to_string() } else { spec.chart.x.clone().unwrap_or_else(|| spec.sweep.param.clone()) };
     let y_label = if spec.chart.series { "weighted_rays_per_s".to_string() } else { spec.chart.y.clone() };
     let x_ticks = (spec.sweep.param == "condition" && spec.chart.x.is_none() && !spec.chart.series)

@@ -45,7 +45,9 @@ fn bad(path: &Path, place: impl Into<String>, message: impl Into<String>, help: 
 }
 
 pub fn parse(path: &Path, bytes: &[u8]) -> Result<Gltf, InputError> {
-    let doc = gltf::Gltf::from_slice(bytes).map_err(|e| bad(path, "file", format!("not valid glTF: {e}"), "re-export the file as glTF 2.0"))?;
+    let doc = gltf::Gltf::from_slice_without_validation(bytes)
+        .map_err(|e| bad(path, "file", format!("not valid glTF: {e}"), "re-export the file as glTF 2.0"))?;
+    validate(path, doc.as_json())?;
     let mut buffers = Vec::new();
     for b in doc.buffers() {
         let place = format!("buffer {}", b.index());
@@ -117,6 +119,53 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<Gltf, InputError> {
     Ok(out)
 }
 
+/// The glTF schema's checks (every index in range, required fields present), each failure
+/// named by its JSON path. `gltf-json` 1.4's own validation indexes the POSITION accessor
+/// before checking it exists, so that index is checked first; nothing of `gltf`'s
+/// document API is used before this has passed.
+fn validate(path: &Path, root: &gltf::json::Root) -> Result<(), InputError> {
+    use gltf::json::validation::Validate;
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, prim) in mesh.primitives.iter().enumerate() {
+            for (semantic, ix) in &prim.attributes {
+                if ix.value() >= root.accessors.len() {
+                    let name = match semantic {
+                        gltf::json::validation::Checked::Valid(s) => s.to_string(),
+                        gltf::json::validation::Checked::Invalid => "?".into(),
+                    };
+                    return Err(bad(
+                        path,
+                        format!("meshes[{m}].primitives[{p}].attributes[\"{name}\"]"),
+                        format!("accessor {} does not exist (the file has {})", ix.value(), root.accessors.len()),
+                        "the file is corrupt or truncated; re-export it",
+                    ));
+                }
+            }
+        }
+    }
+    let mut errors = Vec::new();
+    root.validate(root, gltf::json::Path::new, &mut |at, e| errors.push((at(), e)));
+    match errors.first() {
+        None => Ok(()),
+        Some((at, e)) => {
+            let more = if errors.len() > 1 { format!(" (and {} more problems)", errors.len() - 1) } else { String::new() };
+            let what = match e {
+                gltf::json::validation::Error::IndexOutOfBounds => "refers to an element that does not exist",
+                gltf::json::validation::Error::Invalid => "has an invalid value",
+                gltf::json::validation::Error::Missing => "is required but missing",
+                gltf::json::validation::Error::Oversize => "is larger than this machine can address",
+                gltf::json::validation::Error::Unsupported => "names an extension kairos does not support",
+            };
+            Err(bad(
+                path,
+                at.to_string(),
+                format!("{what}{more}"),
+                "re-export the file as valid glTF 2.0 (the Khronos glTF validator names each problem)",
+            ))
+        }
+    }
+}
+
 fn read_uri(path: &Path, place: &str, uri: &str) -> Result<Vec<u8>, InputError> {
     use base64::Engine as _;
     if let Some(rest) = uri.strip_prefix("data:") {
@@ -131,10 +180,27 @@ fn read_uri(path: &Path, place: &str, uri: &str) -> Result<Vec<u8>, InputError> 
 
 /// Positions and triangles of one primitive, every accessor checked to lie inside its buffer.
 fn read_primitive(path: &Path, place: &str, prim: &gltf::Primitive, buffers: &[Vec<u8>]) -> Result<(Vec<Vec3>, Vec<Vec<u32>>), InputError> {
+    use gltf::accessor::{DataType, Dimensions};
     let pos = prim.get(&gltf::Semantic::Positions).ok_or_else(|| bad(path, place, "no POSITION attribute", "every primitive needs positions"))?;
     check_accessor(path, place, &pos, buffers)?;
+    if (pos.data_type(), pos.dimensions()) != (DataType::F32, Dimensions::Vec3) {
+        return Err(bad(
+            path,
+            format!("{place}, accessor {}", pos.index()),
+            format!("POSITION is {:?} {:?}", pos.dimensions(), pos.data_type()),
+            "glTF 2.0 stores positions as float VEC3",
+        ));
+    }
     if let Some(ix) = prim.indices() {
         check_accessor(path, place, &ix, buffers)?;
+        if !matches!(ix.data_type(), DataType::U8 | DataType::U16 | DataType::U32) || ix.dimensions() != Dimensions::Scalar {
+            return Err(bad(
+                path,
+                format!("{place}, accessor {}", ix.index()),
+                format!("indices are {:?} {:?}", ix.dimensions(), ix.data_type()),
+                "glTF 2.0 stores indices as unsigned byte, short or int SCALAR",
+            ));
+        }
     }
     let reader = prim.reader(|b| buffers.get(b.index()).map(|d| d.as_slice()));
     let positions: Vec<Vec3> = reader
@@ -164,12 +230,17 @@ fn check_accessor(path: &Path, place: &str, a: &gltf::Accessor, buffers: &[Vec<u
     let view = a.view().ok_or_else(|| bad(path, place, format!("accessor {} has no buffer view", a.index()), "re-export the file"))?;
     let elem = a.size();
     let stride = view.stride().unwrap_or(elem);
-    let start = view.offset() + a.offset();
-    let need = if a.count() == 0 { 0 } else { (a.count() - 1) * stride + elem };
-    let in_view = a.offset() + need <= view.length();
+    let past = || bad(path, place, format!("accessor {} reaches past its buffer", a.index()), "the file is truncated or corrupt; re-export it");
+    // Every figure is the file's: sums and products are checked, not trusted to fit.
+    let need = match a.count() {
+        0 => Some(0),
+        n => (n - 1).checked_mul(stride).and_then(|x| x.checked_add(elem)),
+    };
+    let end_in_view = need.and_then(|n| n.checked_add(a.offset())).ok_or_else(past)?;
+    let view_end = view.offset().checked_add(view.length()).ok_or_else(past)?;
     let have = buffers.get(view.buffer().index()).map_or(0, |b| b.len());
-    if !in_view || start + need > have || start + need > view.offset() + view.length() {
-        return Err(bad(path, place, format!("accessor {} reaches past its buffer", a.index()), "the file is truncated or corrupt; re-export it"));
+    if end_in_view > view.length() || view_end > have {
+        return Err(past());
     }
     Ok(())
 }

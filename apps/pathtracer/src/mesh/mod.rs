@@ -56,14 +56,6 @@ impl Mesh {
         let mut notes = LoadNotes::default();
         let mut triangles = Vec::with_capacity(polygons.len());
         for (f, poly) in polygons.iter().enumerate() {
-            if poly.len() < 3 {
-                return Err(InputError::new(
-                    path,
-                    format!("face {f}"),
-                    format!("a face with {} corners", poly.len()),
-                    "faces need at least three vertices",
-                ));
-            }
             if let Some(&bad) = poly.iter().find(|&&i| i as usize >= positions.len()) {
                 return Err(InputError::new(
                     path,
@@ -71,6 +63,12 @@ impl Mesh {
                     format!("vertex index {bad} out of range (the mesh has {} vertices)", positions.len()),
                     "fix the face's indices",
                 ));
+            }
+            // A face of fewer than three corners is a triangle without area, as exporters
+            // write them (points, edges): dropped and counted like any degenerate one.
+            if poly.len() < 3 {
+                notes.degenerate_dropped += 1;
+                continue;
             }
             if poly.len() > 3 {
                 notes.polygons_split += 1;

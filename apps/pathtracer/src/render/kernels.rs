@@ -239,6 +239,7 @@ impl Shared {
                 let dir = cam.direction(px, py);
                 s.rays += 1;
                 let Some((at_entry, at_block)) = self.top.next(cam.origin, dir, f32::INFINITY, None) else {
+                    self.escape(s, p, Vec3::ONE, 1, 0.0);
                     s.finished += 1;
                     s.closed += TOKENS_PER_SAMPLE as u128;
                     continue;
@@ -292,6 +293,7 @@ impl Shared {
                 hits.push(i as u32);
             } else {
                 let s = splats.of(q.client[i]);
+                self.escape(s, q.pixel[i], q.throughput[i], q.depth[i], q.bsdf_pdf[i]);
                 s.finished += 1;
                 s.closed += q.tokens[i] as u128;
             }
@@ -342,7 +344,7 @@ impl Shared {
             let w = if r.depth == 1 {
                 1.0
             } else {
-                let light_pdf = t * t / (lights_area * (-n.dot(r.dir)));
+                let light_pdf = (1.0 - self.lights.environment_share()) * t * t / (lights_area * (-n.dot(r.dir)));
                 power_heuristic(r.bsdf_pdf, light_pdf)
             };
             splats.add.push((r.pixel, r.throughput * mat.emission * w));
@@ -356,36 +358,50 @@ impl Shared {
         if r.depth >= max_depth || mat.albedo.max_element() <= 0.0 || !(front || mat.two_sided) {
             return false;
         }
-        // Next-event estimation: one point on the lights, by area.
+        // Next-event estimation: the environment or a point on the triangles (by area).
         let (u0, u1, u2) = (
             uniform(seed, r.pixel, r.sample, r.depth, 10),
             uniform(seed, r.pixel, r.sample, r.depth, 11),
             uniform(seed, r.pixel, r.sample, r.depth, 12),
         );
-        if let Some((p, nl, le)) = self.lights.sample(u0, u1, u2) {
-            let to = p - x;
-            let d2 = to.length_squared();
-            let wi = to / d2.sqrt();
-            let (cos_x, cos_l) = (ns.dot(wi), -nl.dot(wi));
-            if cos_x > 0.0 && cos_l > 0.0 && d2 > 0.0 {
-                let light_pdf = d2 / (lights_area * cos_l);
+        let env_share = self.lights.environment_share();
+        let to_env = env_share >= 1.0 || (env_share > 0.0 && uniform(seed, r.pixel, r.sample, r.depth, 13) < env_share);
+        let light = if to_env {
+            // Cosine-weighted about the normal: the environment's density is the bounce's.
+            let wi = cosine_dir(ns, u1, u2);
+            let cos_x = ns.dot(wi);
+            let light_pdf = env_share * cos_x / PI;
+            (cos_x > 0.0).then(|| {
                 let w = power_heuristic(light_pdf, cos_x / PI);
-                let contribution = r.throughput * mat.albedo * (1.0 / PI) * le * (cos_x / light_pdf * w);
-                let origin = x + ns * EPS;
-                let dist = (p - origin).length();
-                let dir = (p - origin) / dist;
-                let tmax = dist * (1.0 - 1e-4);
-                splats.rays += 1;
-                match self.top.next(origin, dir, tmax, None) {
-                    None => {
-                        splats.add.push((r.pixel, contribution));
-                        splats.closed += 1;
-                        r.tokens -= 1;
-                    }
-                    Some((at_entry, at_block)) => {
-                        shadows.push(ShadowRay { client: r.client, pixel: r.pixel, origin, dir, tmax, contribution, at_entry, at_block, tokens: 1 });
-                        r.tokens -= 1;
-                    }
+                (wi, f32::INFINITY, r.throughput * mat.albedo * (1.0 / PI) * self.lights.environment * (cos_x / light_pdf * w))
+            })
+        } else {
+            self.lights.sample(u0, u1, u2).and_then(|(p, nl, le)| {
+                let to = p - x;
+                let d2 = to.length_squared();
+                let wi = to / d2.sqrt();
+                let (cos_x, cos_l) = (ns.dot(wi), -nl.dot(wi));
+                (cos_x > 0.0 && cos_l > 0.0 && d2 > 0.0).then(|| {
+                    let light_pdf = (1.0 - env_share) * d2 / (lights_area * cos_l);
+                    let w = power_heuristic(light_pdf, cos_x / PI);
+                    let origin = x + ns * EPS;
+                    let dist = (p - origin).length();
+                    ((p - origin) / dist, dist * (1.0 - 1e-4), r.throughput * mat.albedo * (1.0 / PI) * le * (cos_x / light_pdf * w))
+                })
+            })
+        };
+        if let Some((dir, tmax, contribution)) = light {
+            let origin = x + ns * EPS;
+            splats.rays += 1;
+            match self.top.next(origin, dir, tmax, None) {
+                None => {
+                    splats.add.push((r.pixel, contribution));
+                    splats.closed += 1;
+                    r.tokens -= 1;
+                }
+                Some((at_entry, at_block)) => {
+                    shadows.push(ShadowRay { client: r.client, pixel: r.pixel, origin, dir, tmax, contribution, at_entry, at_block, tokens: 1 });
+                    r.tokens -= 1;
                 }
             }
         }
@@ -408,11 +424,12 @@ impl Shared {
         }
         let origin = x + ns * EPS;
         splats.rays += 1;
+        let bsdf_pdf = ns.dot(dir).max(0.0) / PI;
         let Some((at_entry, at_block)) = self.top.next(origin, dir, f32::INFINITY, None) else {
+            self.escape(splats, r.pixel, throughput, depth, bsdf_pdf);
             return false;
         };
         debug_assert!(r.tokens > 2, "a path ran out of completion tokens");
-        let bsdf_pdf = ns.dot(dir).max(0.0) / PI;
         next.push(PathRay {
             depth,
             origin,
@@ -427,6 +444,17 @@ impl Shared {
             ..*r
         });
         true
+    }
+
+    /// A path segment that leaves the scene sees the environment: in full from the camera,
+    /// shared with next-event estimation (power heuristic) after a bounce sampled with
+    /// density `bsdf_pdf`. The caller ends the path, returning its tokens with this splat.
+    fn escape(&self, splats: &mut Splats, pixel: u32, throughput: Vec3, depth: u32, bsdf_pdf: f32) {
+        if !self.lights.has_environment() {
+            return;
+        }
+        let w = if depth == 1 { 1.0 } else { power_heuristic(bsdf_pdf, self.lights.environment_share() * bsdf_pdf) };
+        splats.add.push((pixel, throughput * self.lights.environment * w));
     }
 
     /// ShadowIntersect(block): blocked rays end; the others go on, or add their

@@ -6,6 +6,13 @@
 //! entry and exit distances are monotonic in the box corners even in floating point, so a
 //! node entered after the best candidate, or left before the last block visited, holds no
 //! better one. The answer is the brute-force scan's, bit for bit (tested).
+//!
+//! Boxes are closed, and the answer must not depend on how the optimiser lowers `min` and
+//! `max`: a direction component of zero gives `0 * inf = NaN` for a ray in the plane of a
+//! face, which [`slabs`] reads as "inside that slab" rather than leaving it to the NaN rules
+//! of whichever `min` runs; and an entry of `-0.0` equals one of `0.0` (IEEE `max` may return
+//! either), so entries are compared as numbers, never by their bits. Both were profile-only
+//! failures: a release build once revisited a block whose face the ray started on.
 
 use glam::Vec3;
 
@@ -24,20 +31,26 @@ pub struct TopLevel {
     nodes: Vec<Node>,
 }
 
-/// Entry and exit distances of the segment [0, tmax] of the ray through the box.
+/// Entry and exit distances of the segment [0, tmax] of the ray through the closed box
+/// (entry > exit: it misses). Never NaN for a finite origin and a non-NaN `tmax`: a slab
+/// whose plane holds the ray (`0 * inf`) constrains nothing.
 #[inline(always)]
 fn slabs(lo: Vec3, hi: Vec3, origin: Vec3, inv: Vec3, tmax: f32) -> (f32, f32) {
     let t0 = (lo - origin) * inv;
     let t1 = (hi - origin) * inv;
-    (t0.min(t1).max_element().max(0.0), t0.max(t1).min_element().min(tmax))
+    let in_plane = t0.is_nan_mask() | t1.is_nan_mask();
+    let near = Vec3::select(in_plane, Vec3::NEG_INFINITY, t0.min(t1));
+    let far = Vec3::select(in_plane, Vec3::INFINITY, t0.max(t1));
+    (near.max_element().max(0.0), far.min_element().min(tmax))
 }
 
+/// (entry, block) strictly after `after` in the visiting order; entries compare as numbers.
 fn later(c: (f32, u16), after: Option<(f32, u16)>) -> bool {
-    after.is_none_or(|a| c.0.total_cmp(&a.0).then(c.1.cmp(&a.1)).is_gt())
+    after.is_none_or(|a| c.0 > a.0 || (c.0 == a.0 && c.1 > a.1))
 }
 
 fn better(c: (f32, u16), best: Option<(f32, u16)>) -> bool {
-    best.is_none_or(|b| c.0.total_cmp(&b.0).then(c.1.cmp(&b.1)).is_lt())
+    best.is_none_or(|b| c.0 < b.0 || (c.0 == b.0 && c.1 < b.1))
 }
 
 impl TopLevel {
@@ -137,6 +150,58 @@ fn next_block_scan(blocks: &[(Vec3, Vec3)], origin: Vec3, dir: Vec3, tmax: f32, 
 mod tests {
     use super::*;
     use kairos_runtime::rng;
+
+    /// Blocks in the order a ray visits them, from the tree and from the scan.
+    fn walk(blocks: &[(Vec3, Vec3)], o: Vec3, d: Vec3, tmax: f32) -> (Vec<u16>, Vec<u16>) {
+        let top = TopLevel::new(blocks);
+        let mut out = (Vec::new(), Vec::new());
+        let (mut a, mut b) = (None, None);
+        while let Some(x) = top.next(o, d, tmax, a) {
+            out.0.push(x.1);
+            a = Some(x);
+            assert!(out.0.len() <= blocks.len(), "the tree revisits: {:?}", out.0);
+        }
+        while let Some(x) = next_block_scan(blocks, o, d, tmax, b) {
+            out.1.push(x.1);
+            b = Some(x);
+            assert!(out.1.len() <= blocks.len(), "the scan revisits: {:?}", out.1);
+        }
+        out
+    }
+
+    #[test]
+    fn an_entry_of_minus_zero_is_the_entry_zero() {
+        assert!(!later((0.0, 3), Some((-0.0, 3))));
+        assert!(!better((-0.0, 3), Some((0.0, 3))));
+        assert!(later((0.0, 4), Some((-0.0, 3))));
+    }
+
+    /// The release build's failure: a ray starting on block 0's faces (entry `-0.0` from one
+    /// `max`, `0.0` from another) was sent back into block 0 by the scan.
+    #[test]
+    fn a_ray_that_starts_on_a_face_visits_that_block_once() {
+        let blocks = [
+            (Vec3::new(0.0, 1.0, 2.0), Vec3::new(1.0, 2.0, 3.0)),
+            (Vec3::new(1.2011895, 0.95794994, 2.6233788), Vec3::new(2.262685, 1.1386917, 3.3179646)),
+        ];
+        let (o, d) = (Vec3::new(1.0, 2.0, 2.7238293), Vec3::new(0.56829935, -0.8224174, 0.025794262));
+        assert_eq!(walk(&blocks, o, d, f32::INFINITY), (vec![0, 1], vec![0, 1]));
+    }
+
+    /// A direction component of zero and an origin in the plane of a face: `0 * inf` is NaN,
+    /// and the ray must still enter the closed boxes on both sides of that plane.
+    #[test]
+    fn a_ray_in_the_plane_of_a_face_is_inside_the_closed_box() {
+        let blocks = [(Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 1.0, 1.0)), (Vec3::new(1.0, 0.0, 0.0), Vec3::new(2.0, 1.0, 1.0))];
+        for o in [Vec3::new(1.0, 0.5, -1.0), Vec3::new(0.0, 0.5, -1.0), Vec3::new(2.0, 0.5, -1.0)] {
+            let (tree, scan) = walk(&blocks, o, Vec3::Z, f32::INFINITY);
+            assert_eq!(tree, scan, "from {o}");
+            let want: Vec<u16> = blocks.iter().enumerate().filter(|(_, b)| b.0.x <= o.x && o.x <= b.1.x).map(|(i, _)| i as u16).collect();
+            assert_eq!(tree, want, "from {o}");
+        }
+        let top = TopLevel::new(&blocks);
+        assert_eq!(top.next(Vec3::new(1.0, 0.5, -1.0), -Vec3::Z, f32::INFINITY, None), None);
+    }
 
     #[test]
     fn the_tree_walks_blocks_in_the_order_the_scan_does() {

@@ -22,6 +22,8 @@ pub struct SceneBuilder {
     pub notes: LoadNotes,
     /// Reverse the winding (the facing) of what is added next (Mitsuba's `flip_normals`).
     pub flip_winding: bool,
+    /// What the files' readers rendered differently from what the files ask.
+    pub warnings: Vec<String>,
 }
 
 impl SceneBuilder {
@@ -97,19 +99,14 @@ impl SceneBuilder {
         if ext(".obj") {
             let obj = crate::mesh::obj::load(file)?;
             self.note(&obj.notes);
+            if material.is_none() {
+                self.warnings.extend(obj.warnings.iter().cloned());
+            }
             let mut ids = Vec::new();
             for (name, mtl) in &obj.materials {
                 ids.push(match (material, name, mtl) {
                     (Some(m), _, _) => m,
-                    (None, None, _) => self.default_material(file),
-                    (None, Some(n), None) => {
-                        return Err(InputError::new(
-                            file,
-                            format!("usemtl {n}"),
-                            format!("material `{n}` is defined in no MTL library the file names"),
-                            "add it to the MTL file, or give the shape a material in the scene file",
-                        ));
-                    }
+                    (None, None, _) | (None, _, None) => self.default_material(file),
                     (None, Some(n), Some(m)) => {
                         self.material(Material { albedo: m.kd, emission: m.ke, two_sided: true }, file, &format!("newmtl {n}"))?
                     }
@@ -189,6 +186,7 @@ impl SceneBuilder {
         }
         let mut s = Scene::new(self.mesh, self.material_of, self.materials, camera);
         s.defaults = defaults;
+        s.warnings = self.warnings;
         let n = &self.notes;
         if n.degenerate_dropped > 0 {
             s.warnings.push(format!("{}: {} zero-area triangles dropped", path.display(), n.degenerate_dropped));

@@ -10,6 +10,7 @@
 //!   `independent` sampler's `sample_count` and `hdrfilm`'s `width`/`height` with a `box`
 //!   rfilter (kairos filters with a box: another filter is rendered as box, with a warning);
 //! - the `path` integrator's `max_depth` and `rr_depth`;
+//! - a `constant` emitter (a uniform sky) with its `radiance` (default 1);
 //! - transforms `translate`, `rotate`, `scale`, `matrix`, `lookat`, composed in order;
 //! - `<default name value>` and `$name` substitution, overridable by the caller.
 //!
@@ -261,6 +262,7 @@ pub fn parse(path: &Path, text: &str, defines: &[(String, String)]) -> Result<Sc
     let mut b = SceneBuilder::default();
     let mut defaults = RenderDefaults::default();
     let mut camera = None;
+    let mut environment = None;
     let dir = path.parent().unwrap_or(Path::new("."));
     for n in elements(root) {
         match n.tag_name().name() {
@@ -296,13 +298,43 @@ pub fn parse(path: &Path, text: &str, defines: &[(String, String)]) -> Result<Sc
                     }
                 }
             }
+            "emitter" => {
+                let ty = cx.need(n, "type")?;
+                if ty != "constant" {
+                    return Err(cx.err(
+                        n,
+                        format!("emitter `{ty}` is not supported at the top level"),
+                        "use <emitter type=\"constant\">, or an area emitter inside a shape",
+                    ));
+                }
+                if environment.is_some() {
+                    return Err(cx.err(n, "a second constant emitter", "give the scene one constant emitter (add the radiances)"));
+                }
+                let mut radiance = Vec3::ONE;
+                for p in elements(n) {
+                    match p.attribute("name") {
+                        Some("radiance") => radiance = cx.colour(p)?,
+                        other => {
+                            return Err(cx.err(
+                                p,
+                                format!("constant emitter property `{}` is not supported", other.unwrap_or("")),
+                                "constant takes <rgb name=\"radiance\" value=\"r, g, b\"/>",
+                            ));
+                        }
+                    }
+                }
+                if radiance.min_element() < 0.0 {
+                    return Err(cx.err(n, format!("radiance {radiance} is negative"), "give non-negative radiance"));
+                }
+                environment = Some(radiance);
+            }
             "sensor" => camera = Some(sensor(&mut cx, n, &mut defaults)?),
             "shape" => shape(&mut cx, n, &mut b, &named_bsdfs, dir)?,
             other => {
                 return Err(cx.err(
                     n,
                     format!("<{other}> is not in the subset kairos reads"),
-                    "see the list at the top of src/scene/mitsuba.rs; emitters go inside shapes as area lights",
+                    "see the list at the top of src/scene/mitsuba.rs; area emitters go inside shapes",
                 ));
             }
         }
@@ -314,7 +346,8 @@ pub fn parse(path: &Path, text: &str, defines: &[(String, String)]) -> Result<Sc
     let camera = Camera::look_at(origin, target, up, fov, axis, w, h)
         .map_err(|e| InputError::new(path, "sensor", format!("camera: {e}"), "fix the sensor"))?;
     let mut scene = b.finish(path, camera, defaults)?;
-    scene.warnings = cx.warnings;
+    scene.lights.environment = environment.unwrap_or(Vec3::ZERO);
+    scene.warnings.splice(0..0, cx.warnings);
     Ok(scene)
 }
 
@@ -496,6 +529,15 @@ mod tests {
     }
 
     #[test]
+    fn a_constant_emitter_lights_the_scene() {
+        let s = parse(Path::new("c.xml"), &scene("<shape type=\"cube\"/><emitter type=\"constant\"/>"), &[]).unwrap();
+        assert_eq!(s.lights.environment, Vec3::ONE, "Mitsuba's default radiance is 1");
+        let text = scene("<shape type=\"cube\"/><emitter type=\"constant\"><rgb name=\"radiance\" value=\"0.5, 1, 2\"/></emitter>");
+        assert_eq!(parse(Path::new("c.xml"), &text, &[]).unwrap().lights.environment, Vec3::new(0.5, 1.0, 2.0));
+        assert_eq!(parse(Path::new("c.xml"), &scene("<shape type=\"cube\"/>"), &[]).unwrap().lights.environment, Vec3::ZERO);
+    }
+
+    #[test]
     fn bad_scenes_name_line_and_column() {
         let cases = [
             ("<scene><shape type=\"cube\"></scene>".to_string(), "1:", "not well-formed"),
@@ -506,7 +548,11 @@ mod tests {
             (scene("<shape type=\"obj\"><string name=\"filename\" value=\"gone.obj\"/></shape>"), "", "does not exist"),
             (scene("<shape type=\"ply\"/>"), "", "without a filename"),
             (scene("<shape type=\"cube\"><emitter type=\"point\"/></shape>"), "", "`point` is not supported"),
-            (scene("<emitter type=\"constant\"/>"), "", "not in the subset"),
+            (scene("<emitter type=\"envmap\"/>"), "", "`envmap` is not supported"),
+            (scene("<emitter type=\"constant\"/><emitter type=\"constant\"/>"), "", "a second constant emitter"),
+            (scene("<emitter type=\"constant\"><rgb name=\"radiance\" value=\"-1\"/></emitter>"), "", "negative"),
+            (scene("<emitter type=\"constant\"><float name=\"scale\" value=\"2\"/></emitter>"), "", "`scale` is not supported"),
+            (scene("<bogus/>"), "", "not in the subset"),
             (scene("<integrator type=\"volpath\"/>"), "", "`volpath` is not supported"),
             (scene("<shape type=\"cube\"><transform name=\"to_world\"><rotate angle=\"3\"/></transform></shape>"), "", "zero axis"),
             (scene("<shape type=\"cube\"><transform name=\"to_world\"><scale value=\"1, nan, 1\"/></transform></shape>"), "", "not a finite number"),

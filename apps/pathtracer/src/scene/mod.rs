@@ -2,7 +2,8 @@
 //! radiance for area lights), a pinhole camera and the render settings the file asks for.
 //! [`load`] reads a scene file by its extension: TOML (`.toml`, the format of
 //! `toml_scene`), Mitsuba 3 XML (`.xml`, the subset of `mitsuba`), or a bare mesh (`.obj`
-//! with its MTL, `.ply`, `.ply.gz`, `.gltf`, `.glb`), framed by a default camera.
+//! with its MTL, `.ply`, `.ply.gz`, `.gltf`, `.glb`), framed by a default camera and, when
+//! it emits nothing, lit by a constant environment of radiance [`DEFAULT_ENVIRONMENT`].
 
 mod builder;
 pub mod default;
@@ -60,14 +61,21 @@ pub struct Scene {
     pub warnings: Vec<String>,
 }
 
-/// The emitting triangles, for next-event estimation: chosen in proportion to area.
+/// What emits light: triangles (area lights, chosen in proportion to area for next-event
+/// estimation) and a constant environment (Mitsuba's `constant` emitter) that every ray
+/// leaving the scene sees.
 #[derive(Clone, Debug, Default)]
 pub struct Lights {
     pub triangles: Vec<[Vec3; 3]>,
     pub radiance: Vec<Vec3>,
     cdf: Vec<f32>,
     pub area: f32,
+    /// The environment's radiance; zero: no environment.
+    pub environment: Vec3,
 }
+
+/// The environment a scene gets when it brings no light at all (a bare mesh).
+pub const DEFAULT_ENVIRONMENT: f32 = 1.0;
 
 impl Lights {
     fn of(mesh: &Mesh, material_of: &[u16], materials: &[Material]) -> Lights {
@@ -87,6 +95,25 @@ impl Lights {
             l.radiance.push(e);
         }
         l
+    }
+
+    /// Whether anything emits.
+    pub fn any(&self) -> bool {
+        !self.triangles.is_empty() || self.has_environment()
+    }
+
+    pub fn has_environment(&self) -> bool {
+        self.environment.max_element() > 0.0
+    }
+
+    /// The probability that next-event estimation samples the environment rather than a
+    /// triangle: each kind of emitter that exists gets an equal share.
+    pub fn environment_share(&self) -> f32 {
+        match (self.has_environment(), self.triangles.is_empty()) {
+            (false, _) => 0.0,
+            (true, true) => 1.0,
+            (true, false) => 0.5,
+        }
     }
 
     /// A light triangle (by area) and a uniform point on it, from two uniforms in [0, 1).
@@ -131,7 +158,12 @@ pub fn load(path: &Path, defines: &[(String, String)]) -> Result<Scene, InputErr
         let mut b = SceneBuilder::default();
         b.add_file(path, glam::Mat4::IDENTITY, None, path, "file")?;
         let camera = b.framing_camera(path)?;
-        b.finish(path, camera, RenderDefaults::default())
+        let mut scene = b.finish(path, camera, RenderDefaults::default())?;
+        // A bare mesh that brings no light of its own is shown under a white sky.
+        if !scene.lights.any() {
+            scene.lights.environment = Vec3::splat(DEFAULT_ENVIRONMENT);
+        }
+        Ok(scene)
     } else {
         Err(InputError::new(path, "file name", "unknown scene format", "use .toml, .xml (Mitsuba 3), .obj, .ply, .ply.gz, .gltf or .glb"))
     }

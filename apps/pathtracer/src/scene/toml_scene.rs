@@ -28,6 +28,9 @@
 //! type = "mesh"
 //! file = "bunny.ply"            # .obj (+ .mtl), .ply, .ply.gz, .gltf, .glb; relative to this file
 //! material = "white"            # optional for files that bring their own materials
+//!
+//! [environment]                 # optional: a constant sky (Mitsuba's `constant` emitter)
+//! radiance = [1, 1, 1]          # or one number; seen by every ray that leaves the scene
 //! ```
 //!
 //! A transform is `matrix` (16 numbers, row-major) or any of `scale` (a number or three),
@@ -75,6 +78,13 @@ struct RawScene {
     array: Vec<Spanned<RawArray>>,
     #[serde(default)]
     build: RawBuild,
+    environment: Option<Spanned<RawEnvironment>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawEnvironment {
+    radiance: RawVec,
 }
 
 #[derive(Deserialize, Default)]
@@ -180,16 +190,26 @@ struct RawShape {
 #[serde(deny_unknown_fields)]
 struct RawTransform {
     matrix: Option<[f32; 16]>,
-    scale: Option<RawScale>,
+    scale: Option<RawVec>,
     rotate: Option<RawRotate>,
     translate: Option<[f32; 3]>,
 }
 
+/// One number for all three components, or three.
 #[derive(Deserialize)]
 #[serde(untagged)]
-enum RawScale {
+enum RawVec {
     Uniform(f32),
     Axes([f32; 3]),
+}
+
+impl RawVec {
+    fn get(&self) -> Vec3 {
+        match self {
+            RawVec::Uniform(s) => Vec3::splat(*s),
+            RawVec::Axes(a) => Vec3::from(*a),
+        }
+    }
 }
 
 #[derive(Deserialize)]
@@ -208,11 +228,7 @@ impl RawTransform {
             }
             return Ok(Mat4::from_cols_array(&m).transpose());
         }
-        let s = match self.scale {
-            None => Vec3::ONE,
-            Some(RawScale::Uniform(s)) => Vec3::splat(s),
-            Some(RawScale::Axes(a)) => Vec3::from(a),
-        };
+        let s = self.scale.as_ref().map_or(Vec3::ONE, RawVec::get);
         let r = match &self.rotate {
             None => Mat4::IDENTITY,
             Some(r) => {
@@ -391,7 +407,20 @@ fn parse_with(path: &Path, text: &str, flatten: bool) -> Result<Recipe, InputErr
             }
         }
     }
-    Ok(Recipe { scene: b.finish(path, camera, defaults)?, arrays, blocks: raw.build.blocks })
+    let mut scene = b.finish(path, camera, defaults)?;
+    if let Some(env) = &raw.environment {
+        let radiance = env.get_ref().radiance.get();
+        if !(radiance.is_finite() && radiance.min_element() >= 0.0) {
+            return Err(InputError::new(
+                path,
+                at(env.span()),
+                format!("environment radiance {radiance} is not usable"),
+                "give finite, non-negative radiance",
+            ));
+        }
+        scene.lights.environment = radiance;
+    }
+    Ok(Recipe { scene, arrays, blocks: raw.build.blocks })
 }
 
 #[cfg(test)]
@@ -424,6 +453,18 @@ mod tests {
         let (lo, hi) = s.mesh.bounds();
         assert_eq!((lo.x, hi.x), (-2.0, 4.0), "the matrix is row-major: the cube moved to x = 3");
         assert!(!s.materials[s.material_of[2] as usize].two_sided);
+    }
+
+    #[test]
+    fn an_environment_lights_the_scene() {
+        let cube = "[materials.m]\nalbedo = [1, 1, 1]\n[[shape]]\ntype = \"cube\"\nmaterial = \"m\"\n";
+        let s = parse(Path::new("e.toml"), &format!("{CAMERA}{cube}[environment]\nradiance = 2\n")).unwrap();
+        assert_eq!(s.lights.environment, Vec3::splat(2.0));
+        let s = parse(Path::new("e.toml"), &format!("{CAMERA}{cube}[environment]\nradiance = [0.1, 0.2, 0.3]\n")).unwrap();
+        assert_eq!(s.lights.environment, Vec3::new(0.1, 0.2, 0.3));
+        assert_eq!(parse(Path::new("e.toml"), &format!("{CAMERA}{cube}")).unwrap().lights.environment, Vec3::ZERO);
+        let e = err(&format!("{CAMERA}{cube}[environment]\nradiance = -1\n"));
+        assert!(e.place.starts_with("10:") && e.message.contains("not usable"), "{e}");
     }
 
     #[test]
