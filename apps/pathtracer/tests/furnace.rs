@@ -1,6 +1,8 @@
 //! Known answers: inside a closed box whose walls all emit radiance 1 and reflect albedo ρ,
 //! every pixel sees Σ_{k<D} ρ^k with at most D path segments, and 1/(1−ρ) without a limit
-//! (Russian roulette must not bias it).
+//! (Russian roulette must not bias it). And the textbook furnace: a convex diffuse object of
+//! albedo ρ under a constant environment of radiance 1 reads ρ on every pixel it covers
+//! (it cannot see itself), and at ρ = 1 it vanishes into the background.
 
 use glam::Vec3;
 use kairos_pathtracer::camera::{Camera, FovAxis};
@@ -24,16 +26,67 @@ fn furnace(albedo: f32) -> Scene {
     Scene::new(mesh, vec![0; n], vec![Material { albedo: Vec3::splat(albedo), emission: Vec3::ONE, two_sided: true }], camera)
 }
 
-fn mean_radiance(albedo: f32, max_depth: i32, spp: u32, blocks: usize) -> f64 {
+fn rendered(scene: Scene, max_depth: i32, spp: u32, blocks: usize) -> kairos_pathtracer::render::Image {
     let spec =
         ClusterSpec::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../specs/clusters/workstation.toml"), &kairos_pathtracer::registry())
             .unwrap();
     let settings = RenderSettings { spp, max_depth, blocks, seed: 3, ..RenderSettings::default() };
     let opts = RunOptions { clock: ClockKind::Real, validate: true, ..RunOptions::default() };
-    let r = render(furnace(albedo), settings, &spec, &kairos_pathtracer::registry(), &opts).unwrap();
+    let r = render(scene, settings, &spec, &kairos_pathtracer::registry(), &opts).unwrap();
     assert_eq!(r.report.app["samples_accumulated"], r.report.app["samples_requested"]);
-    let sum: f64 = r.image().rgb.iter().map(|p| (p[0] + p[1] + p[2]) as f64 / 3.0).sum();
-    sum / r.image().rgb.len() as f64
+    r.image().clone()
+}
+
+fn mean_radiance(albedo: f32, max_depth: i32, spp: u32, blocks: usize) -> f64 {
+    let img = rendered(furnace(albedo), max_depth, spp, blocks);
+    let sum: f64 = img.rgb.iter().map(|p| (p[0] + p[1] + p[2]) as f64 / 3.0).sum();
+    sum / img.rgb.len() as f64
+}
+
+/// A cube of albedo ρ seen corner-on under a sky of radiance 1, and for each pixel whether
+/// its whole footprint (its four corners' rays) lands on the cube.
+fn sky_furnace(albedo: f32) -> (Scene, Vec<bool>) {
+    let mesh = kairos_pathtracer::scene::shapes::cube();
+    let n = mesh.triangles.len();
+    let camera = Camera::look_at(Vec3::new(2.5, 2.0, 3.0), Vec3::ZERO, Vec3::Y, 45.0, FovAxis::X, 24, 24).unwrap();
+    let on_cube = |px: f32, py: f32| {
+        let (o, d) = (camera.origin, camera.direction(px, py));
+        let (t0, t1) = ((Vec3::splat(-1.0) - o) / d, (Vec3::ONE - o) / d);
+        t0.min(t1).max_element() < t0.max(t1).min_element()
+    };
+    let covered = (0..24 * 24)
+        .map(|p| {
+            let (x, y) = ((p % 24) as f32, (p / 24) as f32);
+            [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)].iter().all(|(dx, dy)| on_cube(x + dx, y + dy))
+        })
+        .collect();
+    let mut scene = Scene::new(mesh, vec![0; n], vec![Material::diffuse(Vec3::splat(albedo))], camera);
+    scene.lights.environment = Vec3::ONE;
+    (scene, covered)
+}
+
+#[test]
+fn a_convex_object_under_a_constant_sky_reads_its_albedo() {
+    for (albedo, max_depth) in [(0.5, 2), (0.5, -1), (0.8, 5), (1.0, -1)] {
+        let (scene, covered) = sky_furnace(albedo);
+        assert!(covered.iter().filter(|c| **c).count() > 100, "the cube fills much of the frame");
+        let img = rendered(scene, max_depth, 16, 3);
+        for (p, (rgb, on)) in img.rgb.iter().zip(&covered).enumerate() {
+            // Both strategies see the sky unoccluded with equal densities and every path leaves
+            // after one bounce (before Russian roulette starts): each sample is ρ exactly, so
+            // the tolerance is float error, not noise.
+            let want = if *on {
+                albedo
+            } else if albedo == 1.0 {
+                1.0
+            } else {
+                continue;
+            };
+            assert!(rgb.iter().all(|c| (c - want).abs() < 1e-4), "albedo {albedo}, depth {max_depth}, pixel {p}: {rgb:?}, want {want}");
+        }
+        let corner = img.rgb[0];
+        assert!(covered[0] || corner == [1.0; 3], "a background pixel sees the sky: {corner:?}");
+    }
 }
 
 #[test]
