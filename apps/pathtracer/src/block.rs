@@ -50,9 +50,10 @@ impl SceneBlock {
         out
     }
 
-    /// Reads what [`SceneBlock::encode`] wrote; materials must be below `materials`.
-    pub fn read(index: usize, r: &mut dyn Read, materials: usize) -> Result<SceneBlock, String> {
-        let kernel = Block::read(r)?;
+    /// Reads what [`SceneBlock::encode`] wrote, from at most `max_bytes`; materials must be
+    /// below `materials`.
+    pub fn read(index: usize, r: &mut dyn Read, materials: usize, max_bytes: u64) -> Result<SceneBlock, String> {
+        let kernel = Block::read(r, max_bytes)?;
         let n = kernel.len();
         let mut material = vec![0u16; n];
         r.read_exact(bytemuck::cast_slice_mut(&mut material)).map_err(|e| format!("the materials: {e}"))?;

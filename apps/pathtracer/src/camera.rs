@@ -55,13 +55,16 @@ pub enum CameraError {
     UpParallel,
     #[error("field of view {0}° is not in (0, 180)")]
     Fov(f32),
-    #[error("image size {0}x{1} is empty")]
+    #[error("image size {0}x{1} is empty or larger than {MAX_SIDE} on a side")]
     Size(u32, u32),
 }
 
+/// The largest image side (the command line's `--res` limit too).
+pub const MAX_SIDE: u32 = 16384;
+
 impl Camera {
     pub fn look_at(origin: Vec3, target: Vec3, up: Vec3, fov_deg: f32, axis: FovAxis, width: u32, height: u32) -> Result<Camera, CameraError> {
-        if width == 0 || height == 0 {
+        if width == 0 || height == 0 || width > MAX_SIDE || height > MAX_SIDE {
             return Err(CameraError::Size(width, height));
         }
         if !(fov_deg > 0.0 && fov_deg < 180.0) {

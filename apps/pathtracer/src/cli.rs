@@ -112,7 +112,8 @@ pub struct RenderArgs {
 
 fn parse_res(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("`{s}` is not WIDTHxHEIGHT, e.g. 256x256"))?;
-    let p = |v: &str| v.trim().parse::<u32>().ok().filter(|&n| n > 0 && n <= 16384).ok_or_else(|| format!("`{v}` is not a size from 1 to 16384"));
+    let max = crate::camera::MAX_SIDE;
+    let p = |v: &str| v.trim().parse::<u32>().ok().filter(|&n| n > 0 && n <= max).ok_or_else(|| format!("`{v}` is not a size from 1 to {max}"));
     Ok((p(w)?, p(h)?))
 }
 

@@ -132,7 +132,10 @@ impl Block {
     /// Reads what [`Block::encode`] wrote from `r`, each part straight into the vector that
     /// keeps it (no second copy of the block in memory). Errors say what is short or
     /// inconsistent.
-    pub fn read(r: &mut dyn Read) -> Result<Block, String> {
+    /// Reads what [`Block::encode`] wrote, from a file of at most `max_bytes`: every count is
+    /// checked against that before anything is allocated, and every index of the BVH against
+    /// what it indexes, so no file can make the reader or a later traversal fail.
+    pub fn read(r: &mut dyn Read, max_bytes: u64) -> Result<Block, String> {
         fn fill(r: &mut dyn Read, buf: &mut [u8], what: &str) -> Result<(), String> {
             r.read_exact(buf).map_err(|e| format!("the {what}: {e}"))
         }
@@ -146,6 +149,11 @@ impl Block {
         if nprim != ntri {
             return Err(format!("{nprim} primitive indices for {ntri} triangles"));
         }
+        let node_bytes = std::mem::size_of::<obvhs::cwbvh::node::CwBvhNode>() as u64;
+        let need = 12 + 24 + ntri as u64 * (36 + 4 + 4) + nnode as u64 * node_bytes + 24;
+        if need > max_bytes {
+            return Err(format!("{ntri} triangles and {nnode} BVH nodes need {need} bytes; the file has {max_bytes}"));
+        }
         let f: Vec<f32> = pods(r, 6, "bounds")?;
         let (lo, hi) = (Vec3::from_slice(&f[0..3]), Vec3::from_slice(&f[3..6]));
         // Corners are 9 f32 on disk and 12 in memory (SIMD layout): converted in chunks.
@@ -154,8 +162,8 @@ impl Block {
         while tris.len() < ntri {
             let n = (ntri - tris.len()).min(16384);
             fill(r, bytemuck::cast_slice_mut(&mut chunk[..9 * n]), "triangles")?;
-            if chunk[..9 * n].iter().any(|v| !v.is_finite()) {
-                return Err("a triangle has a non-finite corner".into());
+            if chunk[..9 * n].iter().any(|v| !(v.is_finite() && v.abs() <= crate::mesh::MAX_COORDINATE)) {
+                return Err("a triangle has a corner that is not finite or lies too far out".into());
             }
             tris.extend(chunk[..9 * n].chunks_exact(9).map(|c| Triangle {
                 v0: Vec3A::from_slice(&c[0..3]),
@@ -166,10 +174,11 @@ impl Block {
         let ids: Vec<u32> = pods(r, ntri, "triangle ids")?;
         let nodes: Vec<obvhs::cwbvh::node::CwBvhNode> = pods(r, nnode, "BVH nodes")?;
         let primitive_indices: Vec<u32> = pods(r, nprim, "primitive indices")?;
-        if primitive_indices.iter().any(|&i| i as usize >= ntri)
-            || nodes.iter().any(|n| n.child_base_idx as usize > nnode || n.primitive_base_idx as usize > nprim)
-        {
-            return Err("the BVH refers past its nodes or triangles".into());
+        if primitive_indices.iter().any(|&i| i as usize >= ntri) {
+            return Err("the BVH refers past its triangles".into());
+        }
+        if let Some((i, why)) = nodes.iter().enumerate().find_map(|(i, n)| check_node(n, i, nnode, nprim).err().map(|w| (i, w))) {
+            return Err(format!("BVH node {i} {why}"));
         }
         let total_aabb: Vec<obvhs::aabb::Aabb> = pods(r, 1, "BVH bounds")?;
         let bvh = CwBvh { nodes, primitive_indices, total_aabb: total_aabb[0], exact_node_aabbs: None, uses_spatial_splits: false };
@@ -178,13 +187,34 @@ impl Block {
 
     /// Where the ray enters and leaves the block's bounds (`None` if it misses them).
     pub fn entry(&self, origin: Vec3, dir: Vec3, tmax: f32) -> Option<(f32, f32)> {
-        let inv = dir.recip();
-        let t0 = (self.lo - origin) * inv;
-        let t1 = (self.hi - origin) * inv;
-        let near = t0.min(t1).max_element().max(0.0);
-        let far = t0.max(t1).min_element().min(tmax);
+        let (near, far) = crate::render::top::slabs(self.lo, self.hi, origin, dir.recip(), tmax);
         (near <= far).then_some((near, far))
     }
+}
+
+/// A CWBVH node's indices, as obvhs's traversal reads them (`CwBvhNode::child_node_index`,
+/// `child_primitives`): internal children after their parent and inside the node array,
+/// leaves' primitives inside the primitive array. Children after their parent also rules out
+/// cycles, which would never end a traversal.
+fn check_node(n: &obvhs::cwbvh::node::CwBvhNode, at: usize, nodes: usize, prims: usize) -> Result<(), &'static str> {
+    let internal = n.imask.count_ones() as usize;
+    if internal > 0 && (n.child_base_idx as usize <= at || n.child_base_idx as usize + internal > nodes) {
+        return Err("has children outside the node array or before itself");
+    }
+    for c in 0..8 {
+        let meta = n.child_meta[c];
+        if n.imask & (1 << c) != 0 {
+            if meta >> 5 != 1 || (meta & 31) < 24 {
+                return Err("has a malformed internal child");
+            }
+        } else if meta != 0 {
+            let (start, count) = (n.primitive_base_idx as usize + (meta & 31) as usize, (meta >> 5).count_ones() as usize);
+            if start + count > prims {
+                return Err("has a leaf past the primitives");
+            }
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

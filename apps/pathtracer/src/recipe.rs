@@ -230,6 +230,15 @@ fn pieces(recipe: &Recipe, source: &Path) -> Result<Vec<Piece>, InputError> {
                 lo = lo.min(w);
                 hi = hi.max(w);
             }
+            // The copy's bounds hold its vertices: within them, every vertex is usable.
+            if !(crate::mesh::usable(lo) && crate::mesh::usable(hi)) {
+                return Err(InputError::new(
+                    source,
+                    "array",
+                    format!("a copy reaches [{lo}] - [{hi}], beyond {:e} from the origin or not finite", crate::mesh::MAX_COORDINATE),
+                    "give the array finite, smaller spacing, origin and transform",
+                ));
+            }
             if next + a.mesh.triangles.len() as u64 > u32::MAX as u64 {
                 return Err(InputError::new(source, "array", "the recipe makes more than 2³² triangles", "place fewer copies"));
             }

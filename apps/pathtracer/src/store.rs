@@ -273,7 +273,7 @@ pub fn read_block(r: &mut dyn Read, m: &Manifest, i: usize) -> Result<SceneBlock
     if &head[..8] != MAGIC || u32::from_le_bytes(head[8..12].try_into().expect("4 bytes")) != VERSION {
         return Err("not a kairos block file of this version".into());
     }
-    let b = SceneBlock::read(i, &mut r, m.materials.len());
+    let b = SceneBlock::read(i, &mut r, m.materials.len(), e.file_bytes);
     // Whatever the block's reader made of them, the bytes must be the manifest's.
     let mut rest = Vec::new();
     let _ = (&mut r).take(1 << 20).read_to_end(&mut rest);

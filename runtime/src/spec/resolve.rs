@@ -6,6 +6,10 @@ use crate::backend::{Availability, Role};
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use toml::Spanned;
 
+/// The most compute devices one `compute` entry may expand to: more threads or GPUs than any
+/// node has, and few enough that a typo cannot exhaust memory.
+const MAX_COUNT: u32 = 4096;
+
 struct Ctx<'a> {
     source: &'a SpecSource,
     registry: &'a Registry,
@@ -128,6 +132,13 @@ pub(super) fn resolve(raw: RawSpec, source: SpecSource, registry: &Registry) -> 
             let count = *c.count.get_ref();
             if count == 0 {
                 return Err(cx.err(&c.count.span(), "`count` is 0", "remove the entry or give a count of at least 1"));
+            }
+            if count > MAX_COUNT {
+                return Err(cx.err(
+                    &c.count.span(),
+                    format!("`count` is {count}, more devices than one entry may have ({MAX_COUNT})"),
+                    "describe so many devices as several node types or nodes",
+                ));
             }
             for i in 0..count {
                 let dname = if count == 1 { format!("{name}.{cname}") } else { format!("{name}.{cname}{i}") };

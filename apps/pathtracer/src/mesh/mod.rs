@@ -9,8 +9,17 @@ pub use crate::input_error::InputError;
 use glam::Vec3;
 use std::path::Path;
 
+/// The largest coordinate a vertex may have: edge vectors and their cross products (areas,
+/// normals) of a scene within it stay finite in f32, which BVH builds and ray tests need.
+pub const MAX_COORDINATE: f32 = 1e18;
+
+/// Whether a vertex can be rendered: finite, and within [`MAX_COORDINATE`] of the origin.
+pub fn usable(p: Vec3) -> bool {
+    p.is_finite() && p.abs().max_element() <= MAX_COORDINATE
+}
+
 /// An indexed triangle mesh. Invariant: every index is below `positions.len()`, every
-/// position is finite, and no triangle is degenerate (zero area).
+/// position is [`usable`], and no triangle is degenerate (zero area).
 #[derive(Debug, Clone, Default)]
 pub struct Mesh {
     pub positions: Vec<Vec3>,
@@ -45,12 +54,13 @@ impl Mesh {
     ) -> Result<(Mesh, Vec<u16>, LoadNotes), InputError> {
         debug_assert!(tags.is_empty() || tags.len() == polygons.len());
         let mut tag_of = Vec::new();
-        if let Some(i) = positions.iter().position(|p| !p.is_finite()) {
+        if let Some(i) = positions.iter().position(|&p| !usable(p)) {
+            let what = if positions[i].is_finite() { format!("is farther than {MAX_COORDINATE:e} from the origin") } else { "is not finite".into() };
             return Err(InputError::new(
                 path,
                 format!("vertex {i}"),
-                format!("position {:?} is not finite", positions[i]),
-                "remove or repair the vertex (NaN or infinite coordinates)",
+                format!("position {:?} {what}", positions[i]),
+                "remove or repair the vertex (NaN, infinite or huge coordinates), or scale the model down",
             ));
         }
         let mut notes = LoadNotes::default();

@@ -1,6 +1,6 @@
 //! PLY (ASCII, binary little- and big-endian; gzip-compressed or not): the `vertex` element's
-//! `x y z` and the `face` element's vertex index list. Other elements and properties are
-//! read past.
+//! `x y z` and the `face` element's vertex index list (`vertex_indices` or `vertex_index`, or
+//! its only list). Other elements, properties and lists (texture coordinates) are read past.
 
 use super::{InputError, LoadNotes, Mesh};
 use glam::Vec3;
@@ -54,6 +54,14 @@ struct Element {
     name: String,
     count: usize,
     props: Vec<Property>,
+}
+
+impl Element {
+    /// The list that holds a face's vertex indices: the one named so, else the only list.
+    fn index_list(&self) -> Option<&str> {
+        let lists: Vec<&str> = self.props.iter().filter_map(|p| if let Property::List(n, _, _) = p { Some(n.as_str()) } else { None }).collect();
+        lists.iter().copied().find(|n| *n == "vertex_indices" || *n == "vertex_index").or(if lists.len() == 1 { Some(lists[0]) } else { None })
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -206,6 +214,7 @@ fn read_ascii(path: &Path, body: &[u8], elements: &[Element], first_line: usize)
     let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
     let mut out: Read2 = (Vec::new(), Vec::new());
     for e in elements {
+        let index_list = e.index_list();
         for k in 0..e.count {
             let Some((i, line)) = lines.next() else {
                 return Err(InputError::new(
@@ -228,10 +237,22 @@ fn read_ascii(path: &Path, body: &[u8], elements: &[Element], first_line: usize)
                 match p {
                     Property::Scalar(n, _) => rec.scalar(n, next(n)?),
                     Property::List(n, _, _) => {
-                        let c = next("list length")? as usize;
-                        for _ in 0..c {
+                        let c = next("list length")?;
+                        if !(0.0..=1e6).contains(&c) || c.fract() != 0.0 {
+                            return Err(InputError::new(
+                                path,
+                                at(),
+                                format!("a list of {c} entries"),
+                                "the file is corrupt, or the header's types do not match the data",
+                            ));
+                        }
+                        let indices = e.name == "face" && index_list == Some(n.as_str());
+                        for _ in 0..c as usize {
                             let v = next(n)?;
-                            if v < 0.0 || v.fract() != 0.0 {
+                            if !indices {
+                                continue;
+                            }
+                            if !(0.0..=u32::MAX as f64).contains(&v) || v.fract() != 0.0 {
                                 return Err(InputError::new(path, at(), format!("vertex index {v} is not a non-negative integer"), "fix the face"));
                             }
                             rec.poly.push(v as u32);
@@ -276,13 +297,14 @@ fn read_binary(path: &Path, body: &[u8], elements: &[Element], le: bool, offset:
         })
     };
     for e in elements {
+        let index_list = e.index_list();
         for k in 0..e.count {
             let what = format!("{} {k}", e.name);
             let mut rec = Record::default();
             for p in &e.props {
                 match p {
                     Property::Scalar(n, t) => rec.scalar(n, take(&mut pos, *t, &what)?),
-                    Property::List(_, ct, it) => {
+                    Property::List(n, ct, it) => {
                         let c = take(&mut pos, *ct, &what)?;
                         if !(0.0..=1e6).contains(&c) {
                             return Err(InputError::new(
@@ -292,10 +314,14 @@ fn read_binary(path: &Path, body: &[u8], elements: &[Element], le: bool, offset:
                                 "the file is corrupt, or the header's types do not match the data",
                             ));
                         }
+                        let indices = e.name == "face" && index_list == Some(n.as_str());
                         for _ in 0..c as usize {
                             let v = take(&mut pos, *it, &what)?;
-                            if v < 0.0 {
-                                return Err(InputError::new(path, what, format!("negative vertex index {v}"), "fix the face"));
+                            if !indices {
+                                continue;
+                            }
+                            if !(0.0..=u32::MAX as f64).contains(&v) || v.fract() != 0.0 {
+                                return Err(InputError::new(path, what, format!("vertex index {v} is not a non-negative integer"), "fix the face"));
                             }
                             rec.poly.push(v as u32);
                         }
@@ -381,6 +407,19 @@ mod tests {
         assert!(err(&[0x1f, 0x8b, 0, 1, 2]).contains("decompress"));
         let e = err(ascii("", 0, 0).replace("property float z\n", "").as_bytes());
         assert!(e.contains("no `z`"), "{e}");
+    }
+
+    /// Exports put texture coordinates in a second face list and write edges and faces of
+    /// fewer than three corners: the index list is found by name, the rest read past.
+    #[test]
+    fn what_real_exports_write_is_read() {
+        let text = "ply\r\nformat ascii 1.0\r\ncomment exported\r\nelement vertex 4\r\nproperty float x\r\nproperty float y\r\nproperty float z\r\n\
+                    property uchar red\r\nelement face 3\r\nproperty list uchar float texcoord\r\nproperty list uchar int vertex_index\r\nproperty int flags\r\n\
+                    element edge 1\r\nproperty int vertex1\r\nproperty int vertex2\r\nend_header\r\n\
+                    0 0 0 255\r\n1 0 0 255\r\n1 1 0 255\r\n0 1 0 255\r\n6 0.5 0.5 1 0 0.25 0.75 4 0 1 2 3 7\r\n0 2 0 1 0\r\n0 0 0\r\n0 1\r\n";
+        let (m, notes) = parse(P.as_ref(), text.as_bytes()).unwrap();
+        assert_eq!(m.triangles, vec![[0, 1, 2], [0, 2, 3]]);
+        assert_eq!(notes.degenerate_dropped, 2, "a two-corner and an empty face");
     }
 
     #[test]

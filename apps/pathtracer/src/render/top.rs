@@ -35,7 +35,7 @@ pub struct TopLevel {
 /// (entry > exit: it misses). Never NaN for a finite origin and a non-NaN `tmax`: a slab
 /// whose plane holds the ray (`0 * inf`) constrains nothing.
 #[inline(always)]
-fn slabs(lo: Vec3, hi: Vec3, origin: Vec3, inv: Vec3, tmax: f32) -> (f32, f32) {
+pub(crate) fn slabs(lo: Vec3, hi: Vec3, origin: Vec3, inv: Vec3, tmax: f32) -> (f32, f32) {
     let t0 = (lo - origin) * inv;
     let t1 = (hi - origin) * inv;
     let in_plane = t0.is_nan_mask() | t1.is_nan_mask();

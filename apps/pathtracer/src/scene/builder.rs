@@ -63,8 +63,13 @@ impl SceneBuilder {
             return Err(InputError::new(path, place, "the scene has more than 2³² vertices", "split it into several scenes"));
         }
         self.mesh.positions.extend(mesh.positions.iter().map(|&p| to_world.transform_point3(p)));
-        if let Some(i) = self.mesh.positions[base..].iter().position(|p| !p.is_finite()) {
-            return Err(InputError::new(path, place, format!("vertex {i} is not finite once transformed"), "scale the shape less"));
+        if let Some(i) = self.mesh.positions[base..].iter().position(|&p| !crate::mesh::usable(p)) {
+            return Err(InputError::new(
+                path,
+                place,
+                format!("vertex {i} is not finite, or farther than {:e} from the origin, once transformed", crate::mesh::MAX_COORDINATE),
+                "scale or move the shape less",
+            ));
         }
         for (t, tri) in mesh.triangles.iter().enumerate() {
             let mut g = tri.map(|i| i + base as u32);
