@@ -230,6 +230,14 @@ fn check_accessor(path: &Path, place: &str, a: &gltf::Accessor, buffers: &[Vec<u
     let view = a.view().ok_or_else(|| bad(path, place, format!("accessor {} has no buffer view", a.index()), "re-export the file"))?;
     let elem = a.size();
     let stride = view.stride().unwrap_or(elem);
+    if stride < elem {
+        return Err(bad(
+            path,
+            format!("{place}, buffer view {}", view.index()),
+            format!("byteStride {stride} is less than accessor {}'s {elem}-byte elements", a.index()),
+            "the file is corrupt; re-export it",
+        ));
+    }
     let past = || bad(path, place, format!("accessor {} reaches past its buffer", a.index()), "the file is truncated or corrupt; re-export it");
     // Every figure is the file's: sums and products are checked, not trusted to fit.
     let need = match a.count() {
@@ -325,6 +333,31 @@ mod tests {
         check(&parse(Path::new("quad.gltf"), json.as_bytes()).unwrap());
         let (json, bin) = document(None, 4);
         check(&parse(Path::new("quad.glb"), &glb(&json, &bin)).unwrap());
+    }
+
+    /// gltf-json 1.4's validation indexed the POSITION accessor before checking it exists.
+    #[test]
+    fn an_accessor_that_does_not_exist_is_named_by_its_json_path() {
+        let e = parse(Path::new("x.gltf"), br#"{"asset":{"version":"2.0"},"meshes":[{"primitives":[{"attributes":{"POSITION":7}}]}]}"#).unwrap_err();
+        assert_eq!(e.place, "meshes[0].primitives[0].attributes[\"POSITION\"]", "{e}");
+        assert!(e.message.contains("accessor 7 does not exist"), "{e}");
+        let e = parse(Path::new("x.gltf"), br#"{"asset":{"version":"2.0"},"scenes":[{"nodes":[3]}]}"#).unwrap_err();
+        assert!(e.place.starts_with("scenes[0].nodes[0]") && e.message.contains("does not exist"), "{e}");
+    }
+
+    /// Found by tests/readers_fuzz.rs: each of these panicked inside `gltf`'s reader.
+    #[test]
+    fn accessors_the_reader_cannot_read_are_refused() {
+        let (json, bin) = document(None, 4);
+        for (from, to, what) in [
+            (r#""byteOffset": 0, "byteLength": 48}"#, r#""byteOffset": 0, "byteLength": 48, "byteStride": 4}"#, "byteStride 4"),
+            (r#""componentType": 5123, "count": 6"#, r#""componentType": 5126, "count": 3"#, "indices are"),
+            (r#""componentType": 5126, "count": 4, "type": "VEC3""#, r#""componentType": 5121, "count": 4, "type": "VEC3""#, "POSITION is"),
+        ] {
+            assert!(json.contains(from), "{from}");
+            let e = parse(Path::new("bad.glb"), &glb(&json.replace(from, to), &bin)).unwrap_err();
+            assert!(e.message.contains(what), "{to}: {e}");
+        }
     }
 
     #[test]
