@@ -115,6 +115,9 @@ pub struct JobCtx {
     pub node: usize,
     pub input_ids: Vec<DataId>,
     pub inputs: Vec<Payload>,
+    /// When the job started, on the run's clock (virtual or real), for apps whose work
+    /// depends on time: a client that streams frames for a while.
+    pub started: Seconds,
     pub(crate) created: Vec<(DataInfo, Payload)>,
     pub(crate) spawned: Vec<SpawnReq>,
     pub(crate) consumed: Vec<usize>,
@@ -137,6 +140,7 @@ impl JobCtx {
             node: device.node,
             input_ids,
             inputs,
+            started: Seconds::ZERO,
             created: Vec::new(),
             spawned: Vec::new(),
             consumed: Vec::new(),

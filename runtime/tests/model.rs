@@ -73,3 +73,30 @@ fn after_a_spike_gmb_still_balances_two_equal_devices() {
     assert!((on_a / total - 0.5).abs() < 0.05, "{on_a} of {total} jobs on the device with the spike");
     sched.validate(&dcg, &|_, _| true).unwrap();
 }
+
+/// A 100 Mb link (0.3 ms, 12.5 MB/s) whose first transfers are small, latency-dominated and
+/// fast (a quiet moment): the refit must not believe the link got a hundred times faster.
+/// Issue 12 measured planned LAN times off by up to 746× before refits were bounded.
+#[test]
+fn a_few_small_fast_transfers_cannot_make_a_slow_link_look_fast() {
+    let mut b = DcgBuilder::default();
+    let (m0, m1) = (b.memory("a", "host", Bytes(1 << 30)), b.memory("b", "host", Bytes(1 << 30)));
+    let c = b.channel(m0, m1, Seconds(3e-4), BytesPerSec(12.5e6));
+    let dcg = b.build();
+    let mut model = TimingModel::new(&dcg, vec![]);
+    for i in 0..12u64 {
+        model.observe_transfer(c, Bytes(200 + 10 * i), Seconds(2e-6));
+    }
+    let p = model.channel(c);
+    assert!(p.bandwidth.0 <= 12.5e6 * CHANNEL_BOUND * 1.0001, "{p:?}");
+    assert!(p.latency.0 >= 3e-4 / CHANNEL_BOUND * 0.9999, "{p:?}");
+    let planned = model.transfer_time(c, Bytes(10 << 20));
+    assert!(planned.0 >= 0.8 / CHANNEL_BOUND, "10 MiB planned in {planned:?} over a 12.5 MB/s link");
+    // Evidence across sizes still teaches the model a link that is really twice as fast.
+    for i in 0..64u64 {
+        let size = Bytes((1 << 16) << (i % 8));
+        model.observe_transfer(c, size, Seconds(3e-4) + size / BytesPerSec(25e6));
+    }
+    let p = model.channel(c);
+    assert!((p.bandwidth.0 / 25e6 - 1.0).abs() < 0.05 && (p.latency.0 / 3e-4 - 1.0).abs() < 0.2, "{p:?}");
+}

@@ -108,6 +108,14 @@ pub struct RenderArgs {
     /// kernels as stand-ins, so a simulated cluster's GPUs take work before their kernels exist.
     #[arg(long, value_delimiter = ',')]
     pub stand_in: Vec<String>,
+    /// Closed-loop clients for this many seconds of the run's clock: each client asks for its
+    /// next frame (its camera turned 1° on) when the last is composed. The report's
+    /// `steady_rays_per_s` is measured after `--warmup`; images are each client's first frame.
+    #[arg(long)]
+    pub stream: Option<f64>,
+    /// With `--stream`: seconds at the start left out of `steady_rays_per_s`.
+    #[arg(long, requires = "stream", default_value_t = 0.0)]
+    pub warmup: f64,
 }
 
 fn parse_res(s: &str) -> Result<(u32, u32), String> {
@@ -397,6 +405,11 @@ fn check_render_args(a: &RenderArgs) -> Result<(), String> {
     if !(a.batch >= 0.0 && a.batch.is_finite()) {
         return Err(format!("--batch {}: give a factor of 0 (off) or more", a.batch));
     }
+    if let Some(s) = a.stream
+        && !(s > 0.0 && s.is_finite() && a.warmup >= 0.0 && a.warmup < s)
+    {
+        return Err(format!("--stream {s} --warmup {}: give a positive stream and a warm-up shorter than it", a.warmup));
+    }
     for k in 0..a.clients as usize {
         crate::outputs::check_file(&client_path(&a.out, k), "--out")?;
     }
@@ -454,6 +467,7 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
         progress: Some(done.clone()),
         ray_weight: a.ray_weight,
         block_scale: a.block_scale,
+        stream: a.stream.map(|duration| crate::render::Stream { duration, warmup: a.warmup }),
         ..RenderSettings::default()
     };
     let clients = a.clients.max(1);
@@ -464,10 +478,11 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
         })
         .collect::<Result<Vec<_>, _>>()?;
     let total = res.0 as u64 * res.1 as u64 * spp as u64 * clients as u64;
-    let bar = indicatif::ProgressBar::with_draw_target(Some(total), indicatif::ProgressDrawTarget::stderr());
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} samples").expect("a valid template").progress_chars("=> "),
-    );
+    // A stream's length in samples is not known in advance: it counts up.
+    let bar = indicatif::ProgressBar::with_draw_target(a.stream.is_none().then_some(total), indicatif::ProgressDrawTarget::stderr());
+    let template =
+        if a.stream.is_some() { "{elapsed_precise} {pos} samples (streaming)" } else { "{elapsed_precise} [{bar:40}] {pos}/{len} samples" };
+    bar.set_style(indicatif::ProgressStyle::with_template(template).expect("a valid template").progress_chars("=> "));
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let ticker = {
         let (bar, done, stop) = (bar.clone(), done.clone(), stop.clone());
@@ -520,6 +535,15 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
     );
     for line in io_summary(&r.report) {
         eprintln!("{line}");
+    }
+    if let Some(steady) = r.report.app.get("steady_rays_per_s").and_then(|v| v.as_f64()) {
+        eprintln!(
+            "stream: {} frames composed; {:.3} M rays/s after the {} s warm-up ({:.3} M over the whole run)",
+            r.report.app["frames_completed"],
+            steady / 1e6,
+            a.warmup,
+            r.report.app["rays_per_s"].as_f64().unwrap_or(0.0) / 1e6
+        );
     }
     for p in &outs {
         say!("{}", p.display());

@@ -47,7 +47,7 @@ pub trait Clock {
     /// Waits for the next completions (at least one, or a `Wake` at `wake`).
     fn wait(&mut self, wake: Option<Seconds>) -> Result<Vec<Done>, String>;
     /// Charges planning that took `wall` on this machine; returns the time work planned in
-    /// it may start.
+    /// it may start. Rounds are charged one after another (one planner), never overlapping.
     fn charge(&mut self, wall: Duration) -> Seconds;
     fn name(&self) -> &'static str;
     /// Applies a fault to the ground truth. Only the virtual clock can.
@@ -139,6 +139,9 @@ pub struct VirtualClock {
     transfers: std::collections::HashMap<u32, (Payload, Seconds)>,
     seq: u64,
     wall_scale: f64,
+    /// When the planner is done with the rounds charged so far: there is one planner, so a
+    /// round that starts while an earlier one is still being charged waits for it.
+    planner_free: Seconds,
 }
 
 impl VirtualClock {
@@ -154,6 +157,7 @@ impl VirtualClock {
             transfers: Default::default(),
             seq: 0,
             wall_scale,
+            planner_free: Seconds::ZERO,
         }
     }
 }
@@ -213,7 +217,9 @@ impl Clock for VirtualClock {
         }
     }
     fn charge(&mut self, wall: Duration) -> Seconds {
-        self.now + Seconds(wall.as_secs_f64() * self.wall_scale)
+        let start = if self.planner_free > self.now { self.planner_free } else { self.now };
+        self.planner_free = start + Seconds(wall.as_secs_f64() * self.wall_scale);
+        self.planner_free
     }
     fn name(&self) -> &'static str {
         "virtual"
@@ -232,5 +238,27 @@ impl Clock for VirtualClock {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One planner: a round that starts while an earlier one's charge runs waits for it, so
+    /// planning time is charged in full however rounds interleave with work (issue 12: HEFT
+    /// once reported 5.8 s of planning inside a 1.6 s makespan).
+    #[test]
+    fn planning_rounds_are_charged_one_after_another() {
+        let mut b = crate::DcgBuilder::default();
+        let m = b.memory("ram", "host", Bytes(1 << 20));
+        b.compute("cpu", "cpu", "core", m);
+        let dcg = b.build();
+        let truth = Truth::new(&dcg, None, &[], vec![]);
+        let mut clock = VirtualClock::new(dcg, truth, 1.0);
+        assert_eq!(clock.charge(Duration::from_millis(500)), Seconds(0.5));
+        assert_eq!(clock.charge(Duration::from_millis(250)), Seconds(0.75), "the second round starts when the first ends");
+        clock.now = Seconds(2.0);
+        assert_eq!(clock.charge(Duration::from_millis(100)), Seconds(2.1), "an idle planner starts now");
     }
 }

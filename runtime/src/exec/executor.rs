@@ -372,7 +372,8 @@ impl<'a> Executor<'a> {
             }
             self.sched.execs[e as usize].state = TaskState::Running;
             self.running_dev[d] = Some(e);
-            let ctx = JobCtx::new(job, ex.kind, &self.dcg.computes()[d], ex.inputs.clone(), inputs);
+            let mut ctx = JobCtx::new(job, ex.kind, &self.dcg.computes()[d], ex.inputs.clone(), inputs);
+            ctx.started = now;
             let kernel = self.kinds[ex.kind.index()].host.clone();
             self.clock.start_exec(DevId(d as u32), Work { exec: e, ctx, kernel }, &ex.sizes);
         }

@@ -66,6 +66,9 @@ pub struct ModelError {
     pub p90_rel_error: f64,
 }
 
+/// How far online refits may move a channel's latency or bandwidth from the spec's.
+pub const CHANNEL_BOUND: f64 = 4.0;
+
 const KEEP_SAMPLES: usize = 128;
 const REFIT_EVERY: usize = 4;
 const KEEP_ERRORS: usize = 4096;
@@ -262,6 +265,12 @@ impl TimingModel {
     }
 
     /// Records a measured T-job and, when learning, refits that channel.
+    ///
+    /// The refit stays within what the evidence supports: latency and bandwidth are fitted
+    /// apart only when the samples' sizes differ enough and their size term is not lost in
+    /// the latency (else the prior is scaled as a whole), and neither ever leaves
+    /// [`CHANNEL_BOUND`] times the spec's figure either way, so a few small early transfers
+    /// cannot make a 100 Mb link look a hundred times faster than it is.
     pub fn observe_transfer(&mut self, c: ChanId, size: Bytes, actual: Seconds) {
         let predicted = self.transfer_time(c, size);
         self.score(predicted, actual);
@@ -270,10 +279,18 @@ impl TimingModel {
         }
         let l = &mut self.channels[c.index()];
         if l.push(Sample { x: vec![size.as_f64()], y: actual.0 }) {
-            let prior = [l.prior.latency.0, 1.0 / l.prior.bandwidth.0];
-            let k = refit(&l.samples, 1, &prior);
-            let bw = if k[1] > 0.0 { BytesPerSec(1.0 / k[1]) } else { l.prior.bandwidth };
-            l.current = ChannelParams { latency: Seconds(k[0].max(0.0)), bandwidth: bw };
+            let (lat0, bw0) = (l.prior.latency.0, l.prior.bandwidth.0);
+            let prior = [lat0, 1.0 / bw0];
+            let sizes = l.samples.iter().map(|s| s.x[0]);
+            let (lo, hi) = sizes.fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
+            let identifiable = hi >= 2.0 * lo && hi / bw0 >= 0.25 * lat0;
+            let v: Vec<Sample> = l.samples.iter().cloned().collect();
+            let k = if identifiable { refit(&l.samples, 1, &prior) } else { scale_prior(&v, &prior) };
+            let bw = if k[1] > 0.0 { 1.0 / k[1] } else { bw0 };
+            l.current = ChannelParams {
+                latency: Seconds(k[0].clamp(lat0 / CHANNEL_BOUND, lat0 * CHANNEL_BOUND)),
+                bandwidth: BytesPerSec(bw.clamp(bw0 / CHANNEL_BOUND, bw0 * CHANNEL_BOUND)),
+            };
         }
     }
 

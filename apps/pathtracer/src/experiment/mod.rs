@@ -23,6 +23,8 @@
 //! master = "D"                           # the node whose disk holds the scene (fig9)
 //! window_s = 10                          # slave-to-slave share over transfers begun this early
 //! reference_spp = 256                    # relMSE against a render at this many spp
+//! stream = 20                            # closed-loop clients for 20 s; then throughput is
+//! warmup = 5                             #   measured after the warm-up (steady state)
 //! sweep = { param = "horizon", values = [0.05, 0.2, 2] }   # horizon | predict_depth | clients | spp
 //! # or: sweep = { param = "mem_budget", values = [1.0, 0.5, 0.25, 0.1] }: the host memory
 //! #     capped at each share of the scene's bytes (the cluster keeps the scene on its
@@ -84,6 +86,12 @@ pub struct ExperimentSpec {
     #[serde(default = "ten_seconds")]
     pub window_s: f64,
     pub reference_spp: Option<u32>,
+    /// Streaming clients for this many seconds of the run's clock (`kairos render --stream`);
+    /// throughput is then measured after `warmup` (`steady_rays_per_s`), and the peak
+    /// search and charts use it.
+    pub stream: Option<f64>,
+    #[serde(default)]
+    pub warmup: f64,
     pub sweep: Sweep,
     #[serde(default)]
     pub conditions: Vec<Condition>,
@@ -166,8 +174,15 @@ pub struct RunResult {
     pub makespan_s: f64,
     pub rays: u64,
     pub rays_per_s: f64,
-    /// `rays_per_s` times the ray weight: rays of the modelled workload per second.
+    /// `rays_per_s` times the ray weight: rays of the modelled workload per second (with
+    /// `stream`, over the window after the warm-up).
     pub weighted_rays_per_s: f64,
+    /// With `stream`: traced rays per second after the warm-up, and frames composed.
+    pub steady_rays_per_s: f64,
+    pub frames_completed: u64,
+    /// Whether the peak search saw throughput stop rising (less than 5% more) before it ran
+    /// out of client counts to try; meaningful on a point's peak run.
+    pub peak_reached: bool,
     pub samples_requested: u64,
     pub samples_accumulated: u64,
     /// Requested minus accumulated: zero in every correct run.
@@ -273,6 +288,11 @@ pub fn load(path: &Path) -> Result<ExperimentSpec, String> {
     }
     if spec.clients == 0 || spec.peak_clients.contains(&0) || spec.peak_clients.windows(2).any(|w| w[0] >= w[1]) {
         return Err(err(path, "`clients` is at least 1 and `peak_clients` rises from 1 up"));
+    }
+    if let Some(d) = spec.stream
+        && !(d > 0.0 && d.is_finite() && spec.warmup >= 0.0 && spec.warmup < d)
+    {
+        return Err(err(path, "`stream` is a positive number of seconds and `warmup` is shorter than it"));
     }
     if spec.peak_clients.len() > 0 && param == "clients" {
         return Err(err(path, "a sweep over clients has no `peak_clients`"));
@@ -385,6 +405,7 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
             for repeat in 0..spec.repeats {
                 let tries: Vec<u32> = if spec.peak_clients.is_empty() { vec![spec.clients] } else { spec.peak_clients.clone() };
                 let mut best: Option<(usize, f64)> = None;
+                let mut reached = false;
                 for clients in tries {
                     let base = point.cluster.as_ref().unwrap_or(&cluster);
                     let mut opts = RunOptions { clock, scheduler: sched.clone(), stand_in: spec.stand_in.clone(), ..RunOptions::default() };
@@ -417,6 +438,7 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
                         blocks: template.len(),
                         ray_weight: spec.ray_weight,
                         block_scale: spec.block_scale,
+                        stream: spec.stream.map(|duration| crate::render::Stream { duration, warmup: spec.warmup }),
                         ..RenderSettings::default()
                     };
                     let requested = requests.iter().map(|r| r.camera.width as u64 * r.camera.height as u64 * r.spp as u64).sum();
@@ -459,6 +481,7 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
                             if y > b {
                                 best = Some((results.runs.len() - 1, y));
                             }
+                            reached = true;
                             break;
                         }
                         _ => best = Some((results.runs.len() - 1, y)),
@@ -466,6 +489,7 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
                 }
                 if let Some((i, _)) = best {
                     results.runs[i].peak = true;
+                    results.runs[i].peak_reached = reached;
                 }
             }
         }
@@ -522,7 +546,10 @@ fn fill(run: &mut RunResult, r: &Rendered, spec: &ExperimentSpec, reference: Opt
     run.makespan_s = r.report.makespan_s;
     run.rays = app("rays");
     run.rays_per_s = r.report.app.get("rays_per_s").and_then(|v| v.as_f64()).unwrap_or(0.0);
-    run.weighted_rays_per_s = run.rays_per_s * spec.ray_weight as f64;
+    run.frames_completed = app("frames_completed");
+    run.steady_rays_per_s = r.report.app.get("steady_rays_per_s").and_then(|v| v.as_f64()).unwrap_or(0.0);
+    let measured = if spec.stream.is_some() { run.steady_rays_per_s } else { run.rays_per_s };
+    run.weighted_rays_per_s = measured * spec.ray_weight as f64;
     run.jobs_run = r.report.jobs_run;
     run.transfers = r.report.transfers;
     run.bytes_moved = r.report.bytes_moved;

@@ -34,12 +34,37 @@ const SPLATS_HEADER: u64 = 32;
 /// Offset of secondary ray origins along the normal, and camera rays' near clip.
 const EPS: f32 = 1e-4;
 
-/// A tile of one client's pixels for `generate`.
+/// A tile of one client's pixels for `generate`, in the client's frame `frame`.
 #[derive(Clone, Debug)]
 pub struct Tile {
     pub client: u16,
+    pub frame: u32,
     pub first_pixel: u32,
     pub pixels: u32,
+}
+
+/// An image request: a client's frame (0 for the first; a streaming client asks for the
+/// next when the last is composed).
+#[derive(Clone, Copy, Debug)]
+pub struct FrameRequest {
+    pub client: u16,
+    pub frame: u32,
+}
+
+/// A streaming client's camera turns this many degrees about its target per frame.
+pub const STREAM_ORBIT_DEG: f32 = 1.0;
+
+/// What streaming clients did, counted as frames are composed and splats accumulated.
+#[derive(Clone, Debug, Default)]
+pub struct StreamStats {
+    pub frames_completed: u64,
+    /// Samples requested and accumulated over every composed frame.
+    pub samples_requested: u64,
+    pub samples_accumulated: u64,
+    /// Rays shot (as films receive them) by every frame, and by jobs that started inside
+    /// the measurement window.
+    pub rays: u64,
+    pub window_rays: u64,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -53,6 +78,7 @@ pub struct Classes {
 
 #[derive(Clone, Copy, Debug)]
 pub struct Kinds {
+    pub image_request: KindId,
     pub generate: KindId,
     pub intersect: KindId,
     pub shade: KindId,
@@ -78,6 +104,8 @@ pub struct Shared {
     /// Completion tokens received per client over all its films, and the number due.
     pub closed: Vec<parking_lot::Mutex<u128>>,
     pub tokens: Vec<u128>,
+    pub request_class: DataClassId,
+    pub stats: parking_lot::Mutex<StreamStats>,
 }
 
 impl std::fmt::Debug for Shared {
@@ -195,16 +223,25 @@ impl Shared {
         }
     }
 
+    /// The camera of a client's frame: a streaming client's turns about its target.
+    fn camera(&self, client: u16, frame: u32) -> std::borrow::Cow<'_, crate::camera::Camera> {
+        let base = &self.requests[client as usize].camera;
+        match frame {
+            0 => std::borrow::Cow::Borrowed(base),
+            f => base.orbited(f as f32 * STREAM_ORBIT_DEG).map_or(std::borrow::Cow::Borrowed(base), std::borrow::Cow::Owned),
+        }
+    }
+
     /// ImageRequest: a client's frame, cut into tiles for `generate`.
     pub fn image_request(&self, ctx: &mut JobCtx) -> Result<(), String> {
-        let client = *ctx.input::<u16>(0);
+        let FrameRequest { client, frame } = *ctx.input::<FrameRequest>(0);
         let cam = &self.requests[client as usize].camera;
         let (total, tile) = (cam.width * cam.height, self.settings.tile.max(1));
         let mut first = 0;
         while first < total {
             let pixels = tile.min(total - first);
             let info = DataInfo { name: format!("tile{client}.{first}"), class: self.classes.tiles, size: Bytes(16), merge_key: 0, tag: None };
-            let t = ctx.create(info, Arc::new(Tile { client, first_pixel: first, pixels }));
+            let t = ctx.create(info, Arc::new(Tile { client, frame, first_pixel: first, pixels }));
             let spp = self.requests[client as usize].spp as u64;
             ctx.spawn(SpawnReq {
                 kind: self.kinds().generate,
@@ -222,13 +259,15 @@ impl Shared {
     pub fn generate(&self, ctx: &mut JobCtx) -> Result<(), String> {
         let tile = ctx.input::<Tile>(0).clone();
         let req = &self.requests[tile.client as usize];
-        let cam = &req.camera;
+        let cam = self.camera(tile.client, tile.frame);
+        // Frames of a stream draw other numbers: their samples are numbered on from the last.
+        let first_sample = tile.frame.wrapping_mul(req.spp);
         let mut rays = Rays::with_capacity((tile.pixels * req.spp) as usize);
         let mut splats = SplatSet::new(self.requests.len());
         let s = splats.of(tile.client);
         for p in tile.first_pixel..tile.first_pixel + tile.pixels {
             let (x, y) = (p % cam.width, p / cam.width);
-            for sample in 0..req.spp {
+            for sample in (0..req.spp).map(|k| first_sample.wrapping_add(k)) {
                 if self.max_depth() == 0 {
                     s.finished += 1;
                     s.closed += TOKENS_PER_SAMPLE as u128;
@@ -503,6 +542,11 @@ impl Shared {
         }
         film.finished += splats.finished;
         film.rays += splats.rays;
+        if let Some(st) = &self.settings.stream
+            && st.in_window(ctx.started.0)
+        {
+            self.stats.lock().window_rays += splats.rays;
+        }
         if let Some(p) = &self.settings.progress {
             p.fetch_add(splats.finished, std::sync::atomic::Ordering::Relaxed);
         }
@@ -526,7 +570,9 @@ impl Shared {
     }
 
     /// AdditiveCompose: sums the client's films into its frame (sums over samples to
-    /// radiance), kept in the first film.
+    /// radiance). The first frame is kept in the first film. A streaming client whose stream
+    /// is still on gets its films cleared and its next frame requested: a closed loop, one
+    /// frame in flight per client.
     pub fn compose(&self, ctx: &mut JobCtx) -> Result<(), String> {
         let mut film = ctx.input::<Film>(0).clone();
         for i in 1..ctx.input_ids.len() {
@@ -540,8 +586,35 @@ impl Shared {
             film.rays += other.rays;
         }
         let k = 1.0 / film.spp.max(1) as f64;
-        film.frame = Some(film.sum.iter().map(|s| [(s[0] * k) as f32, (s[1] * k) as f32, (s[2] * k) as f32]).collect());
-        ctx.replace(0, Arc::new(film));
+        if film.frame.is_none() {
+            film.frame = Some(film.sum.iter().map(|s| [(s[0] * k) as f32, (s[1] * k) as f32, (s[2] * k) as f32]).collect());
+        }
+        {
+            let mut st = self.stats.lock();
+            st.frames_completed += 1;
+            st.samples_requested += film.width as u64 * film.height as u64 * film.spp as u64;
+            st.samples_accumulated += film.finished;
+            st.rays += film.rays;
+        }
+        let c = film.client;
+        let frame = film.frame_index;
+        let goes_on = self.settings.stream.is_some_and(|st| ctx.started.0 < st.duration);
+        if !goes_on {
+            ctx.replace(0, Arc::new(film));
+            return Ok(());
+        }
+        for i in 0..ctx.input_ids.len() {
+            let mut next = ctx.input::<Film>(i).cleared();
+            next.frame_index = frame + 1;
+            if i == 0 {
+                next.frame = film.frame.take();
+            }
+            ctx.replace(i, Arc::new(next));
+        }
+        *self.closed[c as usize].lock() = 0;
+        let info = DataInfo { name: format!("request{c}.{}", frame + 1), class: self.request_class, size: Bytes(16), merge_key: 0, tag: None };
+        let r = ctx.create(info, Arc::new(FrameRequest { client: c, frame: frame + 1 }));
+        ctx.spawn(SpawnReq { kind: self.kinds().image_request, inputs: vec![r], after: vec![], output_estimate: Bytes(64) });
         Ok(())
     }
 }

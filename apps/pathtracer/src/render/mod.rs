@@ -49,11 +49,40 @@ pub struct RenderSettings {
     pub block_scale: f64,
     /// Counts samples whose paths have ended, as the films receive them (for progress bars).
     pub progress: Option<Arc<std::sync::atomic::AtomicU64>>,
+    /// Closed-loop clients: each asks for its next frame when the last is composed, until
+    /// the stream's time is up (`None`: one frame per client).
+    pub stream: Option<Stream>,
+}
+
+/// Streaming clients: frames are requested for `duration` seconds of the run's clock;
+/// throughput is measured over `[warmup, duration)`, the steady state the paper's Fig. 8
+/// measures.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Stream {
+    pub duration: f64,
+    pub warmup: f64,
+}
+
+impl Stream {
+    pub fn in_window(&self, t: f64) -> bool {
+        t >= self.warmup && t < self.duration
+    }
 }
 
 impl Default for RenderSettings {
     fn default() -> Self {
-        RenderSettings { spp: 16, max_depth: 5, rr_depth: 5, blocks: 8, seed: 0, tile: 4096, ray_weight: 1, block_scale: 1.0, progress: None }
+        RenderSettings {
+            spp: 16,
+            max_depth: 5,
+            rr_depth: 5,
+            blocks: 8,
+            seed: 0,
+            tile: 4096,
+            ray_weight: 1,
+            block_scale: 1.0,
+            progress: None,
+            stream: None,
+        }
     }
 }
 
@@ -72,6 +101,8 @@ pub struct Request {
 #[derive(Clone, Debug)]
 pub struct Film {
     pub client: u16,
+    /// The frame the film is gathering (a streaming client's count on from 0).
+    pub frame_index: u32,
     pub width: u32,
     pub height: u32,
     pub spp: u32,
@@ -79,6 +110,13 @@ pub struct Film {
     pub finished: u64,
     pub rays: u64,
     pub frame: Option<Vec<[f32; 3]>>,
+}
+
+impl Film {
+    /// The same film, empty, for the client's next frame.
+    pub fn cleared(&self) -> Film {
+        Film { sum: vec![[0.0; 3]; self.sum.len()], finished: 0, rays: 0, frame: None, ..self.clone() }
+    }
 }
 
 /// A rendered image, linear radiance, row 0 at the top.
@@ -269,8 +307,17 @@ pub fn render_requests(
         tokens.push(pixels as u128 * r.spp as u128 * TOKENS_PER_SAMPLE as u128);
         let mut per_node = Vec::new();
         for (slot, &m) in film_homes.iter().enumerate() {
-            let film =
-                Film { client: c as u16, width: w, height: h, spp: r.spp, sum: vec![[0.0; 3]; pixels as usize], finished: 0, rays: 0, frame: None };
+            let film = Film {
+                client: c as u16,
+                frame_index: 0,
+                width: w,
+                height: h,
+                spp: r.spp,
+                sum: vec![[0.0; 3]; pixels as usize],
+                finished: 0,
+                rays: 0,
+                frame: None,
+            };
             let info = DataInfo { name: format!("film{c}.{slot}"), class: film_class, size: Bytes(pixels * 24), merge_key: 0, tag: None };
             per_node.push(rt.add_data(info, Arc::new(film), &[m]));
         }
@@ -301,6 +348,8 @@ pub fn render_requests(
         node_slot,
         closed: (0..requests.len()).map(|_| parking_lot::Mutex::new(0)).collect(),
         tokens,
+        request_class,
+        stats: Default::default(),
     });
     let mut block_ids = Vec::new();
     let mut block_bytes = Vec::new();
@@ -338,8 +387,8 @@ pub fn render_requests(
             cost: ExecParams { setup: Seconds(setup), per_byte },
         })
     };
-    let image_request = kind(&mut rt, "image-request", Shared::image_request, 1e-5, vec![0.0]);
     let kinds = Kinds {
+        image_request: kind(&mut rt, "image-request", Shared::image_request, 1e-5, vec![0.0]),
         generate: kind(&mut rt, "generate", Shared::generate, 2e-5, vec![1e-6]),
         intersect: kind(&mut rt, "intersect", Shared::intersect, 2e-5, vec![0.0, per_ray]),
         shade: kind(&mut rt, "shade", Shared::shade, 2e-5, vec![per_ray * 0.5]),
@@ -351,8 +400,8 @@ pub fn render_requests(
     for c in 0..requests.len() {
         let info = DataInfo { name: format!("request{c}"), class: request_class, size: Bytes(16), merge_key: 0, tag: None };
         // Requests start where the first node's films are: a memory jobs run in.
-        let r = rt.add_data(info, Arc::new(c as u16), &[film_homes[0]]);
-        rt.submit(JobSpec { kind: image_request, inputs: vec![r], output_estimate: Bytes(64), ..Default::default() });
+        let r = rt.add_data(info, Arc::new(kernels::FrameRequest { client: c as u16, frame: 0 }), &[film_homes[0]]);
+        rt.submit(JobSpec { kind: kinds.image_request, inputs: vec![r], output_estimate: Bytes(64), ..Default::default() });
     }
     let model = (opts.predict_depth > 0).then(|| predictor::RayFlow::new(&bounds, &block_ids, &block_bytes, kinds));
     if let Some(m) = &model {
@@ -385,7 +434,6 @@ pub fn render_requests(
         }
     }
     let mut images = Vec::new();
-    let (mut requested, mut accumulated, mut rays) = (0u64, 0u64, 0u64);
     for (c, films) in film_ids.iter().enumerate() {
         let film = out.payload(films[0]).ok_or_else(|| RunError::Internal(format!("the film of client {c} is nowhere at the end of the run")))?;
         let film = film.downcast_ref::<Film>().ok_or_else(|| RunError::Internal("a film block holds something else".into()))?;
@@ -396,18 +444,26 @@ pub fn render_requests(
                 shared.tokens[c]
             ))
         })?;
-        requested += film.width as u64 * film.height as u64 * film.spp as u64;
-        accumulated += film.finished;
-        rays += film.rays;
         images.push(Image { width: film.width, height: film.height, rgb: frame });
     }
+    let stats = shared.stats.lock().clone();
     let mut report = out.report;
     report.app.insert("clients".into(), requests.len().into());
-    report.app.insert("samples_requested".into(), requested.into());
-    report.app.insert("samples_accumulated".into(), accumulated.into());
-    report.app.insert("rays".into(), rays.into());
-    let per_s = if report.makespan_s > 0.0 { rays as f64 / report.makespan_s } else { 0.0 };
-    report.app.insert("rays_per_s".into(), per_s.into());
+    report.app.insert("samples_requested".into(), stats.samples_requested.into());
+    report.app.insert("samples_accumulated".into(), stats.samples_accumulated.into());
+    report.app.insert("rays".into(), stats.rays.into());
+    let per_s = |n: f64, s: f64| if s > 0.0 { n / s } else { 0.0 };
+    report.app.insert("rays_per_s".into(), per_s(stats.rays as f64, report.makespan_s).into());
+    report.app.insert("frames_completed".into(), stats.frames_completed.into());
+    if let Some(st) = settings.stream {
+        report.app.insert("stream_s".into(), st.duration.into());
+        report.app.insert("warmup_s".into(), st.warmup.into());
+        report.app.insert("steady_rays_per_s".into(), per_s(stats.window_rays as f64, st.duration - st.warmup).into());
+    }
+    // The scale of the work, beside the paper's: jobs per second and rays per traversal job.
+    let traversed: f64 = flow.traversals.iter().map(|t| t.1).sum();
+    report.app.insert("jobs_per_s".into(), per_s(report.jobs_run as f64, report.makespan_s).into());
+    report.app.insert("rays_per_traversal_job".into(), per_s(traversed, flow.traversals.len() as f64).into());
     report.app.insert("ray_weight".into(), settings.ray_weight.into());
     report.app.insert("block_scale".into(), settings.block_scale.into());
     if let Some(m) = &model {

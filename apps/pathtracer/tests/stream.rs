@@ -1,0 +1,46 @@
+//! Streaming clients (`RenderSettings::stream`): each client asks for its next frame when its
+//! last is composed, until the stream's time is up; every frame's samples all arrive, the
+//! first frame is the image a single render makes, and throughput is measured after the
+//! warm-up.
+
+use kairos_pathtracer::render::{RenderSettings, Request, SceneView, Stream, render_requests};
+use kairos_pathtracer::scene::default_scene;
+use kairos_runtime::{ClockKind, ClusterSpec, RunOptions};
+use std::path::PathBuf;
+
+fn spec(name: &str) -> ClusterSpec {
+    ClusterSpec::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../specs/clusters").join(name), &kairos_pathtracer::registry()).unwrap()
+}
+
+fn run(stream: Option<Stream>, clients: u16) -> kairos_pathtracer::render::Rendered {
+    let scene = default_scene(16, 16).unwrap();
+    let parts = kairos_pathtracer::partition::partition(&scene.mesh, 4);
+    let blocks: Vec<_> = parts.iter().enumerate().map(|(i, p)| kairos_pathtracer::block::SceneBlock::build(&scene, i, p)).collect();
+    let view = SceneView { materials: scene.materials, lights: scene.lights, camera: scene.camera.clone() };
+    let requests: Vec<Request> =
+        (0..clients).map(|k| Request { camera: scene.camera.orbited(5.0 * k as f32).unwrap(), spp: 4, seed: k as u64 }).collect();
+    let settings = RenderSettings { spp: 4, blocks: 4, stream, ..RenderSettings::default() };
+    let opts = RunOptions { clock: ClockKind::Virtual, sched_time_scale: 0.0, validate: true, ..RunOptions::default() };
+    render_requests(view, blocks, requests, settings, &spec("two-memories.toml"), &kairos_pathtracer::registry(), &opts).unwrap()
+}
+
+#[test]
+fn streaming_clients_render_frame_after_frame_and_lose_no_sample() {
+    let single = run(None, 2);
+    let one_frame = single.report.app["samples_requested"].as_u64().unwrap();
+    assert_eq!(single.report.app["frames_completed"], 2);
+    let frame_time = single.report.makespan_s;
+    let stream = Stream { duration: frame_time * 6.0, warmup: frame_time };
+    let r = run(Some(stream), 2);
+    let frames = r.report.app["frames_completed"].as_u64().unwrap();
+    assert!(frames >= 6, "two clients over six single-frame times composed only {frames} frames");
+    assert_eq!(r.report.app["samples_requested"].as_u64().unwrap(), frames * one_frame / 2, "every frame's samples were requested");
+    assert_eq!(r.report.app["samples_accumulated"], r.report.app["samples_requested"], "and every one arrived");
+    assert!(r.report.makespan_s >= stream.duration, "frames were requested until the stream's end");
+    let steady = r.report.app["steady_rays_per_s"].as_f64().unwrap();
+    let whole = r.report.app["rays_per_s"].as_f64().unwrap();
+    assert!(steady > 0.5 * whole && steady < 2.0 * whole, "steady {steady} against the whole run's {whole}");
+    for (a, b) in single.images.iter().zip(&r.images) {
+        assert_eq!(a.rgb, b.rgb, "a client's image is its first frame, the one a single render makes");
+    }
+}
