@@ -22,11 +22,36 @@ pub struct GmbConfig {
     /// that block joins it, until it is worth the fetch, its route is free, it ages, or
     /// nothing at all is planned. 0 turns the rule off (the paper's GMB).
     pub batch: f64,
+    /// A device takes a job only if no other device could finish it sooner (by the model:
+    /// that device's free time, the load-blind arrival of the job's inputs in its memory,
+    /// its exec time there); otherwise it leaves the job to the faster one, idle if it must.
+    /// Off: the paper's GMB, where the first free device takes the job that starts first.
+    pub finish_guard: bool,
 }
 
 impl Default for GmbConfig {
     fn default() -> Self {
-        GmbConfig { horizon: Seconds(2.0), aging: None, route: RoutePolicy::Sdc, batch: 1.0 }
+        GmbConfig { horizon: Seconds(2.0), aging: None, route: RoutePolicy::Sdc, batch: 1.0, finish_guard: true }
+    }
+}
+
+/// Compute devices grouped by (memory, class): the places a job could run, each with its
+/// devices, for the finish guard.
+struct Places {
+    list: Vec<(MemId, crate::dcg::ClassId, Vec<DevId>)>,
+}
+
+impl Places {
+    fn new(ctx: &PlanCtx<'_>) -> Places {
+        let mut list: Vec<(MemId, crate::dcg::ClassId, Vec<DevId>)> = Vec::new();
+        for d in ctx.dcg.dev_ids() {
+            let c = ctx.dcg.compute(d);
+            match list.iter_mut().find(|p| p.0 == c.memory && p.1 == c.class) {
+                Some(p) => p.2.push(d),
+                None => list.push((c.memory, c.class, vec![d])),
+            }
+        }
+        Places { list }
     }
 }
 
@@ -248,7 +273,67 @@ impl Bounds {
     }
 }
 
+/// Group `gi`'s inputs in memory `m`: when they are all there already (`true`: exact), or
+/// a load-blind lower bound on when they can be (cached per group and memory).
+fn group_bound(ctx: &PlanCtx<'_>, groups: &mut Groups, bounds: &Bounds, gi: usize, m: MemId) -> (Seconds, bool) {
+    if let Some(&b) = groups.list[gi].bound.get(&m) {
+        return b;
+    }
+    let mut here = Seconds::ZERO;
+    let mut bound = Seconds::ZERO;
+    let mut all_here = true;
+    for &x in &ctx.jobs.get(groups.list[gi].members[0]).inputs {
+        match ctx.sched.ready_in(x, m) {
+            Some(t) => here = here.max(t),
+            None => {
+                all_here = false;
+                bound = bound.max(bounds.arrival(ctx, x, m));
+            }
+        }
+    }
+    let b = (bound.max(here), all_here);
+    groups.list[gi].bound.insert(m, b);
+    b
+}
+
 impl Gmb {
+    /// Whether some device other than `d` could finish group `gi` sooner than `d` (the
+    /// finish guard). Every place is judged by the same estimate, `d`'s own included: free
+    /// time, the inputs' load-blind arrival in its memory (exact where they are there
+    /// already), exec time there; so of all devices at least one, the best, never gives the
+    /// job up. Places whose memory cannot hold or admit the job, or that an anchored input
+    /// keeps it out of, do not count.
+    fn faster_elsewhere(&self, ctx: &PlanCtx<'_>, groups: &mut Groups, bounds: &Bounds, places: &Places, gi: usize, d: DevId) -> bool {
+        let (kind, rep, after, need) = {
+            let g = &groups.list[gi];
+            (g.kind, g.members[0], g.after, g.need)
+        };
+        let (m, class) = (ctx.dcg.compute(d).memory, ctx.dcg.compute(d).class);
+        let node = ctx.dcg.compute(d).node;
+        let exec = groups.list[gi].exec.entry(class.0).or_insert_with(|| ctx.exec_time(rep, class)).0;
+        let finish = ctx.device_free(d).max(after).max(group_bound(ctx, groups, bounds, gi, m).0) + exec;
+        for (m, class, devs) in places.list.iter().filter(|p| ctx.dcg.memory(p.0).node == node) {
+            let Some(free) = devs.iter().filter(|&&o| o != d).map(|&o| ctx.device_free(o)).min() else { continue };
+            if free.max(after) >= finish
+                || !ctx.can_run(kind, devs[0])
+                || need > ctx.dcg.memory(*m).capacity
+                || !ctx.anchors_allow(rep, *m)
+                || !ctx.admits(rep, *m)
+            {
+                continue;
+            }
+            let exec = groups.list[gi].exec.entry(class.0).or_insert_with(|| ctx.exec_time(rep, *class)).0;
+            if free.max(after) + exec >= finish {
+                continue;
+            }
+            let (arrival, _) = group_bound(ctx, groups, bounds, gi, *m);
+            if free.max(after).max(arrival) + exec < finish {
+                return true;
+            }
+        }
+        false
+    }
+
     /// Scores group `gi` on device `d` with its inputs there at `arrival`, keeping the better
     /// of it and `best`: aged before young (the longest waiting first), then the earliest
     /// start (fetch-free jobs all start when the device is free), then source jobs (not in
@@ -324,6 +409,11 @@ impl Scheduler for Gmb {
             }
         }
         let bounds = Bounds::new(ctx);
+        let places = Places::new(ctx);
+        // (memory, class, group) the finish guard gave up on, and from which free time on.
+        let mut given_up: HashMap<(MemId, crate::dcg::ClassId, usize), Seconds> = HashMap::default();
+        // What the guard left, for a round that would otherwise place nothing.
+        let mut left: Vec<(DevId, usize)> = Vec::new();
         let mut exhausted = vec![false; ndev];
         let mut deferred: Vec<(DevId, JobId)> = Vec::new();
         let mut small: Vec<Small> = Vec::new();
@@ -339,6 +429,7 @@ impl Scheduler for Gmb {
                 break;
             };
             let m = ctx.dcg.compute(d).memory;
+            let class = ctx.dcg.compute(d).class;
             let mem_capacity = ctx.dcg.memory(m).capacity;
             let free = ctx.device_free(d);
             // Branch and bound: groups whose inputs are all here first (exact and cheap); the
@@ -356,27 +447,11 @@ impl Scheduler for Gmb {
                 {
                     continue;
                 }
+                if given_up.get(&(m, class, gi)).is_some_and(|&at| free >= at) {
+                    continue;
+                }
                 let aged = ctx.now - g.oldest > aging;
-                let (bound, all_here) = match g.bound.get(&m) {
-                    Some(&b) => b,
-                    None => {
-                        let mut here = Seconds::ZERO;
-                        let mut bound = Seconds::ZERO;
-                        let mut all_here = true;
-                        for &x in &ctx.jobs.get(g.members[0]).inputs {
-                            match ctx.sched.ready_in(x, m) {
-                                Some(t) => here = here.max(t),
-                                None => {
-                                    all_here = false;
-                                    bound = bound.max(bounds.arrival(ctx, x, m));
-                                }
-                            }
-                        }
-                        let b = (bound.max(here), all_here);
-                        groups.list[gi].bound.insert(m, b);
-                        b
-                    }
-                };
+                let (bound, all_here) = group_bound(ctx, &mut groups, &bounds, gi, m);
                 if all_here {
                     self.consider(ctx, &mut groups, gi, d, bound, aged, &mut best);
                 } else {
@@ -489,10 +564,19 @@ impl Scheduler for Gmb {
                 deferred.push((d, groups.list[b.group].members[0]));
             }
             let best = best.filter(|b| b.aged || b.start < limit).map(|b| (b.aged, b.start, b.ratio, b.group));
-            let Some((_, _, _, gi)) = best else {
+            let Some((aged, _, _, gi)) = best else {
                 exhausted[d.index()] = true;
                 continue;
             };
+            // The finish guard: a device that cannot finish the job before another could
+            // leaves it to that one; it and the devices like it (same memory and class) that
+            // are free no sooner skip the group this round. A job that has aged is taken by
+            // whoever chose it: the faster device did not, for longer than the aging limit.
+            if self.cfg.finish_guard && !aged && self.faster_elsewhere(ctx, &mut groups, &bounds, &places, gi, d) {
+                given_up.insert((m, class, gi), free);
+                left.push((d, gi));
+                continue;
+            }
             let j = groups.list[gi].members[0];
             match ctx.place(j, d, self.cfg.route) {
                 Ok(_) => {}
@@ -522,6 +606,22 @@ impl Scheduler for Gmb {
             // Another device whose memory just changed may now have work it did not before.
             if !change.blocks.is_empty() {
                 exhausted.iter_mut().for_each(|e| *e = false);
+                given_up.clear();
+            }
+        }
+        // Left to a faster device that the round did not reach (its timeline ran past the
+        // window, or the estimate was optimistic): if nothing else is planned and every
+        // device is idle, the first device that gave the job up takes it after all.
+        if ctx.placed.is_empty() && (0..ndev).all(|i| ctx.device_free(DevId(i as u32)) <= ctx.now) {
+            for (d, gi) in left {
+                let Some(&j) = groups.list[gi].members.first() else { continue };
+                if ctx.jobs.get(j).state != crate::job::JobState::Queued {
+                    continue;
+                }
+                match ctx.place(j, d, self.cfg.route) {
+                    Ok(_) | Err(PlaceError::Unreachable { .. }) => {}
+                    Err(e) => return Err(e),
+                }
             }
         }
         if ctx.placed.is_empty() {

@@ -76,8 +76,11 @@ pub fn register(r: &mut crate::backend::Registry) {
     r.add_scheduler("gmb", "Greedy Makespan Balancing with SDC routing (Son & Yoon, HPG 2017)", |o| {
         Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: o.batch, ..GmbConfig::default() }))
     });
-    r.add_scheduler("gmb-unbatched", "GMB without the batch rule: every fetch is planned when its job is (as in the paper)", |o| {
+    r.add_scheduler("gmb-unbatched", "GMB without the batch rule: every fetch is planned when its job is", |o| {
         Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: 0.0, ..GmbConfig::default() }))
+    });
+    r.add_scheduler("gmb-paper", "GMB as Sec. 4.2-4.3 write it: the first free device takes the job that starts first, no batch rule", |o| {
+        Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: 0.0, finish_guard: false, ..GmbConfig::default() }))
     });
     r.add_scheduler("budge", "image-space decomposition over nodes, queue priority by fill and residency (Budge et al., CGF 2009)", |o| {
         Box::new(Budge::new(o.horizon))

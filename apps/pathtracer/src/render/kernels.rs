@@ -7,17 +7,20 @@
 //! | `intersect` | block, ray queue | `intersect` (rays going on), `shade` (final hits), `accumulate` |
 //! | `shade` | hit queue | `intersect` (bounces), `shadow` (next-event estimation), `accumulate` |
 //! | `shadow` | block, shadow queue | `shadow` (rays going on), `accumulate` |
-//! | `accumulate` | this node's film of the client (movable), splats | `compose` once the client has every token |
-//! | `compose` | every node's film of the client | nothing: writes the client's frame |
+//! | `accumulate` | this node's film of the client (anchored), splats | `flush` of each film once the client has every token |
+//! | `flush` | a node's film of the client (anchored) | `compose` of what the film held (the film is cleared) |
+//! | `compose` | the client's frame (movable), what films held (merged) | the next frame's `image-request` (streams) |
 //!
 //! Queues are merged per (kind, block) where they wait; hit queues and splats per client
-//! film. Each client has a film on every node with compute devices, and splats go to the
-//! film of the node where they were made, so films move only for compose (Sec. 5.1).
+//! film, films' flushes per client. Each client has a film on every node with compute
+//! devices, and splats go to the film of the node where they were made; films never move
+//! (Sec. 5.1's framebuffers, kept where they are: what they hold travels to compose), so a
+//! streaming client's next frame finds every film at home.
 
-use super::queues::{PathRay, Rays, ShadowRay, Shadows, Splats, TOKENS_PER_SAMPLE};
+use super::queues::{Partial, PathRay, Rays, ShadowRay, Shadows, Splats, TOKENS_PER_SAMPLE};
 use super::sampling::{cosine_dir, power_heuristic, uniform};
 use super::top::TopLevel;
-use super::{Film, RenderSettings, Request};
+use super::{Film, Frame, RenderSettings, Request};
 use crate::block::SceneBlock;
 use crate::scene::{Lights, Material};
 use glam::Vec3;
@@ -74,6 +77,7 @@ pub struct Classes {
     pub shadows: DataClassId,
     pub splats: DataClassId,
     pub tiles: DataClassId,
+    pub partials: DataClassId,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -84,6 +88,7 @@ pub struct Kinds {
     pub shade: KindId,
     pub shadow: KindId,
     pub accumulate: KindId,
+    pub flush: KindId,
     pub compose: KindId,
 }
 
@@ -97,8 +102,9 @@ pub struct Shared {
     pub classes: Classes,
     pub kinds: OnceLock<Kinds>,
     pub block_ids: OnceLock<Vec<DataId>>,
-    /// Films by client, then by node slot (`node_slot`).
+    /// Films by client, then by node slot (`node_slot`); each client's frame.
     pub film_ids: Vec<Vec<DataId>>,
+    pub frame_ids: Vec<DataId>,
     /// The film slot of each DCG node (`None`: a node without compute devices).
     pub node_slot: Vec<Option<usize>>,
     /// Completion tokens received per client over all its films, and the number due.
@@ -561,59 +567,70 @@ impl Shared {
         }
         let last = received == self.tokens[c] && splats.closed > 0;
         ctx.consume(1);
+        let bytes = Bytes(film.sum.len() as u64 * 24);
         ctx.replace(0, Arc::new(film));
         if last {
-            let inputs = self.film_ids[c].iter().map(|&f| DataRef::Existing(f)).collect();
-            ctx.spawn(SpawnReq { kind: self.kinds().compose, inputs, after: vec![], output_estimate: Bytes::ZERO });
+            // Every splat of the frame is in some film: each film's sums go to compose.
+            for &f in &self.film_ids[c] {
+                ctx.spawn(SpawnReq { kind: self.kinds().flush, inputs: vec![DataRef::Existing(f)], after: vec![], output_estimate: bytes });
+            }
         }
         Ok(())
     }
 
-    /// AdditiveCompose: sums the client's films into its frame (sums over samples to
-    /// radiance). The first frame is kept in the first film. A streaming client whose stream
-    /// is still on gets its films cleared and its next frame requested: a closed loop, one
-    /// frame in flight per client.
+    /// Flush: what a node's film of the client holds, for compose; the film is cleared in
+    /// place for the client's next frame.
+    pub fn flush(&self, ctx: &mut JobCtx) -> Result<(), String> {
+        let film = ctx.input::<Film>(0);
+        let c = film.client;
+        let partial = Partial { sum: film.sum.clone(), finished: film.finished, rays: film.rays, films: 1 };
+        let next = film.cleared();
+        let size = Bytes(partial.sum.len() as u64 * 24);
+        ctx.replace(0, Arc::new(next));
+        let info = DataInfo { name: format!("partial{c}"), class: self.classes.partials, size, merge_key: c as u64, tag: None };
+        let p = ctx.create(info, Arc::new(partial));
+        ctx.spawn(SpawnReq {
+            kind: self.kinds().compose,
+            inputs: vec![DataRef::Existing(self.frame_ids[c as usize]), p],
+            after: vec![],
+            output_estimate: Bytes::ZERO,
+        });
+        Ok(())
+    }
+
+    /// AdditiveCompose: adds what films held into the client's frame; once every film is in,
+    /// turns the sums into radiance (the first frame is kept), and a streaming client whose
+    /// stream is still on asks for its next frame: a closed loop, one frame in flight per
+    /// client.
     pub fn compose(&self, ctx: &mut JobCtx) -> Result<(), String> {
-        let mut film = ctx.input::<Film>(0).clone();
-        for i in 1..ctx.input_ids.len() {
-            let other = ctx.input::<Film>(i);
-            for (s, o) in film.sum.iter_mut().zip(&other.sum) {
-                for k in 0..3 {
-                    s[k] += o[k];
-                }
-            }
-            film.finished += other.finished;
-            film.rays += other.rays;
+        let mut frame = ctx.input::<Frame>(0).clone();
+        let part = ctx.input::<Partial>(1);
+        frame.add(part);
+        ctx.consume(1);
+        if frame.films < self.film_ids[frame.client as usize].len() as u32 {
+            ctx.replace(0, Arc::new(frame));
+            return Ok(());
         }
-        let k = 1.0 / film.spp.max(1) as f64;
-        if film.frame.is_none() {
-            film.frame = Some(film.sum.iter().map(|s| [(s[0] * k) as f32, (s[1] * k) as f32, (s[2] * k) as f32]).collect());
-        }
+        let (c, index) = (frame.client, frame.index);
         {
             let mut st = self.stats.lock();
             st.frames_completed += 1;
-            st.samples_requested += film.width as u64 * film.height as u64 * film.spp as u64;
-            st.samples_accumulated += film.finished;
-            st.rays += film.rays;
+            st.samples_requested += frame.sum.len() as u64 * frame.spp as u64;
+            st.samples_accumulated += frame.finished;
+            st.rays += frame.rays;
         }
-        let c = film.client;
-        let frame = film.frame_index;
-        let goes_on = self.settings.stream.is_some_and(|st| ctx.started.0 < st.duration);
-        if !goes_on {
-            ctx.replace(0, Arc::new(film));
+        if frame.first.is_none() {
+            let k = 1.0 / frame.spp.max(1) as f64;
+            frame.first = Some(frame.sum.iter().map(|s| [(s[0] * k) as f32, (s[1] * k) as f32, (s[2] * k) as f32]).collect());
+        }
+        frame.clear_for(index + 1);
+        ctx.replace(0, Arc::new(frame));
+        if !self.settings.stream.is_some_and(|st| ctx.started.0 < st.duration) {
             return Ok(());
         }
-        for i in 0..ctx.input_ids.len() {
-            let mut next = ctx.input::<Film>(i).cleared();
-            next.frame_index = frame + 1;
-            if i == 0 {
-                next.frame = film.frame.take();
-            }
-            ctx.replace(i, Arc::new(next));
-        }
         *self.closed[c as usize].lock() = 0;
-        let info = DataInfo { name: format!("request{c}.{}", frame + 1), class: self.request_class, size: Bytes(16), merge_key: 0, tag: None };
-        let r = ctx.create(info, Arc::new(FrameRequest { client: c, frame: frame + 1 }));
+        let info = DataInfo { name: format!("request{c}.{}", index + 1), class: self.request_class, size: Bytes(16), merge_key: 0, tag: None };
+        let r = ctx.create(info, Arc::new(FrameRequest { client: c, frame: index + 1 }));
         ctx.spawn(SpawnReq { kind: self.kinds().image_request, inputs: vec![r], after: vec![], output_estimate: Bytes(64) });
         Ok(())
     }

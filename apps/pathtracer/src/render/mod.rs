@@ -95,27 +95,55 @@ pub struct Request {
 }
 
 /// One node's film of a client: per-pixel sums (f64: summation order changes only the last
-/// bits), the counts of paths that ended (each exactly once) and rays shot, and, in the first
-/// node's film once composed, the client's frame. Completion tokens are counted per client
-/// over all its films (`Shared::closed`), not per film.
+/// bits) and the counts of paths that ended (each exactly once) and rays shot, for the frame
+/// in flight. Anchored: it stays on its node; `flush` sends what it holds to compose.
+/// Completion tokens are counted per client over all its films (`Shared::closed`).
 #[derive(Clone, Debug)]
 pub struct Film {
     pub client: u16,
-    /// The frame the film is gathering (a streaming client's count on from 0).
-    pub frame_index: u32,
-    pub width: u32,
-    pub height: u32,
-    pub spp: u32,
     pub sum: Vec<[f64; 3]>,
     pub finished: u64,
     pub rays: u64,
-    pub frame: Option<Vec<[f32; 3]>>,
 }
 
 impl Film {
     /// The same film, empty, for the client's next frame.
     pub fn cleared(&self) -> Film {
-        Film { sum: vec![[0.0; 3]; self.sum.len()], finished: 0, rays: 0, frame: None, ..self.clone() }
+        Film { sum: vec![[0.0; 3]; self.sum.len()], finished: 0, rays: 0, ..self.clone() }
+    }
+}
+
+/// A client's frame as compose builds it: the films' sums added in as they come, how many
+/// films are in, and the first frame composed (the client's image).
+#[derive(Clone, Debug)]
+pub struct Frame {
+    pub client: u16,
+    /// The frame being composed (a streaming client's count on from 0).
+    pub index: u32,
+    pub width: u32,
+    pub height: u32,
+    pub spp: u32,
+    pub films: u32,
+    pub sum: Vec<[f64; 3]>,
+    pub finished: u64,
+    pub rays: u64,
+    pub first: Option<Vec<[f32; 3]>>,
+}
+
+impl Frame {
+    fn add(&mut self, p: &queues::Partial) {
+        for (s, x) in self.sum.iter_mut().zip(&p.sum) {
+            for k in 0..3 {
+                s[k] += x[k];
+            }
+        }
+        self.finished += p.finished;
+        self.rays += p.rays;
+        self.films += p.films;
+    }
+    fn clear_for(&mut self, index: u32) {
+        self.sum.iter_mut().for_each(|s| *s = [0.0; 3]);
+        (self.finished, self.rays, self.films, self.index) = (0, 0, 0, index);
     }
 }
 
@@ -299,7 +327,9 @@ pub fn render_requests(
             film_homes.push(host);
         }
     }
+    let frame_class = rt.add_data_class(DataClass { name: "frame".into(), semantics: Semantics::Movable, merge: None });
     let mut film_ids = Vec::new();
+    let mut frame_ids = Vec::new();
     let mut tokens = Vec::new();
     for (c, r) in requests.iter().enumerate() {
         let (w, h) = (r.camera.width, r.camera.height);
@@ -307,21 +337,25 @@ pub fn render_requests(
         tokens.push(pixels as u128 * r.spp as u128 * TOKENS_PER_SAMPLE as u128);
         let mut per_node = Vec::new();
         for (slot, &m) in film_homes.iter().enumerate() {
-            let film = Film {
-                client: c as u16,
-                frame_index: 0,
-                width: w,
-                height: h,
-                spp: r.spp,
-                sum: vec![[0.0; 3]; pixels as usize],
-                finished: 0,
-                rays: 0,
-                frame: None,
-            };
+            let film = Film { client: c as u16, sum: vec![[0.0; 3]; pixels as usize], finished: 0, rays: 0 };
             let info = DataInfo { name: format!("film{c}.{slot}"), class: film_class, size: Bytes(pixels * 24), merge_key: 0, tag: None };
             per_node.push(rt.add_data(info, Arc::new(film), &[m]));
         }
         film_ids.push(per_node);
+        let frame = Frame {
+            client: c as u16,
+            index: 0,
+            width: w,
+            height: h,
+            spp: r.spp,
+            films: 0,
+            sum: vec![[0.0; 3]; pixels as usize],
+            finished: 0,
+            rays: 0,
+            first: None,
+        };
+        let info = DataInfo { name: format!("frame{c}"), class: frame_class, size: Bytes(pixels * 36), merge_key: 0, tag: None };
+        frame_ids.push(rt.add_data(info, Arc::new(frame), &[film_homes[0]]));
     }
     let merge = |f: fn(Vec<Payload>) -> Payload| -> Option<kairos_runtime::data::MergeFn> { Some(Arc::new(f)) };
     let classes = Classes {
@@ -330,6 +364,7 @@ pub fn render_requests(
         shadows: rt.add_data_class(DataClass { name: "shadow-rays".into(), semantics: Semantics::Mergeable, merge: merge(queues::merge_shadows) }),
         splats: rt.add_data_class(DataClass { name: "splats".into(), semantics: Semantics::Mergeable, merge: merge(queues::merge_splats) }),
         tiles: rt.add_data_class(DataClass { name: "tile".into(), semantics: Semantics::Movable, merge: None }),
+        partials: rt.add_data_class(DataClass { name: "partial".into(), semantics: Semantics::Mergeable, merge: merge(queues::merge_partials) }),
     };
     let request_class = rt.add_data_class(DataClass { name: "image-request".into(), semantics: Semantics::Movable, merge: None });
     let scene_class = rt.add_data_class(DataClass { name: "block".into(), semantics: Semantics::Replicable, merge: None });
@@ -345,6 +380,7 @@ pub fn render_requests(
         kinds: Default::default(),
         block_ids: Default::default(),
         film_ids: film_ids.clone(),
+        frame_ids: frame_ids.clone(),
         node_slot,
         closed: (0..requests.len()).map(|_| parking_lot::Mutex::new(0)).collect(),
         tokens,
@@ -381,8 +417,8 @@ pub fn render_requests(
             source: name == "generate",
             name: name.into(),
             backends: backends.clone(),
-            // Only compose moves films (anchored): the films of a client meet for it.
-            gathers: name == "compose",
+            // Films never move (anchored): flushes send what they hold.
+            gathers: false,
             host: Arc::new(move |c: &mut JobCtx| f(&s, c)),
             cost: ExecParams { setup: Seconds(setup), per_byte },
         })
@@ -394,7 +430,8 @@ pub fn render_requests(
         shade: kind(&mut rt, "shade", Shared::shade, 2e-5, vec![per_ray * 0.5]),
         shadow: kind(&mut rt, "shadow", Shared::shadow, 2e-5, vec![0.0, per_ray * 0.5]),
         accumulate: kind(&mut rt, "accumulate", Shared::accumulate, 1e-5, vec![1e-10, 1e-8]),
-        compose: kind(&mut rt, "compose", Shared::compose, 1e-5, vec![1e-9]),
+        flush: kind(&mut rt, "flush", Shared::flush, 1e-5, vec![1e-9]),
+        compose: kind(&mut rt, "compose", Shared::compose, 1e-5, vec![1e-10, 1e-9]),
     };
     let _ = shared.kinds.set(kinds);
     for c in 0..requests.len() {
@@ -434,10 +471,10 @@ pub fn render_requests(
         }
     }
     let mut images = Vec::new();
-    for (c, films) in film_ids.iter().enumerate() {
-        let film = out.payload(films[0]).ok_or_else(|| RunError::Internal(format!("the film of client {c} is nowhere at the end of the run")))?;
-        let film = film.downcast_ref::<Film>().ok_or_else(|| RunError::Internal("a film block holds something else".into()))?;
-        let frame = film.frame.clone().ok_or_else(|| {
+    for (c, &id) in frame_ids.iter().enumerate() {
+        let frame = out.payload(id).ok_or_else(|| RunError::Internal(format!("the frame of client {c} is nowhere at the end of the run")))?;
+        let film = frame.downcast_ref::<Frame>().ok_or_else(|| RunError::Internal("a frame block holds something else".into()))?;
+        let frame = film.first.clone().ok_or_else(|| {
             RunError::Internal(format!(
                 "client {c}'s frame was never composed: {} of {} completion tokens arrived",
                 *shared.closed[c].lock(),

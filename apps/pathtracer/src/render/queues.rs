@@ -155,6 +155,35 @@ pub fn merge_shadows(parts: Vec<Payload>) -> Payload {
 pub fn merge_splats(parts: Vec<Payload>) -> Payload {
     merge_with::<Splats>(parts, Splats::append)
 }
+pub fn merge_partials(parts: Vec<Payload>) -> Payload {
+    merge_with::<Partial>(parts, Partial::append)
+}
+
+/// What one or more nodes' films of a client's frame held, on its way to compose: their
+/// sums, and how many films they are.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Partial {
+    pub sum: Vec<[f64; 3]>,
+    pub finished: u64,
+    pub rays: u64,
+    pub films: u32,
+}
+
+impl Partial {
+    fn append(&mut self, o: &Partial) {
+        if self.sum.is_empty() {
+            self.sum = vec![[0.0; 3]; o.sum.len()];
+        }
+        for (s, x) in self.sum.iter_mut().zip(&o.sum) {
+            for k in 0..3 {
+                s[k] += x[k];
+            }
+        }
+        self.finished += o.finished;
+        self.rays += o.rays;
+        self.films += o.films;
+    }
+}
 
 #[cfg(test)]
 mod tests {
