@@ -113,6 +113,10 @@ pub struct RenderArgs {
     /// `steady_rays_per_s` is measured after `--warmup`; images are each client's first frame.
     #[arg(long)]
     pub stream: Option<f64>,
+    /// On the virtual clock, planning's measured wall time is charged times this (0: planning
+    /// is free, to see a schedule's quality apart from its cost; 1: as measured here).
+    #[arg(long, default_value_t = 1.0)]
+    pub sched_time_scale: f64,
     /// With `--stream`: seconds at the start left out of `steady_rays_per_s`.
     #[arg(long, requires = "stream", default_value_t = 0.0)]
     pub warmup: f64,
@@ -405,6 +409,9 @@ fn check_render_args(a: &RenderArgs) -> Result<(), String> {
     if !(a.batch >= 0.0 && a.batch.is_finite()) {
         return Err(format!("--batch {}: give a factor of 0 (off) or more", a.batch));
     }
+    if !(a.sched_time_scale >= 0.0 && a.sched_time_scale.is_finite()) {
+        return Err(format!("--sched-time-scale {}: give a factor of 0 or more", a.sched_time_scale));
+    }
     if let Some(s) = a.stream
         && !(s > 0.0 && s.is_finite() && a.warmup >= 0.0 && a.warmup < s)
     {
@@ -497,6 +504,7 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
         RunOptions { clock, scheduler: a.scheduler.clone(), predict_depth: a.predict_depth, stand_in: a.stand_in.clone(), ..RunOptions::default() };
     opts.sched.horizon = Seconds(a.horizon);
     opts.sched.seed = a.seed;
+    opts.sched_time_scale = a.sched_time_scale;
     opts.sched.batch = a.batch;
     let t = std::time::Instant::now();
     let r = render_requests(view, blocks, requests, settings, &spec, registry, &opts);

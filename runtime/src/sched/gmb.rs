@@ -22,16 +22,17 @@ pub struct GmbConfig {
     /// that block joins it, until it is worth the fetch, its route is free, it ages, or
     /// nothing at all is planned. 0 turns the rule off (the paper's GMB).
     pub batch: f64,
-    /// A device takes a job only if no other device could finish it sooner (by the model:
-    /// that device's free time, the load-blind arrival of the job's inputs in its memory,
-    /// its exec time there); otherwise it leaves the job to the faster one, idle if it must.
-    /// Off: the paper's GMB, where the first free device takes the job that starts first.
+    /// The job GMB chose for the first free device runs on the device of the same node that
+    /// finishes it first (free time, inputs' arrival, exec time), which is that device
+    /// unless another is sooner. Off (the default, and the paper's GMB): the first free
+    /// device takes the job. Experimental (`gmb-eft`): on the paper's cluster it lifts one
+    /// node's steady throughput to HEFT's and collapses eight nodes' (sched/README.md).
     pub finish_guard: bool,
 }
 
 impl Default for GmbConfig {
     fn default() -> Self {
-        GmbConfig { horizon: Seconds(2.0), aging: None, route: RoutePolicy::Sdc, batch: 1.0, finish_guard: true }
+        GmbConfig { horizon: Seconds(2.0), aging: None, route: RoutePolicy::Sdc, batch: 1.0, finish_guard: false }
     }
 }
 
@@ -297,25 +298,36 @@ fn group_bound(ctx: &PlanCtx<'_>, groups: &mut Groups, bounds: &Bounds, gi: usiz
 }
 
 impl Gmb {
-    /// Whether some device other than `d` could finish group `gi` sooner than `d` (the
-    /// finish guard). Every place is judged by the same estimate, `d`'s own included: free
-    /// time, the inputs' load-blind arrival in its memory (exact where they are there
-    /// already), exec time there; so of all devices at least one, the best, never gives the
-    /// job up. Places whose memory cannot hold or admit the job, or that an anchored input
-    /// keeps it out of, do not count.
-    fn faster_elsewhere(&self, ctx: &PlanCtx<'_>, groups: &mut Groups, bounds: &Bounds, places: &Places, gi: usize, d: DevId) -> bool {
+    /// The device that finishes group `gi` first (finish-time placement), `d` unless another
+    /// one is sooner by more than float noise: judged first by each place's earliest-free
+    /// device in the window, the inputs' load-blind arrival in its memory (exact where they
+    /// are there already) and its exec time there; the winner's arrival is then routed
+    /// exactly and must still beat `d`'s exact finish, `d_finish`. Places whose memory
+    /// cannot hold or admit the job, or that an anchored input keeps it out of, do not count.
+    #[allow(clippy::too_many_arguments)]
+    fn finishes_first(
+        &self,
+        ctx: &mut PlanCtx<'_>,
+        groups: &mut Groups,
+        bounds: &Bounds,
+        places: &Places,
+        gi: usize,
+        d: DevId,
+        d_finish: Seconds,
+        limit: Seconds,
+    ) -> DevId {
         let (kind, rep, after, need) = {
             let g = &groups.list[gi];
             (g.kind, g.members[0], g.after, g.need)
         };
-        let (m, class) = (ctx.dcg.compute(d).memory, ctx.dcg.compute(d).class);
+        let mut best: Option<(Seconds, DevId, MemId, Seconds)> = None;
         let node = ctx.dcg.compute(d).node;
-        let exec = groups.list[gi].exec.entry(class.0).or_insert_with(|| ctx.exec_time(rep, class)).0;
-        let finish = ctx.device_free(d).max(after).max(group_bound(ctx, groups, bounds, gi, m).0) + exec;
         for (m, class, devs) in places.list.iter().filter(|p| ctx.dcg.memory(p.0).node == node) {
-            let Some(free) = devs.iter().filter(|&&o| o != d).map(|&o| ctx.device_free(o)).min() else { continue };
-            if free.max(after) >= finish
-                || !ctx.can_run(kind, devs[0])
+            let Some((free, o)) = devs.iter().filter(|&&o| o != d).map(|&o| (ctx.device_free(o), o)).min() else { continue };
+            let bar = best.map_or(d_finish, |b| b.0);
+            if free >= limit
+                || free.max(after) >= bar
+                || !ctx.can_run(kind, o)
                 || need > ctx.dcg.memory(*m).capacity
                 || !ctx.anchors_allow(rep, *m)
                 || !ctx.admits(rep, *m)
@@ -323,15 +335,20 @@ impl Gmb {
                 continue;
             }
             let exec = groups.list[gi].exec.entry(class.0).or_insert_with(|| ctx.exec_time(rep, *class)).0;
-            if free.max(after) + exec >= finish {
+            if free.max(after) + exec >= bar {
                 continue;
             }
             let (arrival, _) = group_bound(ctx, groups, bounds, gi, *m);
-            if free.max(after).max(arrival) + exec < finish {
-                return true;
+            let f = free.max(after).max(arrival) + exec;
+            if f < bar {
+                best = Some((f, o, *m, exec));
             }
         }
-        false
+        let Some((_, o, m, exec)) = best else { return d };
+        match ctx.inputs_arrival(rep, m, self.cfg.route) {
+            Some((t, _, _)) if ctx.device_free(o).max(after).max(t) + exec < d_finish - Seconds(1e-9) => o,
+            _ => d,
+        }
     }
 
     /// Scores group `gi` on device `d` with its inputs there at `arrival`, keeping the better
@@ -410,10 +427,6 @@ impl Scheduler for Gmb {
         }
         let bounds = Bounds::new(ctx);
         let places = Places::new(ctx);
-        // (memory, class, group) the finish guard gave up on, and from which free time on.
-        let mut given_up: HashMap<(MemId, crate::dcg::ClassId, usize), Seconds> = HashMap::default();
-        // What the guard left, for a round that would otherwise place nothing.
-        let mut left: Vec<(DevId, usize)> = Vec::new();
         let mut exhausted = vec![false; ndev];
         let mut deferred: Vec<(DevId, JobId)> = Vec::new();
         let mut small: Vec<Small> = Vec::new();
@@ -445,9 +458,6 @@ impl Scheduler for Gmb {
                     || !ctx.anchors_allow(g.members[0], m)
                     || !ctx.admits(g.members[0], m)
                 {
-                    continue;
-                }
-                if given_up.get(&(m, class, gi)).is_some_and(|&at| free >= at) {
                     continue;
                 }
                 let aged = ctx.now - g.oldest > aging;
@@ -564,25 +574,26 @@ impl Scheduler for Gmb {
                 deferred.push((d, groups.list[b.group].members[0]));
             }
             let best = best.filter(|b| b.aged || b.start < limit).map(|b| (b.aged, b.start, b.ratio, b.group));
-            let Some((aged, _, _, gi)) = best else {
+            let Some((_, start, _, gi)) = best else {
                 exhausted[d.index()] = true;
                 continue;
             };
-            // The finish guard: a device that cannot finish the job before another could
-            // leaves it to that one; it and the devices like it (same memory and class) that
-            // are free no sooner skip the group this round. A job that has aged is taken by
-            // whoever chose it: the faster device did not, for longer than the aging limit.
-            if self.cfg.finish_guard && !aged && self.faster_elsewhere(ctx, &mut groups, &bounds, &places, gi, d) {
-                given_up.insert((m, class, gi), free);
-                left.push((d, gi));
-                continue;
-            }
+            // Finish-time placement: GMB chose the job; it runs where it finishes first,
+            // which is this device unless another would finish it sooner (a GPU beside a CPU
+            // thread), so a slow device never takes work a faster one would finish first.
+            let target = if self.cfg.finish_guard {
+                let rep = groups.list[gi].members[0];
+                let exec = groups.list[gi].exec.entry(class.0).or_insert_with(|| ctx.exec_time(rep, class)).0;
+                self.finishes_first(ctx, &mut groups, &bounds, &places, gi, d, start + exec, limit)
+            } else {
+                d
+            };
             let j = groups.list[gi].members[0];
-            match ctx.place(j, d, self.cfg.route) {
+            match ctx.place(j, target, self.cfg.route) {
                 Ok(_) => {}
                 Err(PlaceError::Unreachable { .. }) => {
                     // Room or path vanished since the estimate: try this device again later.
-                    exhausted[d.index()] = true;
+                    exhausted[target.index()] = true;
                     continue;
                 }
                 Err(e) => return Err(e),
@@ -606,22 +617,6 @@ impl Scheduler for Gmb {
             // Another device whose memory just changed may now have work it did not before.
             if !change.blocks.is_empty() {
                 exhausted.iter_mut().for_each(|e| *e = false);
-                given_up.clear();
-            }
-        }
-        // Left to a faster device that the round did not reach (its timeline ran past the
-        // window, or the estimate was optimistic): if nothing else is planned and every
-        // device is idle, the first device that gave the job up takes it after all.
-        if ctx.placed.is_empty() && (0..ndev).all(|i| ctx.device_free(DevId(i as u32)) <= ctx.now) {
-            for (d, gi) in left {
-                let Some(&j) = groups.list[gi].members.first() else { continue };
-                if ctx.jobs.get(j).state != crate::job::JobState::Queued {
-                    continue;
-                }
-                match ctx.place(j, d, self.cfg.route) {
-                    Ok(_) | Err(PlaceError::Unreachable { .. }) => {}
-                    Err(e) => return Err(e),
-                }
             }
         }
         if ctx.placed.is_empty() {

@@ -79,6 +79,9 @@ pub fn register(r: &mut crate::backend::Registry) {
     r.add_scheduler("gmb-unbatched", "GMB without the batch rule: every fetch is planned when its job is", |o| {
         Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: 0.0, ..GmbConfig::default() }))
     });
+    r.add_scheduler("gmb-eft", "experimental: GMB whose chosen job runs on the node's device that finishes it first", |o| {
+        Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: o.batch, finish_guard: true, ..GmbConfig::default() }))
+    });
     r.add_scheduler("gmb-paper", "GMB as Sec. 4.2-4.3 write it: the first free device takes the job that starts first, no batch rule", |o| {
         Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: 0.0, finish_guard: false, ..GmbConfig::default() }))
     });

@@ -92,6 +92,9 @@ pub struct ExperimentSpec {
     pub stream: Option<f64>,
     #[serde(default)]
     pub warmup: f64,
+    /// Planning's wall time is charged to the virtual clock times this (default 1).
+    #[serde(default = "one_f64")]
+    pub sched_time_scale: f64,
     pub sweep: Sweep,
     #[serde(default)]
     pub conditions: Vec<Condition>,
@@ -410,6 +413,7 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
                     let base = point.cluster.as_ref().unwrap_or(&cluster);
                     let mut opts = RunOptions { clock, scheduler: sched.clone(), stand_in: spec.stand_in.clone(), ..RunOptions::default() };
                     opts.sched.horizon = Seconds(spec.horizon);
+                    opts.sched_time_scale = spec.sched_time_scale;
                     let (mut spp, mut clients) = (spec.spp, clients);
                     match spec.sweep.param.as_str() {
                         "horizon" => opts.sched.horizon = Seconds(point.value),

@@ -281,7 +281,16 @@ mod tests {
     use super::*;
 
     fn kinds() -> Kinds {
-        Kinds { image_request: KindId(0), generate: KindId(1), intersect: KindId(2), shade: KindId(3), shadow: KindId(4), accumulate: KindId(5), flush: KindId(6), compose: KindId(7) }
+        Kinds {
+            image_request: KindId(0),
+            generate: KindId(1),
+            intersect: KindId(2),
+            shade: KindId(3),
+            shadow: KindId(4),
+            accumulate: KindId(5),
+            flush: KindId(6),
+            compose: KindId(7),
+        }
     }
 
     /// Three unit blocks in a row along x; the middle one touches both others.
