@@ -23,6 +23,10 @@ use std::time::Instant;
 /// mergeable input of the same class and key in the same memory.
 type MergeKey = (KindId, Vec<DataId>, usize, u16, u64, MemId);
 
+/// How far down a channel's planned transfers the executor looks for one that is ready
+/// when the first is not (see `start_ready`).
+const CHANNEL_LOOKAHEAD: usize = 8;
+
 pub(crate) struct Executor<'a> {
     pub dcg: &'a Dcg,
     pub kinds: &'a [JobKind],
@@ -381,17 +385,23 @@ impl<'a> Executor<'a> {
             if self.running_chan[c].is_some() {
                 continue;
             }
-            let Some(Task::Transfer(x)) = self.sched.channels[c].next() else { continue };
+            // A channel carries its planned transfers in order, except that one whose inputs
+            // are late (an earlier hop still under way, a block not yet written) does not hold
+            // up those behind it that are ready: it is passed, within a short look-ahead,
+            // when they fit beside the room every earlier claim keeps.
+            let Some(x) = self.sched.channels[c]
+                .pending()
+                .iter()
+                .take(CHANNEL_LOOKAHEAD)
+                .filter_map(|e| if let Task::Transfer(x) = e.1 { Some(x) } else { None })
+                .filter(|&x| self.sched.transfers[x as usize].state == TaskState::Planned)
+                .find(|&x| self.transfer_can_start(x, now))
+            else {
+                continue;
+            };
             let t = &self.sched.transfers[x as usize];
-            if !self.deps_done(&t.deps) || self.not_before.get(&Task::Transfer(x)).is_some_and(|&w| w > now) {
-                continue;
-            }
             let ch = self.dcg.channel(t.chan);
-            // Room must really be there: victims leave when their last reader finishes.
             let claim = (t.at.start, Task::Transfer(x));
-            if !self.room_granted(ch.to, claim, t.size) {
-                continue;
-            }
             self.claims[ch.to.index()].remove(&claim);
             let Some(payload) = self.stores[ch.from.index()].get(t.data) else {
                 return Err(RunError::Internal(format!("T-job {x} on {} started without {:?} at its source", ch.name, t.data)));
@@ -408,6 +418,29 @@ impl<'a> Executor<'a> {
     /// Whether `claim` is the earliest pending claim on `m` and `size` more bytes fit now.
     fn room_granted(&self, m: MemId, claim: (Seconds, Task), size: Bytes) -> bool {
         self.claims[m.index()].first() == Some(&claim) && self.sched.present[m.index()] + size.0 <= self.dcg.memory(m).capacity.0
+    }
+
+    /// Whether planned transfer `x` may start now: its dependencies are done, no planning
+    /// charge holds it, and room is there for it, first in line or (passing earlier claims)
+    /// beside everything the earlier claims on its destination will need.
+    fn transfer_can_start(&self, x: u32, now: Seconds) -> bool {
+        let t = &self.sched.transfers[x as usize];
+        if !self.deps_done(&t.deps) || self.not_before.get(&Task::Transfer(x)).is_some_and(|&w| w > now) {
+            return false;
+        }
+        let to = self.dcg.channel(t.chan).to;
+        let claim = (t.at.start, Task::Transfer(x));
+        if self.room_granted(to, claim, t.size) {
+            return true;
+        }
+        let earlier: u64 = self.claims[to.index()]
+            .range(..claim)
+            .map(|(_, task)| match *task {
+                Task::Exec(e) => self.sched.execs[e as usize].reserve.0,
+                Task::Transfer(y) => self.sched.transfers[y as usize].size.0,
+            })
+            .sum();
+        self.claims[to.index()].contains(&claim) && self.sched.present[to.index()] + earlier + t.size.0 <= self.dcg.memory(to).capacity.0
     }
 
     fn deps_done(&self, deps: &[Task]) -> bool {
@@ -768,7 +801,7 @@ impl<'a> Executor<'a> {
         self.running_chan[t.chan.index()] = None;
         self.sched.transfers[x as usize].state = TaskState::Done;
         self.sched.transfers[x as usize].actual = Some(Interval::new(started, ended));
-        self.sched.channels[t.chan.index()].finish_next(Task::Transfer(x), ended);
+        self.sched.channels[t.chan.index()].finish(Task::Transfer(x), ended);
         for l in &ch.links {
             self.sched.links[l.index()].finish(Task::Transfer(x), ended);
             self.link_bytes[l.index()] += t.size.0;
