@@ -311,7 +311,7 @@ fn plan_batch(batch: f64, worth: bool, cheap: bool) -> (Vec<JobId>, JobId, JobId
     let mut submit = |k: u16, x| jobs.submit(JobSpec { kind: KindId(k), inputs: vec![x], ..Default::default() }, None, false, Seconds::ZERO);
     let ja = if worth { submit(0, a) } else { JobId(u64::MAX) };
     let jb = if cheap { submit(1, bb) } else { JobId(u64::MAX) };
-    let runnable = vec![vec![true], vec![true]];
+    let runnable = vec![vec![true, true]];
     let mut ctx = PlanCtx::new(Seconds::ZERO, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
     Gmb::new(GmbConfig { horizon: Seconds(10.0), batch, ..GmbConfig::default() }).plan(&mut ctx).unwrap();
     sched.validate(&dcg, &|_, _| true).unwrap();
@@ -444,4 +444,60 @@ fn anchored_blocks_stay_and_only_gathering_jobs_move_them() {
         let total = *out.payload(here).unwrap().downcast_ref::<u64>().unwrap();
         assert_eq!(total, 130, "{sched}: the gathering job saw both films ({done:?})");
     }
+}
+
+/// A slow CPU thread free now and a GPU (50× faster, behind PCIe) busy for a while: the job
+/// GMB chooses for the CPU runs on the GPU, which finishes it first; GMB as the paper writes
+/// it (`finish_guard` off) gives it to the first free device.
+fn plan_cpu_and_gpu(finish_guard: bool, gpu_busy: f64) -> (String, Seconds) {
+    let mut b = DcgBuilder::default();
+    let ram = b.memory("ram", "host", Bytes(1 << 34));
+    let vram = b.memory("vram", "gpu", Bytes(1 << 34));
+    b.channel(ram, vram, Seconds(1e-5), BytesPerSec(10e9));
+    b.compute("cpu", "cpu", "core", ram);
+    b.compute("gpu", "cpu", "titan", vram);
+    let dcg = b.build();
+    let mut data = DataTable::default();
+    let class = data.add_class(DataClass { name: "q".into(), semantics: Semantics::Movable, merge: None });
+    let q = data.add(DataInfo { name: "q".into(), class, size: Bytes(10_000_000), merge_key: 0, tag: None });
+    // The GPU's earlier work takes `gpu_busy` seconds there (the titan's model below).
+    let busy_bytes = ((gpu_busy - 1e-4) / 2e-9) as u64;
+    let busy = data.add(DataInfo { name: "busy".into(), class, size: Bytes(busy_bytes), merge_key: 0, tag: None });
+    let kinds = vec![JobKind {
+        source: false,
+        name: "k".into(),
+        backends: vec!["cpu".into()],
+        gathers: false,
+        host: Arc::new(|_| Ok(())),
+        cost: ExecParams { setup: Seconds(1e-4), per_byte: vec![1e-7] },
+    }];
+    let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
+    let (core, titan) = (dcg.class_id("core").unwrap(), dcg.class_id("titan").unwrap());
+    model.set_exec(core, KindId(0), ExecParams { setup: Seconds(1e-4), per_byte: vec![1e-7] });
+    model.set_exec(titan, KindId(0), ExecParams { setup: Seconds(1e-4), per_byte: vec![2e-9] });
+    let mut sched = Schedule::new(&dcg);
+    sched.place_initial(ram, q, data.size(q), false, Seconds::ZERO).unwrap();
+    sched.place_initial(vram, busy, data.size(busy), false, Seconds::ZERO).unwrap();
+    let mut jobs = kairos_runtime::job::JobTable::default();
+    let warm = jobs.submit(JobSpec { kind: KindId(0), inputs: vec![busy], ..Default::default() }, None, false, Seconds::ZERO);
+    let runnable = vec![vec![true, true]];
+    {
+        let mut ctx = PlanCtx::new(Seconds::ZERO, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
+        ctx.place(warm, DevId(1), kairos_runtime::route::RoutePolicy::Sdc).unwrap();
+    }
+    let j = jobs.submit(JobSpec { kind: KindId(0), inputs: vec![q], ..Default::default() }, None, false, Seconds::ZERO);
+    let mut ctx = PlanCtx::new(Seconds::ZERO, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
+    Gmb::new(GmbConfig { horizon: Seconds(10.0), batch: 0.0, finish_guard, ..GmbConfig::default() }).plan(&mut ctx).unwrap();
+    let e = sched.execs.iter().find(|e| e.jobs[0] == j).expect("the job was planned");
+    (dcg.compute(e.device).name.clone(), e.at.end)
+}
+
+#[test]
+fn gmb_places_the_chosen_job_where_it_finishes_first() {
+    // The CPU needs 1 s; the GPU, busy 0.1 s more, finishes by about 0.12 s.
+    let (on, end) = plan_cpu_and_gpu(true, 0.1);
+    assert_eq!(on, "gpu", "finishes at {end:?}");
+    assert_eq!(plan_cpu_and_gpu(false, 0.1).0, "cpu", "the paper's GMB: the first free device takes it");
+    // Busy for 5 s, the GPU would finish later than the CPU: the CPU keeps it.
+    assert_eq!(plan_cpu_and_gpu(true, 5.0).0, "cpu");
 }

@@ -324,3 +324,19 @@ fn a_budget_sweep_reads_the_disk_and_relates_to_in_core() {
     assert!(svg.contains("gmb in core"), "the in-core run is drawn for reference");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Every experiment file the project ships reads (`kairos experiment` would refuse a broken
+/// one only after the runs before it).
+#[test]
+fn every_shipped_experiment_file_reads() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../specs/experiments");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            kairos_pathtracer::experiment::load(&p).unwrap_or_else(|e| panic!("{e}"));
+            n += 1;
+        }
+    }
+    assert!(n >= 9, "{n} experiment files in {}", dir.display());
+}

@@ -24,15 +24,14 @@ pub struct GmbConfig {
     pub batch: f64,
     /// The job GMB chose for the first free device runs on the device of the same node that
     /// finishes it first (free time, inputs' arrival, exec time), which is that device
-    /// unless another is sooner. Off (the default, and the paper's GMB): the first free
-    /// device takes the job. Experimental (`gmb-eft`): on the paper's cluster it lifts one
-    /// node's steady throughput to HEFT's and collapses eight nodes' (sched/README.md).
+    /// unless another is sooner (on by default; README.md "Variants"). Off (`gmb-paper`):
+    /// the first free device takes the job, as Sec. 4.2 writes it.
     pub finish_guard: bool,
 }
 
 impl Default for GmbConfig {
     fn default() -> Self {
-        GmbConfig { horizon: Seconds(2.0), aging: None, route: RoutePolicy::Sdc, batch: 1.0, finish_guard: false }
+        GmbConfig { horizon: Seconds(2.0), aging: None, route: RoutePolicy::Sdc, batch: 1.0, finish_guard: true }
     }
 }
 

@@ -73,14 +73,13 @@ pub type SchedulerFactory = fn(&SchedOptions) -> Box<dyn Scheduler>;
 
 /// Registers the schedulers of this crate.
 pub fn register(r: &mut crate::backend::Registry) {
-    r.add_scheduler("gmb", "Greedy Makespan Balancing with SDC routing (Son & Yoon, HPG 2017)", |o| {
-        Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: o.batch, ..GmbConfig::default() }))
-    });
-    r.add_scheduler("gmb-unbatched", "GMB without the batch rule: every fetch is planned when its job is", |o| {
+    r.add_scheduler(
+        "gmb",
+        "Greedy Makespan Balancing with SDC routing (Son & Yoon, HPG 2017), each chosen job on the node's device that finishes it first",
+        |o| Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: o.batch, ..GmbConfig::default() })),
+    );
+    r.add_scheduler("gmb-unbatched", "gmb without the batch rule: every fetch is planned when its job is", |o| {
         Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: 0.0, ..GmbConfig::default() }))
-    });
-    r.add_scheduler("gmb-eft", "experimental: GMB whose chosen job runs on the node's device that finishes it first", |o| {
-        Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: o.batch, finish_guard: true, ..GmbConfig::default() }))
     });
     r.add_scheduler("gmb-paper", "GMB as Sec. 4.2-4.3 write it: the first free device takes the job that starts first, no batch rule", |o| {
         Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: 0.0, finish_guard: false, ..GmbConfig::default() }))
