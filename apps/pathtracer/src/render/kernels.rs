@@ -604,10 +604,9 @@ impl Shared {
     /// client.
     pub fn compose(&self, ctx: &mut JobCtx) -> Result<(), String> {
         let mut frame = ctx.input::<Frame>(0).clone();
-        let part = ctx.input::<Partial>(1);
-        frame.add(part);
+        frame.acc.append(ctx.input::<Partial>(1));
         ctx.consume(1);
-        if frame.films < self.film_ids[frame.client as usize].len() as u32 {
+        if frame.acc.films < self.film_ids[frame.client as usize].len() as u32 {
             ctx.replace(0, Arc::new(frame));
             return Ok(());
         }
@@ -615,13 +614,13 @@ impl Shared {
         {
             let mut st = self.stats.lock();
             st.frames_completed += 1;
-            st.samples_requested += frame.sum.len() as u64 * frame.spp as u64;
-            st.samples_accumulated += frame.finished;
-            st.rays += frame.rays;
+            st.samples_requested += frame.acc.sum.len() as u64 * frame.spp as u64;
+            st.samples_accumulated += frame.acc.finished;
+            st.rays += frame.acc.rays;
         }
         if frame.first.is_none() {
             let k = 1.0 / frame.spp.max(1) as f64;
-            frame.first = Some(frame.sum.iter().map(|s| [(s[0] * k) as f32, (s[1] * k) as f32, (s[2] * k) as f32]).collect());
+            frame.first = Some(frame.acc.sum.iter().map(|s| [(s[0] * k) as f32, (s[1] * k) as f32, (s[2] * k) as f32]).collect());
         }
         frame.clear_for(index + 1);
         ctx.replace(0, Arc::new(frame));

@@ -113,8 +113,8 @@ impl Film {
     }
 }
 
-/// A client's frame as compose builds it: the films' sums added in as they come, how many
-/// films are in, and the first frame composed (the client's image).
+/// A client's frame as compose builds it: the films' sums added in as they come (with how
+/// many films are in), and the first frame composed (the client's image).
 #[derive(Clone, Debug)]
 pub struct Frame {
     pub client: u16,
@@ -123,27 +123,14 @@ pub struct Frame {
     pub width: u32,
     pub height: u32,
     pub spp: u32,
-    pub films: u32,
-    pub sum: Vec<[f64; 3]>,
-    pub finished: u64,
-    pub rays: u64,
+    pub acc: queues::Partial,
     pub first: Option<Vec<[f32; 3]>>,
 }
 
 impl Frame {
-    fn add(&mut self, p: &queues::Partial) {
-        for (s, x) in self.sum.iter_mut().zip(&p.sum) {
-            for k in 0..3 {
-                s[k] += x[k];
-            }
-        }
-        self.finished += p.finished;
-        self.rays += p.rays;
-        self.films += p.films;
-    }
     fn clear_for(&mut self, index: u32) {
-        self.sum.iter_mut().for_each(|s| *s = [0.0; 3]);
-        (self.finished, self.rays, self.films, self.index) = (0, 0, 0, index);
+        self.acc = queues::Partial { sum: vec![[0.0; 3]; self.acc.sum.len()], ..Default::default() };
+        self.index = index;
     }
 }
 
@@ -348,10 +335,7 @@ pub fn render_requests(
             width: w,
             height: h,
             spp: r.spp,
-            films: 0,
-            sum: vec![[0.0; 3]; pixels as usize],
-            finished: 0,
-            rays: 0,
+            acc: queues::Partial { sum: vec![[0.0; 3]; pixels as usize], ..Default::default() },
             first: None,
         };
         let info = DataInfo { name: format!("frame{c}"), class: frame_class, size: Bytes(pixels * 36), merge_key: 0, tag: None };

@@ -170,7 +170,7 @@ pub struct Partial {
 }
 
 impl Partial {
-    fn append(&mut self, o: &Partial) {
+    pub fn append(&mut self, o: &Partial) {
         if self.sum.is_empty() {
             self.sum = vec![[0.0; 3]; o.sum.len()];
         }
