@@ -311,7 +311,8 @@ fn plan_batch(batch: f64, worth: bool, cheap: bool) -> (Vec<JobId>, JobId, JobId
     let mut submit = |k: u16, x| jobs.submit(JobSpec { kind: KindId(k), inputs: vec![x], ..Default::default() }, None, false, Seconds::ZERO);
     let ja = if worth { submit(0, a) } else { JobId(u64::MAX) };
     let jb = if cheap { submit(1, bb) } else { JobId(u64::MAX) };
-    let runnable = vec![vec![true, true]];
+    // By kind, then by device: two kinds, one device.
+    let runnable = vec![vec![true], vec![true]];
     let mut ctx = PlanCtx::new(Seconds::ZERO, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
     Gmb::new(GmbConfig { horizon: Seconds(10.0), batch, ..GmbConfig::default() }).plan(&mut ctx).unwrap();
     sched.validate(&dcg, &|_, _| true).unwrap();
