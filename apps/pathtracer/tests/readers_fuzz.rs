@@ -5,8 +5,9 @@
 //! Each reader must return (an error or a result), and what a mesh reader accepts must
 //! survive the rest of the way: blocks, BVHs and rays traced through them.
 //!
-//! `PROPTEST_CASES` sets the cases per reader (default 256); the closing note of issue 11
-//! gives the counts run.
+//! `PROPTEST_CASES` sets the cases per reader (default 256), `PROPTEST_RNG_SEED` another
+//! seed than the fixed one CI uses; the closing note of issue 11 gives the counts run. Run
+//! it in the debug profile too: its overflow checks catch sums a file can overflow.
 
 use glam::Vec3;
 use kairos_pathtracer::mesh::{Mesh, gltf, obj, ply};
@@ -378,7 +379,12 @@ fn block0() -> Vec<u8> {
 fn fuzz<S: Strategy>(name: &str, inputs: S, read: impl Fn(S::Value) -> bool) {
     let accepted = std::sync::atomic::AtomicUsize::new(0);
     let cases = std::sync::atomic::AtomicUsize::new(0);
-    let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig { failure_persistence: None, ..ProptestConfig::default() });
+    // A fixed seed unless PROPTEST_RNG_SEED names another: CI runs the same inputs every
+    // time, and a long run with other seeds looks further.
+    let seeded = std::env::var("PROPTEST_RNG_SEED").is_ok();
+    let config = ProptestConfig { failure_persistence: None, ..ProptestConfig::default() };
+    let config = if seeded { config } else { ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(11), ..config } };
+    let mut runner = proptest::test_runner::TestRunner::new(config);
     runner
         .run(&inputs, |v| {
             cases.fetch_add(1, std::sync::atomic::Ordering::Relaxed);

@@ -10,6 +10,9 @@ use toml::Spanned;
 /// node has, and few enough that a typo cannot exhaust memory.
 const MAX_COUNT: u32 = 4096;
 
+/// The largest capacity one memory may declare (1 EiB).
+const MAX_CAPACITY: Bytes = Bytes(1 << 60);
+
 struct Ctx<'a> {
     source: &'a SpecSource,
     registry: &'a Registry,
@@ -82,6 +85,14 @@ pub(super) fn resolve(raw: RawSpec, source: SpecSource, registry: &Registry) -> 
             cx.check_backend(Role::Memory, &m.kind)?;
             if m.capacity == Bytes::ZERO {
                 return Err(cx.err(&mspan, format!("memory `{name}.{mname}` has zero capacity"), "give it a capacity such as \"8 GiB\""));
+            }
+            // Capacities are summed (per node, per cluster, in plans): kept far from u64's end.
+            if m.capacity > MAX_CAPACITY {
+                return Err(cx.err(
+                    &mspan,
+                    format!("memory `{name}.{mname}` has a capacity of {}, more than {MAX_CAPACITY}", m.capacity),
+                    "give it a real capacity such as \"8 GiB\"",
+                ));
             }
             mems.insert(mname.clone(), memories.len());
             memories.push(MemorySpec {
