@@ -79,7 +79,7 @@ impl Manifest {
 
     /// A human summary (`kairos scene info`).
     pub fn summary(&self) -> String {
-        let total: u64 = self.blocks.iter().map(|b| b.file_bytes).sum();
+        let total = self.blocks.iter().fold(0u64, |a, b| a.saturating_add(b.file_bytes));
         let mut s = format!(
             "{FORMAT} v{}: {} triangles in {} blocks, {:.1} MiB on disk, {} materials, {} emitting triangles\nsource: {}\n",
             self.version,
@@ -234,7 +234,17 @@ pub fn open(dir: &Path) -> Result<Manifest, InputError> {
             "rebuild the store with this kairos's `kairos scene build`",
         ));
     }
-    if m.blocks.is_empty() || m.blocks.iter().map(|b| b.triangles).sum::<u64>() != m.triangles {
+    // Sizes are summed and scaled downstream: none may be near u64's end.
+    if let Some((i, b)) = m.blocks.iter().enumerate().find(|(_, b)| b.bytes > 1 << 60 || b.file_bytes > 1 << 60) {
+        return Err(InputError::new(
+            &path,
+            format!("blocks[{i}]"),
+            format!("a block of {} bytes ({} on disk)", b.bytes, b.file_bytes),
+            "rebuild the store",
+        ));
+    }
+    let counted = m.blocks.iter().try_fold(0u64, |a, b| a.checked_add(b.triangles));
+    if m.blocks.is_empty() || counted != Some(m.triangles) {
         return Err(InputError::new(&path, "blocks", "the blocks do not hold the scene's triangles", "rebuild the store"));
     }
     Ok(m)

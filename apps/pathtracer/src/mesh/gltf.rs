@@ -228,6 +228,10 @@ fn check_accessor(path: &Path, place: &str, a: &gltf::Accessor, buffers: &[Vec<u
         return Err(bad(path, place, format!("accessor {} is sparse", a.index()), "re-export without sparse accessors"));
     }
     let view = a.view().ok_or_else(|| bad(path, place, format!("accessor {} has no buffer view", a.index()), "re-export the file"))?;
+    // gltf's reader computes `count - 1`: an empty accessor is refused here.
+    if a.count() == 0 {
+        return Err(bad(path, place, format!("accessor {} is empty", a.index()), "give the primitive vertices and indices, or remove it"));
+    }
     let elem = a.size();
     let stride = view.stride().unwrap_or(elem);
     if stride < elem {
