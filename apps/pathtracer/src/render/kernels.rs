@@ -409,6 +409,8 @@ impl Shared {
             uniform(seed, r.pixel, r.sample, r.depth, 11),
             uniform(seed, r.pixel, r.sample, r.depth, 12),
         );
+        // Shadow rays (and the bounce) leave from just off the surface.
+        let origin = x + ns * EPS;
         let env_share = self.lights.environment_share();
         let to_env = env_share >= 1.0 || (env_share > 0.0 && uniform(seed, r.pixel, r.sample, r.depth, 13) < env_share);
         let light = if to_env {
@@ -429,14 +431,12 @@ impl Shared {
                 (cos_x > 0.0 && cos_l > 0.0 && d2 > 0.0).then(|| {
                     let light_pdf = (1.0 - env_share) * d2 / (lights_area * cos_l);
                     let w = power_heuristic(light_pdf, cos_x / PI);
-                    let origin = x + ns * EPS;
                     let dist = (p - origin).length();
                     ((p - origin) / dist, dist * (1.0 - 1e-4), r.throughput * mat.albedo * (1.0 / PI) * le * (cos_x / light_pdf * w))
                 })
             })
         };
         if let Some((dir, tmax, contribution)) = light {
-            let origin = x + ns * EPS;
             splats.rays += 1;
             match self.top.next(origin, dir, tmax, None) {
                 None => {
@@ -467,7 +467,6 @@ impl Shared {
         if throughput.max_element() <= 0.0 {
             return false;
         }
-        let origin = x + ns * EPS;
         splats.rays += 1;
         let bsdf_pdf = ns.dot(dir).max(0.0) / PI;
         let Some((at_entry, at_block)) = self.top.next(origin, dir, f32::INFINITY, None) else {
