@@ -75,3 +75,52 @@ fn a_device_that_slows_down_mid_run_gets_less_work() {
     let starved = run(0.0, RunOptions { faults, ..exact() });
     assert!(starved.makespan_s > 10.0 * base.makespan_s, "{} vs {}", starved.makespan_s, base.makespan_s);
 }
+
+/// GMB that records when each round starts and how long its own planning took.
+#[derive(Debug)]
+struct Recording(sched::Gmb);
+
+static ROUNDS: parking_lot::Mutex<Vec<(Seconds, f64)>> = parking_lot::Mutex::new(Vec::new());
+
+impl sched::Scheduler for Recording {
+    fn name(&self) -> &str {
+        "recording"
+    }
+    fn plan(&mut self, ctx: &mut sched::PlanCtx<'_>) -> Result<(), sched::PlaceError> {
+        let t0 = std::time::Instant::now();
+        let now = ctx.now;
+        let r = self.0.plan(ctx);
+        ROUNDS.lock().push((now, t0.elapsed().as_secs_f64()));
+        r
+    }
+}
+
+/// One planner: a round starts only when the previous round's charge has ended (work that
+/// arrived meanwhile waits for it), so no two rounds overlap on the virtual clock.
+#[test]
+fn a_round_starts_when_the_previous_ones_charge_has_ended() {
+    const SCALE: f64 = 1000.0;
+    let mut reg = Registry::new();
+    for (r, n) in [(Role::Memory, "disk"), (Role::Memory, "host"), (Role::Compute, "cpu"), (Role::Channel, "disk")] {
+        reg.add_known(r, n, "test");
+    }
+    reg.add_scheduler("recording", "gmb, recorded", |o| {
+        Box::new(Recording(sched::Gmb::new(sched::GmbConfig { horizon: o.horizon, ..Default::default() })))
+    });
+    let spec = ClusterSpec::parse(&SPEC.replace("NOISE", "0").replace("count = 3", "count = 16"), "clock.toml".as_ref(), &reg).unwrap();
+    let mut rt = Runtime::new(&spec);
+    let disk = rt.dcg().find_memory("n.disk").unwrap();
+    let w = ray_workload(&mut rt, &[1_000_000; 12], &[disk; 12], 20_000, 3, &["cpu"]);
+    let mut opts = RunOptions { scheduler: "recording".into(), sched_time_scale: SCALE, validate: true, ..Default::default() };
+    // A short horizon: devices run dry one by one, while a round is being charged.
+    opts.sched.horizon = Seconds(1e-3);
+    let out = rt.run(&reg, &opts).unwrap();
+    w.check().unwrap();
+    let rounds = ROUNDS.lock().clone();
+    assert!(rounds.len() > 3, "{} rounds", rounds.len());
+    for p in rounds.windows(2) {
+        let ((t0, wall), (t1, _)) = (p[0], p[1]);
+        assert!(t1.0 >= t0.0 + wall * SCALE * (1.0 - 1e-9), "a round at {t1:?} while the one of {t0:?} was charged for {} s", wall * SCALE);
+    }
+    assert!(out.report.scheduler_s * SCALE <= out.report.makespan_s * (1.0 + 1e-9));
+}

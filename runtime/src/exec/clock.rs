@@ -49,6 +49,14 @@ pub trait Clock {
     /// Charges planning that took `wall` on this machine; returns the time work planned in
     /// it may start. Rounds are charged one after another (one planner), never overlapping.
     fn charge(&mut self, wall: Duration) -> Seconds;
+    /// What planning that took `wall` here costs on this clock.
+    fn planning_cost(&self, wall: Duration) -> Seconds {
+        Seconds(wall.as_secs_f64())
+    }
+    /// When the planner is done with the rounds charged so far (now, or earlier, when idle).
+    fn planner_free(&self) -> Seconds {
+        self.now()
+    }
     fn name(&self) -> &'static str;
     /// Applies a fault to the ground truth. Only the virtual clock can.
     fn inject(&mut self, _dcg: &Dcg, _fault: &crate::runtime::Fault) {}
@@ -220,6 +228,12 @@ impl Clock for VirtualClock {
         let start = if self.planner_free > self.now { self.planner_free } else { self.now };
         self.planner_free = start + Seconds(wall.as_secs_f64() * self.wall_scale);
         self.planner_free
+    }
+    fn planner_free(&self) -> Seconds {
+        self.planner_free
+    }
+    fn planning_cost(&self, wall: Duration) -> Seconds {
+        Seconds(wall.as_secs_f64() * self.wall_scale)
     }
     fn name(&self) -> &'static str {
         "virtual"

@@ -69,6 +69,13 @@ pub(crate) struct Executor<'a> {
     /// Per memory, E-job reads of replicable blocks, and those that were misses.
     reads: Vec<(u64, u64)>,
     dirty: bool,
+    /// Devices the last round left without work while jobs stayed queued: they do not call
+    /// for a round (see the scheduler module's docs).
+    declined: Vec<bool>,
+    /// When the planner is free for the round that something is waiting for.
+    plan_wake: Option<Seconds>,
+    /// What a planning round costs, a moving average of the recent rounds as charged.
+    round_cost: Seconds,
 }
 
 impl<'a> Executor<'a> {
@@ -135,6 +142,9 @@ impl<'a> Executor<'a> {
             fetched: HashSet::new(),
             reads: vec![(0, 0); dcg.memories().len()],
             dirty: true,
+            declined: vec![false; dcg.computes().len()],
+            plan_wake: None,
+            round_cost: Seconds::ZERO,
         }
     }
 
@@ -150,8 +160,15 @@ impl<'a> Executor<'a> {
         self.faults.sort_by_key(|a| a.0);
         loop {
             self.apply_faults();
+            // One planner: a round starts when the previous one's charge has ended, and
+            // then plans everything that changed meanwhile.
             if self.dirty && self.wants_plan() {
-                self.plan_round()?;
+                if self.clock.planner_free() > self.clock.now() {
+                    self.plan_wake = Some(self.clock.planner_free());
+                } else {
+                    self.plan_wake = None;
+                    self.plan_round()?;
+                }
             }
             self.start_ready()?;
             if self.finished() {
@@ -197,7 +214,14 @@ impl<'a> Executor<'a> {
     }
 
     fn wants_plan(&self) -> bool {
-        !self.jobs.queue().is_empty() && self.sched.devices.iter().enumerate().any(|(i, tl)| tl.idle() && self.running_dev[i].is_none())
+        !self.jobs.queue().is_empty() && (0..self.sched.devices.len()).any(|i| !self.declined[i] && self.hungry(i))
+    }
+
+    /// Device `i` has no planned work left, or, for a scheduler that plans ahead, less than
+    /// two rounds of planning take.
+    fn hungry(&self, i: usize) -> bool {
+        let tl = &self.sched.devices[i];
+        if self.scheduler.plans_ahead() { tl.end() < self.clock.now() + self.round_cost * 2.0 } else { tl.idle() && self.running_dev[i].is_none() }
     }
 
     fn finished(&self) -> bool {
@@ -240,7 +264,8 @@ impl<'a> Executor<'a> {
         let now = self.clock.now();
         let fault = self.faults.first().map(|f| f.0).filter(|&t| t > now);
         let planned = self.wakes.range((std::ops::Bound::Excluded(now), std::ops::Bound::Unbounded)).next().map(|(t, _)| *t);
-        planned.into_iter().chain(fault).min()
+        let plan = self.plan_wake.filter(|&t| t > now);
+        planned.into_iter().chain(fault).chain(plan).min()
     }
 
     fn plan_round(&mut self) -> Result<(), RunError> {
@@ -278,6 +303,11 @@ impl<'a> Executor<'a> {
             self.claims[self.dcg.channel(t.chan).to.index()].insert((t.at.start, Task::Transfer(x as u32)));
         }
         self.rounds += 1;
+        self.round_cost = self.round_cost * 0.7 + self.clock.planning_cost(wall) * 0.3;
+        let queued = !self.jobs.queue().is_empty();
+        for i in 0..self.declined.len() {
+            self.declined[i] = queued && self.hungry(i);
+        }
         let ready_at = self.clock.charge(wall);
         if ready_at > now {
             for e in before..self.sched.execs.len() {

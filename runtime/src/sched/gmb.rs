@@ -27,11 +27,15 @@ pub struct GmbConfig {
     /// unless another is sooner (on by default; README.md "Variants"). Off (`gmb-paper`):
     /// the first free device takes the job, as Sec. 4.2 writes it.
     pub finish_guard: bool,
+    /// Plan ahead: a round is called for when a device's planned work ends within what
+    /// planning takes, so its next work is planned while it still runs (README.md
+    /// "Variants"). Off (`gmb-paper`): when a device runs dry, as Sec. 4.2 does.
+    pub plan_ahead: bool,
 }
 
 impl Default for GmbConfig {
     fn default() -> Self {
-        GmbConfig { horizon: Seconds(2.0), aging: None, route: RoutePolicy::Sdc, batch: 1.0, finish_guard: true }
+        GmbConfig { horizon: Seconds(2.0), aging: None, route: RoutePolicy::Sdc, batch: 1.0, finish_guard: true, plan_ahead: true }
     }
 }
 
@@ -390,6 +394,10 @@ impl Gmb {
 impl Scheduler for Gmb {
     fn name(&self) -> &str {
         "gmb"
+    }
+
+    fn plans_ahead(&self) -> bool {
+        self.cfg.plan_ahead
     }
 
     fn plan(&mut self, ctx: &mut PlanCtx<'_>) -> Result<(), PlaceError> {

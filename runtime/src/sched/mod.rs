@@ -1,9 +1,12 @@
 //! Schedulers: the policy that turns queued jobs into planned E-jobs and T-jobs.
 //!
 //! ## The `Scheduler` trait: order of calls and ownership
-//! 1. The executor calls [`Scheduler::plan`] at the start of a run, and again whenever a
-//!    compute device has no planned work left while the queue is not empty (or new jobs
-//!    arrived while a device is idle). `ctx.now` is the moment of the call.
+//! 1. The executor calls [`Scheduler::plan`] at the start of a run, and again whenever
+//!    something changed and a compute device has no planned work left (or, for a scheduler
+//!    that [plans ahead](Scheduler::plans_ahead), less than a round takes) while the queue is not
+//!    empty. A device that a round left without work while jobs stayed queued (the scheduler
+//!    declined it) does not call for another round; the next round, called for by another
+//!    device, considers it again. `ctx.now` is the moment of the call.
 //! 2. During `plan`, the queued jobs in `ctx.queue()` are owned by the queue. A scheduler
 //!    takes jobs out only through [`PlanCtx::place`], which routes their inputs (chained
 //!    T-jobs), appends the E-job to the device's timeline and moves the jobs to `Planned`.
@@ -50,6 +53,14 @@ pub trait Scheduler: Send {
     fn plan(&mut self, ctx: &mut PlanCtx<'_>) -> Result<(), PlaceError>;
     /// An E-job finished.
     fn on_finish(&mut self, _done: &Finished<'_>) {}
+    /// Plan ahead: the executor calls [`Scheduler::plan`] when a device's planned work ends
+    /// sooner than planning takes (twice the recent rounds' cost, as charged), so the next
+    /// plan is there before the device runs dry, rather than when it is idle (Sec. 4.2).
+    /// Planning further ahead than that would place jobs early, before the work that
+    /// arrives for their blocks could join them.
+    fn plans_ahead(&self) -> bool {
+        false
+    }
 }
 
 /// Options every scheduler factory receives.
@@ -82,7 +93,7 @@ pub fn register(r: &mut crate::backend::Registry) {
         Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: 0.0, ..GmbConfig::default() }))
     });
     r.add_scheduler("gmb-paper", "GMB as Sec. 4.2-4.3 write it: the first free device takes the job that starts first, no batch rule", |o| {
-        Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: 0.0, finish_guard: false, ..GmbConfig::default() }))
+        Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: 0.0, finish_guard: false, plan_ahead: false, ..GmbConfig::default() }))
     });
     r.add_scheduler("budge", "image-space decomposition over nodes, queue priority by fill and residency (Budge et al., CGF 2009)", |o| {
         Box::new(Budge::new(o.horizon))
