@@ -523,6 +523,8 @@ impl<'a> Executor<'a> {
             return Err(RunError::Kernel { job: ex.jobs[0], kind: self.kinds[ex.kind.index()].name.clone(), device: dev.name.clone(), message });
         }
         self.running_dev[d.index()] = None;
+        // Its state changed: it may call for a round again.
+        self.declined[d.index()] = false;
         self.sched.execs[e as usize].state = TaskState::Done;
         self.sched.execs[e as usize].actual = Some(Interval::new(started, ended));
         self.sched.devices[d.index()].finish_next(Task::Exec(e), ended);

@@ -22,20 +22,20 @@ pub struct GmbConfig {
     /// that block joins it, until it is worth the fetch, its route is free, it ages, or
     /// nothing at all is planned. 0 turns the rule off (the paper's GMB).
     pub batch: f64,
-    /// The job GMB chose for the first free device runs on the device of the same node that
+    /// The job GMB chose for the first free device runs on the device, of any node, that
     /// finishes it first (free time, inputs' arrival, exec time), which is that device
     /// unless another is sooner (on by default; README.md "Variants"). Off (`gmb-paper`):
     /// the first free device takes the job, as Sec. 4.2 writes it.
     pub finish_guard: bool,
     /// Plan ahead: a round is called for when a device's planned work ends within what
-    /// planning takes, so its next work is planned while it still runs (README.md
-    /// "Variants"). Off (`gmb-paper`): when a device runs dry, as Sec. 4.2 does.
+    /// planning takes, so its next work is planned while it still runs. Off (the default,
+    /// README.md "Variants"): when a device runs dry, as Sec. 4.2 does.
     pub plan_ahead: bool,
 }
 
 impl Default for GmbConfig {
     fn default() -> Self {
-        GmbConfig { horizon: Seconds(2.0), aging: None, route: RoutePolicy::Sdc, batch: 1.0, finish_guard: true, plan_ahead: true }
+        GmbConfig { horizon: Seconds(2.0), aging: None, route: RoutePolicy::Sdc, batch: 1.0, finish_guard: true, plan_ahead: false }
     }
 }
 
@@ -43,19 +43,28 @@ impl Default for GmbConfig {
 /// devices, for the finish guard.
 struct Places {
     list: Vec<(MemId, crate::dcg::ClassId, Vec<DevId>)>,
+    /// Each device's place in `list`.
+    of: Vec<usize>,
 }
 
 impl Places {
     fn new(ctx: &PlanCtx<'_>) -> Places {
         let mut list: Vec<(MemId, crate::dcg::ClassId, Vec<DevId>)> = Vec::new();
+        let mut of = Vec::new();
         for d in ctx.dcg.dev_ids() {
             let c = ctx.dcg.compute(d);
-            match list.iter_mut().find(|p| p.0 == c.memory && p.1 == c.class) {
-                Some(p) => p.2.push(d),
-                None => list.push((c.memory, c.class, vec![d])),
+            match list.iter().position(|p| p.0 == c.memory && p.1 == c.class) {
+                Some(i) => {
+                    list[i].2.push(d);
+                    of.push(i);
+                }
+                None => {
+                    of.push(list.len());
+                    list.push((c.memory, c.class, vec![d]));
+                }
             }
         }
-        Places { list }
+        Places { list, of }
     }
 }
 
@@ -83,6 +92,9 @@ struct Group {
     /// Per memory: a lower bound on that, or the exact time when every input is there
     /// already (`true`). Depends only on where the inputs are, not on channel load.
     bound: HashMap<MemId, (Seconds, bool)>,
+    /// Per memory: whether the representative's anchored inputs allow it there (cached like
+    /// `bound`).
+    allow: HashMap<MemId, bool>,
     /// Per (memory, device class): the batch rule's run over fetch where below the batch
     /// factor (cached like `bound`: it depends on where the inputs are).
     worth: HashMap<(MemId, u16), Option<f64>>,
@@ -102,6 +114,9 @@ struct Groups {
     /// When inputs with a signature can all be in a memory, and the reverse indexes that
     /// say which of these a change to a channel or link may have made wrong.
     arrival: HashMap<(u64, MemId), Seconds>,
+    /// Arrivals a change made stale: still lower bounds, since within a round channels only
+    /// fill up and room only shrinks (for the same copies, which the signature names).
+    stale: HashMap<(u64, MemId), Seconds>,
     by_chan: HashMap<ChanId, Vec<(u64, MemId)>>,
     by_link: HashMap<LinkId, Vec<(u64, MemId)>>,
     by_data: HashMap<DataId, Vec<usize>>,
@@ -137,6 +152,7 @@ impl Groups {
                 oldest: job.enqueued,
                 sig: None,
                 bound: HashMap::default(),
+                allow: HashMap::default(),
                 worth: HashMap::default(),
                 exec: HashMap::default(),
                 after: Seconds::ZERO,
@@ -164,6 +180,7 @@ impl Groups {
         let g = &mut self.list[gi];
         g.sig = None;
         g.bound.clear();
+        g.allow.clear();
         g.worth.clear();
         g.exec.clear();
         g.after = g.members.first().map_or(Seconds::ZERO, |&j| ctx.after_ready(j));
@@ -173,18 +190,23 @@ impl Groups {
     fn invalidate(&mut self, ch: &super::Change) {
         for c in &ch.chans {
             for k in self.by_chan.remove(c).unwrap_or_default() {
-                self.arrival.remove(&k);
+                if let Some(t) = self.arrival.remove(&k) {
+                    self.stale.insert(k, t);
+                }
             }
         }
         for l in &ch.links {
             for k in self.by_link.remove(l).unwrap_or_default() {
-                self.arrival.remove(&k);
+                if let Some(t) = self.arrival.remove(&k) {
+                    self.stale.insert(k, t);
+                }
             }
         }
         for d in &ch.blocks {
             for &g in self.by_data.get(d).map(|v| v.as_slice()).unwrap_or(&[]) {
                 self.list[g].sig = None;
                 self.list[g].bound.clear();
+                self.list[g].allow.clear();
                 self.list[g].worth.clear();
             }
         }
@@ -205,6 +227,9 @@ fn signature(ctx: &PlanCtx<'_>, j: JobId) -> u64 {
     }
     h.finish()
 }
+
+/// How many places the finish guard routes exactly, best load-blind finish first.
+const EXACT_TRIES: usize = 3;
 
 /// A job held back by the batch rule: (device, group, exec time over fetch time, load-blind
 /// arrival of its inputs).
@@ -277,6 +302,18 @@ impl Bounds {
     }
 }
 
+/// Group `gi`'s [signature], cached.
+fn group_sig(ctx: &PlanCtx<'_>, groups: &mut Groups, gi: usize) -> u64 {
+    let g = &mut groups.list[gi];
+    *g.sig.get_or_insert_with(|| signature(ctx, g.members[0]))
+}
+
+/// [`PlanCtx::anchors_allow`] for group `gi`'s representative in `m`, cached.
+fn anchors_allow(ctx: &PlanCtx<'_>, groups: &mut Groups, gi: usize, m: MemId) -> bool {
+    let g = &mut groups.list[gi];
+    *g.allow.entry(m).or_insert_with(|| ctx.anchors_allow(g.members[0], m))
+}
+
 /// Group `gi`'s inputs in memory `m`: when they are all there already (`true`: exact), or
 /// a load-blind lower bound on when they can be (cached per group and memory).
 fn group_bound(ctx: &PlanCtx<'_>, groups: &mut Groups, bounds: &Bounds, gi: usize, m: MemId) -> (Seconds, bool) {
@@ -302,10 +339,10 @@ fn group_bound(ctx: &PlanCtx<'_>, groups: &mut Groups, bounds: &Bounds, gi: usiz
 
 impl Gmb {
     /// The device that finishes group `gi` first (finish-time placement), `d` unless another
-    /// one is sooner by more than float noise: judged first by each place's earliest-free
-    /// device in the window, the inputs' load-blind arrival in its memory (exact where they
-    /// are there already) and its exec time there; the winner's arrival is then routed
-    /// exactly and must still beat `d`'s exact finish, `d_finish`. Places whose memory
+    /// one, on any node, is sooner by more than float noise: judged first by each place's
+    /// earliest-free device in the window, the inputs' load-blind arrival in its memory
+    /// (exact where they are there already) and its exec time there; the best few are then
+    /// routed exactly and must still beat `d`'s exact finish, `d_finish`. Places whose memory
     /// cannot hold or admit the job, or that an anchored input keeps it out of, do not count.
     #[allow(clippy::too_many_arguments)]
     fn finishes_first(
@@ -323,35 +360,43 @@ impl Gmb {
             let g = &groups.list[gi];
             (g.kind, g.members[0], g.after, g.need)
         };
-        let mut best: Option<(Seconds, DevId, MemId, Seconds)> = None;
-        let node = ctx.dcg.compute(d).node;
-        for (m, class, devs) in places.list.iter().filter(|p| ctx.dcg.memory(p.0).node == node) {
+        // Candidates by their load-blind finish; the first few are then routed exactly.
+        let mut cands: Vec<(Seconds, DevId, MemId, Seconds)> = Vec::new();
+        for (m, class, devs) in &places.list {
             let Some((free, o)) = devs.iter().filter(|&&o| o != d).map(|&o| (ctx.device_free(o), o)).min() else { continue };
-            let bar = best.map_or(d_finish, |b| b.0);
             if free >= limit
-                || free.max(after) >= bar
+                || free.max(after) >= d_finish
                 || !ctx.can_run(kind, o)
                 || need > ctx.dcg.memory(*m).capacity
-                || !ctx.anchors_allow(rep, *m)
+                || !anchors_allow(ctx, groups, gi, *m)
                 || !ctx.admits(rep, *m)
             {
                 continue;
             }
             let exec = groups.list[gi].exec.entry(class.0).or_insert_with(|| ctx.exec_time(rep, *class)).0;
-            if free.max(after) + exec >= bar {
+            if free.max(after) + exec >= d_finish {
                 continue;
             }
             let (arrival, _) = group_bound(ctx, groups, bounds, gi, *m);
             let f = free.max(after).max(arrival) + exec;
-            if f < bar {
-                best = Some((f, o, *m, exec));
+            if f < d_finish {
+                cands.push((f, o, *m, exec));
             }
         }
-        let Some((_, o, m, exec)) = best else { return d };
-        match ctx.inputs_arrival(rep, m, self.cfg.route) {
-            Some((t, _, _)) if ctx.device_free(o).max(after).max(t) + exec < d_finish - Seconds(1e-9) => o,
-            _ => d,
+        cands.sort_by_key(|c| c.0);
+        let mut best = (d_finish - Seconds(1e-9), d);
+        for &(f, o, m, exec) in cands.iter().take(EXACT_TRIES) {
+            if f >= best.0 {
+                break;
+            }
+            if let Some((t, _, _)) = ctx.inputs_arrival(rep, m, self.cfg.route) {
+                let exact = ctx.device_free(o).max(after).max(t) + exec;
+                if exact < best.0 {
+                    best = (exact, o);
+                }
+            }
         }
+        best.1
     }
 
     /// Scores group `gi` on device `d` with its inputs there at `arrival`, keeping the better
@@ -408,6 +453,7 @@ impl Scheduler for Gmb {
             list: Vec::new(),
             by_key: HashMap::default(),
             arrival: HashMap::default(),
+            stale: HashMap::default(),
             by_chan: HashMap::default(),
             by_link: HashMap::default(),
             by_data: HashMap::default(),
@@ -456,32 +502,41 @@ impl Scheduler for Gmb {
             // others in order of a lower bound on their arrival, stopping at the first bound
             // that cannot beat the best so far. Groups that waited past `aging` are all evaluated.
             let mut best: Option<Choice> = None;
-            let mut pending: Vec<(Seconds, usize)> = Vec::new();
+            // (the earliest start its bound allows, then the tie-breaks of `consider`: source
+            // first, finer last), and the bound itself.
+            let mut pending: Vec<((Seconds, bool, f64), Seconds, usize)> = Vec::new();
             for gi in 0..groups.list.len() {
                 let g = &groups.list[gi];
-                if g.members.is_empty()
-                    || !ctx.can_run(g.kind, d)
-                    || g.need > mem_capacity
-                    || !ctx.anchors_allow(g.members[0], m)
-                    || !ctx.admits(g.members[0], m)
-                {
+                if g.members.is_empty() || !ctx.can_run(g.kind, d) || g.need > mem_capacity {
                     continue;
                 }
-                let aged = ctx.now - g.oldest > aging;
+                if !anchors_allow(ctx, &mut groups, gi, m) || !ctx.admits(groups.list[gi].members[0], m) {
+                    continue;
+                }
+                let aged = ctx.now - groups.list[gi].oldest > aging;
                 let (bound, all_here) = group_bound(ctx, &mut groups, &bounds, gi, m);
                 if all_here {
                     self.consider(ctx, &mut groups, gi, d, bound, aged, &mut best);
                 } else {
-                    pending.push((if aged { Seconds(f64::NEG_INFINITY) } else { bound }, gi));
+                    let sig = group_sig(ctx, &mut groups, gi);
+                    let known = groups.arrival.get(&(sig, m)).or_else(|| groups.stale.get(&(sig, m))).copied();
+                    let g = &mut groups.list[gi];
+                    let rep = g.members[0];
+                    let ratio = g.exec.entry(class.0).or_insert_with(|| ctx.exec_time(rep, class)).1;
+                    let tight = known.map_or(bound, |k| k.max(bound));
+                    let lo = if aged { Seconds(f64::NEG_INFINITY) } else { tight.max(free).max(g.after) };
+                    pending.push(((lo, !ctx.kinds[g.kind.index()].source, ratio), bound, gi));
                 }
             }
-            pending.sort_by_key(|a| a.0);
+            // In the order of `consider` applied to lower bounds, so that the first exact
+            // arrival that meets its bound ends the search (routing is the costly part).
+            pending.sort_by(|a, b| a.0.0.cmp(&b.0.0).then(a.0.1.cmp(&b.0.1)).then(a.0.2.total_cmp(&b.0.2)));
             // The batch rule: how much of its fetch each job's run is worth, where less than
             // the batch factor; only the most worthwhile of these may take a free route.
             let mut worth: HashMap<usize, f64> = HashMap::default();
             if self.cfg.batch > 0.0 {
                 let class = ctx.dcg.compute(d).class;
-                for &(_, gi) in &pending {
+                for &(_, _, gi) in &pending {
                     if ctx.now - groups.list[gi].oldest > aging {
                         continue;
                     }
@@ -509,7 +564,7 @@ impl Scheduler for Gmb {
                 }
             }
             let best_small = worth.iter().map(|(&gi, &w)| (w, gi)).max_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1))).map(|x| x.1);
-            for (bound, gi) in pending {
+            for ((lo, _, _), bound, gi) in pending {
                 let g = &groups.list[gi];
                 let aged = ctx.now - g.oldest > aging;
                 let small_worth = worth.get(&gi).copied();
@@ -527,7 +582,6 @@ impl Scheduler for Gmb {
                         break;
                     }
                     if !b.aged {
-                        let lo = bound.max(free).max(g.after);
                         if lo.0 > b.start.0 + 1e-9 {
                             break;
                         }
@@ -541,15 +595,12 @@ impl Scheduler for Gmb {
                         }
                     }
                 }
-                let g = &groups.list[gi];
-                let sig = match g.sig {
-                    Some(s) => s,
-                    None => {
-                        let s = signature(ctx, g.members[0]);
-                        groups.list[gi].sig = Some(s);
-                        s
-                    }
-                };
+                // Aged groups are chosen by age alone: no route needed to rank them.
+                if aged {
+                    self.consider(ctx, &mut groups, gi, d, bound, aged, &mut best);
+                    continue;
+                }
+                let sig = group_sig(ctx, &mut groups, gi);
                 let arrival = match groups.arrival.get(&(sig, m)) {
                     Some(&t) => t,
                     None => {
@@ -561,6 +612,7 @@ impl Scheduler for Gmb {
                             groups.by_link.entry(l).or_default().push((sig, m));
                         }
                         groups.arrival.insert((sig, m), t);
+                        groups.stale.remove(&(sig, m));
                         t
                     }
                 };
@@ -582,7 +634,13 @@ impl Scheduler for Gmb {
             }
             let best = best.filter(|b| b.aged || b.start < limit).map(|b| (b.aged, b.start, b.ratio, b.group));
             let Some((_, start, _, gi)) = best else {
-                exhausted[d.index()] = true;
+                // Devices of one place differ only in when they are free: what cannot start
+                // in the window here cannot on one of them that is free no sooner.
+                for &o in &places.list[places.of[d.index()]].2 {
+                    if ctx.device_free(o) >= free {
+                        exhausted[o.index()] = true;
+                    }
+                }
                 continue;
             };
             // Finish-time placement: GMB chose the job; it runs where it finishes first,

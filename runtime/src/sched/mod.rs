@@ -86,7 +86,7 @@ pub type SchedulerFactory = fn(&SchedOptions) -> Box<dyn Scheduler>;
 pub fn register(r: &mut crate::backend::Registry) {
     r.add_scheduler(
         "gmb",
-        "Greedy Makespan Balancing with SDC routing (Son & Yoon, HPG 2017), each chosen job on the node's device that finishes it first",
+        "Greedy Makespan Balancing with SDC routing (Son & Yoon, HPG 2017), each chosen job on the device that finishes it first",
         |o| Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: o.batch, ..GmbConfig::default() })),
     );
     r.add_scheduler("gmb-unbatched", "gmb without the batch rule: every fetch is planned when its job is", |o| {
