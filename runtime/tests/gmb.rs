@@ -279,12 +279,12 @@ fn plan_window(k: f64, with_near: bool) -> (Vec<JobId>, [JobId; 3]) {
     (sched.execs.iter().map(|e| e.jobs[0]).collect(), [jr, js, jb])
 }
 
-/// The batch rule: two blocks on `far`, each 0.5 s away; a job on `a` that runs 1.06 s (worth
-/// its fetch) and, if `cheap`, one on `b` that runs 0.06 s (not). Returns what one round
-/// with `batch` placed.
-fn plan_batch(batch: f64, worth: bool, cheap: bool) -> (Vec<JobId>, JobId, JobId) {
+/// The batch rule: two blocks of 50 MB on `far`, each 0.5 s away; a job on `a` that runs
+/// 1.06 s (worth its fetch) and, if `cheap`, one on `b` that runs 0.06 s (not), for one device
+/// whose memory holds `room` bytes. Returns what one round with `batch` placed.
+fn plan_batch(batch: f64, worth: bool, cheap: bool, room: u64) -> (Vec<JobId>, JobId, JobId) {
     let mut b = DcgBuilder::default();
-    let near = b.memory("near", "host", Bytes(1 << 32));
+    let near = b.memory("near", "host", Bytes(room));
     let far = b.memory("far", "host", Bytes(1 << 32));
     b.channel(far, near, Seconds(1e-3), BytesPerSec(100e6));
     b.compute("d", "cpu", "core", near);
@@ -321,13 +321,19 @@ fn plan_batch(batch: f64, worth: bool, cheap: bool) -> (Vec<JobId>, JobId, JobId
 
 #[test]
 fn gmb_holds_back_a_fetch_not_worth_it_while_the_route_is_busy() {
-    let (placed, ja, _) = plan_batch(1.0, true, true);
+    // Room for one block: `b` could only come in by evicting, so its fetch would be paid again.
+    let one = 90_000_000;
+    let (placed, ja, _) = plan_batch(1.0, true, true, one);
     assert_eq!(placed, vec![ja], "the cheap job waits: the channel is fetching `a`, and its run is shorter than its fetch");
-    let (placed, ja, jb) = plan_batch(0.0, true, true);
+    let (placed, ja, jb) = plan_batch(0.0, true, true, one);
     assert_eq!(placed.len(), 2, "without the rule both are planned");
     assert!(placed.contains(&ja) && placed.contains(&jb));
-    let (placed, _, jb) = plan_batch(1.0, false, true);
+    let (placed, _, jb) = plan_batch(1.0, false, true, one);
     assert_eq!(placed, vec![jb], "alone, with the route free, it is fetched anyway");
+    // Room for both: `b` stays once fetched, for all the work to come, so it is not held back.
+    let (placed, ja, jb) = plan_batch(1.0, true, true, 1 << 32);
+    assert_eq!(placed.len(), 2, "a block that fits beside the others is fetched at once");
+    assert!(placed.contains(&ja) && placed.contains(&jb));
 }
 
 #[test]

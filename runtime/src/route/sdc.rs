@@ -42,12 +42,47 @@ pub struct Route {
 /// The earliest-arrival path of a block of `size` bytes from any of `sources` (memory and
 /// the time its copy is ready to be sent) to `target`, starting no earlier than `now`.
 pub fn route(dcg: &Dcg, state: &impl ChannelState, size: Bytes, sources: &[(MemId, Seconds)], target: MemId, now: Seconds) -> Option<Route> {
+    SCRATCH.with(|s| route_in(&mut s.borrow_mut(), dcg, state, size, sources, target, now))
+}
+
+/// The router's working arrays, kept between calls: planning routes thousands of blocks a
+/// round, and allocating them each time showed in profiles.
+#[derive(Default)]
+struct Scratch {
+    dist: Vec<Seconds>,
+    via: Vec<Option<(ChanId, Seconds)>>,
+    origin: Vec<MemId>,
+    holds: Vec<bool>,
+    space: Vec<Option<Option<Seconds>>>,
+    heap: BinaryHeap<Reverse<(Seconds, u32)>>,
+}
+
+thread_local! {
+    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch::default());
+}
+
+fn reset<T: Clone>(v: &mut Vec<T>, n: usize, x: T) {
+    v.clear();
+    v.resize(n, x);
+}
+
+fn route_in(
+    sc: &mut Scratch,
+    dcg: &Dcg,
+    state: &impl ChannelState,
+    size: Bytes,
+    sources: &[(MemId, Seconds)],
+    target: MemId,
+    now: Seconds,
+) -> Option<Route> {
     let n = dcg.memories().len();
-    let mut dist = vec![Seconds::INFINITY; n];
-    let mut via: Vec<Option<(ChanId, Seconds)>> = vec![None; n];
-    let mut origin = vec![MemId(u32::MAX); n];
-    let mut heap = BinaryHeap::new();
-    let mut holds = vec![false; n];
+    let Scratch { dist, via, origin, holds, space: space_cache, heap } = sc;
+    reset(dist, n, Seconds::INFINITY);
+    reset(via, n, None);
+    reset(origin, n, MemId(u32::MAX));
+    reset(holds, n, false);
+    reset(space_cache, n, None);
+    heap.clear();
     for &(m, _) in sources {
         holds[m.index()] = true;
     }
@@ -60,7 +95,6 @@ pub fn route(dcg: &Dcg, state: &impl ChannelState, size: Bytes, sources: &[(MemI
             heap.push(Reverse((t, m.0)));
         }
     }
-    let mut space_cache: Vec<Option<Option<Seconds>>> = vec![None; n];
     while let Some(Reverse((t, u))) = heap.pop() {
         let u = MemId(u);
         if t > dist[u.index()] {

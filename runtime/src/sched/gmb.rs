@@ -79,6 +79,36 @@ impl Gmb {
     }
 }
 
+/// A cache indexed by a small dense key (a memory's or a device class's index): the scan
+/// reads it for every group on every device visit, where hashing showed in profiles.
+#[derive(Debug, Default)]
+struct Dense<T: Copy>(Vec<Option<T>>);
+
+impl<T: Copy> Dense<T> {
+    fn get(&self, k: usize) -> Option<T> {
+        self.0.get(k).copied().flatten()
+    }
+    fn insert(&mut self, k: usize, v: T) {
+        if self.0.len() <= k {
+            self.0.resize(k + 1, None);
+        }
+        self.0[k] = Some(v);
+    }
+    fn get_or(&mut self, k: usize, f: impl FnOnce() -> T) -> T {
+        match self.get(k) {
+            Some(v) => v,
+            None => {
+                let v = f();
+                self.insert(k, v);
+                v
+            }
+        }
+    }
+    fn clear(&mut self) {
+        self.0.iter_mut().for_each(|v| *v = None);
+    }
+}
+
 /// Jobs that are interchangeable for the scheduler: same kind, same replicable inputs, the
 /// other inputs in the same memories. Members are ordered largest first (coarsest work).
 #[derive(Debug)]
@@ -91,15 +121,15 @@ struct Group {
     sig: Option<u64>,
     /// Per memory: a lower bound on that, or the exact time when every input is there
     /// already (`true`). Depends only on where the inputs are, not on channel load.
-    bound: HashMap<MemId, (Seconds, bool)>,
+    bound: Dense<(Seconds, bool)>,
     /// Per memory: whether the representative's anchored inputs allow it there (cached like
     /// `bound`).
-    allow: HashMap<MemId, bool>,
+    allow: Dense<bool>,
     /// Per (memory, device class): the batch rule's run over fetch where below the batch
     /// factor (cached like `bound`: it depends on where the inputs are).
     worth: HashMap<(MemId, u16), Option<f64>>,
     /// Per device class: exec time and setup ratio of the representative (cached).
-    exec: HashMap<u16, (Seconds, f64)>,
+    exec: Dense<(Seconds, f64)>,
     after: Seconds,
     /// Bytes the representative needs in a device's memory at once.
     need: crate::units::Bytes,
@@ -151,10 +181,10 @@ impl Groups {
                 members: Vec::new(),
                 oldest: job.enqueued,
                 sig: None,
-                bound: HashMap::default(),
-                allow: HashMap::default(),
+                bound: Dense::default(),
+                allow: Dense::default(),
                 worth: HashMap::default(),
-                exec: HashMap::default(),
+                exec: Dense::default(),
                 after: Seconds::ZERO,
                 need: crate::units::Bytes::ZERO,
             });
@@ -311,13 +341,13 @@ fn group_sig(ctx: &PlanCtx<'_>, groups: &mut Groups, gi: usize) -> u64 {
 /// [`PlanCtx::anchors_allow`] for group `gi`'s representative in `m`, cached.
 fn anchors_allow(ctx: &PlanCtx<'_>, groups: &mut Groups, gi: usize, m: MemId) -> bool {
     let g = &mut groups.list[gi];
-    *g.allow.entry(m).or_insert_with(|| ctx.anchors_allow(g.members[0], m))
+    g.allow.get_or(m.index(), || ctx.anchors_allow(g.members[0], m))
 }
 
 /// Group `gi`'s inputs in memory `m`: when they are all there already (`true`: exact), or
 /// a load-blind lower bound on when they can be (cached per group and memory).
 fn group_bound(ctx: &PlanCtx<'_>, groups: &mut Groups, bounds: &Bounds, gi: usize, m: MemId) -> (Seconds, bool) {
-    if let Some(&b) = groups.list[gi].bound.get(&m) {
+    if let Some(b) = groups.list[gi].bound.get(m.index()) {
         return b;
     }
     let mut here = Seconds::ZERO;
@@ -333,7 +363,7 @@ fn group_bound(ctx: &PlanCtx<'_>, groups: &mut Groups, bounds: &Bounds, gi: usiz
         }
     }
     let b = (bound.max(here), all_here);
-    groups.list[gi].bound.insert(m, b);
+    groups.list[gi].bound.insert(m.index(), b);
     b
 }
 
@@ -373,7 +403,7 @@ impl Gmb {
             {
                 continue;
             }
-            let exec = groups.list[gi].exec.entry(class.0).or_insert_with(|| ctx.exec_time(rep, *class)).0;
+            let exec = groups.list[gi].exec.get_or(class.0 as usize, || ctx.exec_time(rep, *class)).0;
             if free.max(after) + exec >= d_finish {
                 continue;
             }
@@ -410,7 +440,7 @@ impl Gmb {
         let free = ctx.device_free(d);
         let g = &mut groups.list[gi];
         let rep = g.members[0];
-        let (_, ratio) = *g.exec.entry(class.0).or_insert_with(|| ctx.exec_time(rep, class));
+        let (_, ratio) = g.exec.get_or(class.0 as usize, || ctx.exec_time(rep, class));
         let source = ctx.kinds[g.kind.index()].source;
         let c = Choice { aged, start: free.max(arrival).max(g.after), source, ratio, group: gi, oldest: g.oldest };
         let better = match best {
@@ -483,6 +513,10 @@ impl Scheduler for Gmb {
         let mut exhausted = vec![false; ndev];
         let mut deferred: Vec<(DevId, JobId)> = Vec::new();
         let mut small: Vec<Small> = Vec::new();
+        // Per device visit, kept to save allocations: groups to route, in the order of the
+        // choice on lower bounds (that order, the bound, the group); batch-rule worth.
+        let mut pending: Vec<((Seconds, bool, f64), Seconds, usize)> = Vec::new();
+        let mut worth: HashMap<usize, f64> = HashMap::default();
         loop {
             let Some(d) = (0..ndev)
                 .map(|i| DevId(i as u32))
@@ -502,9 +536,7 @@ impl Scheduler for Gmb {
             // others in order of a lower bound on their arrival, stopping at the first bound
             // that cannot beat the best so far. Groups that waited past `aging` are all evaluated.
             let mut best: Option<Choice> = None;
-            // (the earliest start its bound allows, then the tie-breaks of `consider`: source
-            // first, finer last), and the bound itself.
-            let mut pending: Vec<((Seconds, bool, f64), Seconds, usize)> = Vec::new();
+            pending.clear();
             for gi in 0..groups.list.len() {
                 let g = &groups.list[gi];
                 if g.members.is_empty() || !ctx.can_run(g.kind, d) || g.need > mem_capacity {
@@ -522,7 +554,7 @@ impl Scheduler for Gmb {
                     let known = groups.arrival.get(&(sig, m)).or_else(|| groups.stale.get(&(sig, m))).copied();
                     let g = &mut groups.list[gi];
                     let rep = g.members[0];
-                    let ratio = g.exec.entry(class.0).or_insert_with(|| ctx.exec_time(rep, class)).1;
+                    let ratio = g.exec.get_or(class.0 as usize, || ctx.exec_time(rep, class)).1;
                     let tight = known.map_or(bound, |k| k.max(bound));
                     let lo = if aged { Seconds(f64::NEG_INFINITY) } else { tight.max(free).max(g.after) };
                     pending.push(((lo, !ctx.kinds[g.kind.index()].source, ratio), bound, gi));
@@ -533,7 +565,7 @@ impl Scheduler for Gmb {
             pending.sort_by(|a, b| a.0.0.cmp(&b.0.0).then(a.0.1.cmp(&b.0.1)).then(a.0.2.total_cmp(&b.0.2)));
             // The batch rule: how much of its fetch each job's run is worth, where less than
             // the batch factor; only the most worthwhile of these may take a free route.
-            let mut worth: HashMap<usize, f64> = HashMap::default();
+            worth.clear();
             if self.cfg.batch > 0.0 {
                 let class = ctx.dcg.compute(d).class;
                 for &(_, _, gi) in &pending {
@@ -552,19 +584,31 @@ impl Scheduler for Gmb {
                                 .filter(|&&x| ctx.data.semantics(x) == Semantics::Replicable && ctx.sched.ready_in(x, m).is_none())
                                 .map(|&x| (bounds.arrival(ctx, x, m) - ctx.now).0)
                                 .fold(0.0, f64::max);
-                            let exec = groups.list[gi].exec.entry(class.0).or_insert_with(|| ctx.exec_time(rep, class)).0;
+                            let exec = groups.list[gi].exec.get_or(class.0 as usize, || ctx.exec_time(rep, class)).0;
                             let w = (exec.0 < self.cfg.batch * fetch).then(|| exec.0 / fetch);
                             groups.list[gi].worth.insert((m, class.0), w);
                             w
                         }
                     };
-                    if let Some(w) = w {
+                    // Blocks that fit beside what is there (or is coming) stay once fetched: the
+                    // fetch is paid once for all the work to come for them, so it is no reason
+                    // to wait. (Not cached: room shrinks within a round.)
+                    let r = &ctx.sched.residency[m.index()];
+                    let stays =
+                        || {
+                            ctx.jobs.get(groups.list[gi].members[0]).inputs.iter().all(|&x| {
+                                ctx.data.semantics(x) != Semantics::Replicable || r.contains(x) || r.used() + ctx.data.size(x) <= r.capacity
+                            })
+                        };
+                    if let Some(w) = w
+                        && !stays()
+                    {
                         worth.insert(gi, w);
                     }
                 }
             }
             let best_small = worth.iter().map(|(&gi, &w)| (w, gi)).max_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1))).map(|x| x.1);
-            for ((lo, _, _), bound, gi) in pending {
+            for &((lo, _, _), bound, gi) in &pending {
                 let g = &groups.list[gi];
                 let aged = ctx.now - g.oldest > aging;
                 let small_worth = worth.get(&gi).copied();
@@ -588,7 +632,7 @@ impl Scheduler for Gmb {
                         // Cannot start earlier, and no finer a job: it cannot win the tie.
                         let class = ctx.dcg.compute(d).class;
                         let rep = g.members[0];
-                        let ratio = groups.list[gi].exec.entry(class.0).or_insert_with(|| ctx.exec_time(rep, class)).1;
+                        let ratio = groups.list[gi].exec.get_or(class.0 as usize, || ctx.exec_time(rep, class)).1;
                         let source = ctx.kinds[groups.list[gi].kind.index()].source;
                         if lo.0 >= b.start.0 - 1e-9 && ratio >= b.ratio && (b.source || !source) {
                             continue;
@@ -633,7 +677,7 @@ impl Scheduler for Gmb {
                 deferred.push((d, groups.list[b.group].members[0]));
             }
             let best = best.filter(|b| b.aged || b.start < limit).map(|b| (b.aged, b.start, b.ratio, b.group));
-            let Some((_, start, _, gi)) = best else {
+            let Some((aged_pick, start, _, gi)) = best else {
                 // Devices of one place differ only in when they are free: what cannot start
                 // in the window here cannot on one of them that is free no sooner.
                 for &o in &places.list[places.of[d.index()]].2 {
@@ -648,8 +692,18 @@ impl Scheduler for Gmb {
             // thread), so a slow device never takes work a faster one would finish first.
             let target = if self.cfg.finish_guard {
                 let rep = groups.list[gi].members[0];
-                let exec = groups.list[gi].exec.entry(class.0).or_insert_with(|| ctx.exec_time(rep, class)).0;
-                self.finishes_first(ctx, &mut groups, &bounds, &places, gi, d, start + exec, limit)
+                let exec = groups.list[gi].exec.get_or(class.0 as usize, || ctx.exec_time(rep, class)).0;
+                // An aged group was ranked without routing it: its start here is exact only
+                // once routed, and it may go past the window wherever it finishes first.
+                let (start, window) = if aged_pick {
+                    match ctx.inputs_arrival(rep, m, self.cfg.route) {
+                        Some((t, _, _)) => (free.max(t).max(groups.list[gi].after), Seconds(f64::INFINITY)),
+                        None => (Seconds(f64::INFINITY), Seconds(f64::INFINITY)),
+                    }
+                } else {
+                    (start, limit)
+                };
+                self.finishes_first(ctx, &mut groups, &bounds, &places, gi, d, start + exec, window)
             } else {
                 d
             };
@@ -679,8 +733,10 @@ impl Scheduler for Gmb {
             if !change.ready.is_empty() {
                 exhausted.iter_mut().for_each(|e| *e = false);
             }
-            // Another device whose memory just changed may now have work it did not before.
-            if !change.blocks.is_empty() {
+            // Another device whose memory just gained or lost a replicable block may now have
+            // work it did not before. (A moved block of the placed job's own, its rays, is in
+            // no other queued job.)
+            if change.blocks.iter().any(|&x| ctx.data.semantics(x) == Semantics::Replicable) {
                 exhausted.iter_mut().for_each(|e| *e = false);
             }
         }
