@@ -385,15 +385,18 @@ impl Gmb {
         d: DevId,
         d_finish: Seconds,
         limit: Seconds,
+        exhausted: &[bool],
     ) -> DevId {
         let (kind, rep, after, need) = {
             let g = &groups.list[gi];
             (g.kind, g.members[0], g.after, g.need)
         };
-        // Candidates by their load-blind finish; the first few are then routed exactly.
+        // Candidates by their load-blind finish; the first few are then routed exactly. A
+        // device on which a placement failed this round is none: offering it again would
+        // repeat that failure for as long as `d` stays first.
         let mut cands: Vec<(Seconds, DevId, MemId, Seconds)> = Vec::new();
         for (m, class, devs) in &places.list {
-            let Some((free, o)) = devs.iter().filter(|&&o| o != d).map(|&o| (ctx.device_free(o), o)).min() else { continue };
+            let Some((free, o)) = devs.iter().filter(|&&o| o != d && !exhausted[o.index()]).map(|&o| (ctx.device_free(o), o)).min() else { continue };
             if free >= limit
                 || free.max(after) >= d_finish
                 || !ctx.can_run(kind, o)
@@ -703,7 +706,7 @@ impl Scheduler for Gmb {
                 } else {
                     (start, limit)
                 };
-                self.finishes_first(ctx, &mut groups, &bounds, &places, gi, d, start + exec, window)
+                self.finishes_first(ctx, &mut groups, &bounds, &places, gi, d, start + exec, window, &exhausted)
             } else {
                 d
             };
