@@ -475,6 +475,7 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
         ray_weight: a.ray_weight,
         block_scale: a.block_scale,
         stream: a.stream.map(|duration| crate::render::Stream { duration, warmup: a.warmup }),
+        trace: a.trace.is_some(),
         ..RenderSettings::default()
     };
     let clients = a.clients.max(1);
@@ -523,7 +524,7 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
         failed.extend(crate::outputs::write_or_rescue(p, &|p| std::fs::write(p, &json).map_err(|e| format!("{}: {e}", p.display()))).err());
     }
     if let Some(p) = &a.trace {
-        let text = r.trace.to_string();
+        let text = r.trace.as_ref().map_or_else(String::new, |t| t.to_string());
         failed.extend(crate::outputs::write_or_rescue(p, &|p| std::fs::write(p, &text).map_err(|e| format!("{}: {e}", p.display()))).err());
     }
     if !failed.is_empty() {

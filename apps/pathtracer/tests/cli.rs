@@ -176,3 +176,18 @@ fn calibrate_fits_every_kind_and_the_disk_and_writes_a_spec_that_renders() {
     assert_eq!(code, 0, "a calibrated spec renders: {err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `--trace` writes the run's timelines (built only when asked: it holds an event per job).
+#[test]
+fn render_writes_the_trace_it_is_asked_for() {
+    let dir = std::env::temp_dir().join(format!("kairos-trace-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let trace = dir.join("t.json");
+    let (code, _, err) =
+        kairos(&["render", "--res", "8x8", "--spp", "2", "--out", dir.join("i.pfm").to_str().unwrap(), "--trace", trace.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&trace).unwrap()).unwrap();
+    let events = v["traceEvents"].as_array().expect("a Chrome trace");
+    assert!(events.iter().any(|e| e["ph"] == "X"), "the trace has no timed event: {} events", events.len());
+    let _ = std::fs::remove_dir_all(&dir);
+}

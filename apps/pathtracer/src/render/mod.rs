@@ -52,6 +52,9 @@ pub struct RenderSettings {
     /// Closed-loop clients: each asks for its next frame when the last is composed, until
     /// the stream's time is up (`None`: one frame per client).
     pub stream: Option<Stream>,
+    /// Build the Chrome/Perfetto trace of the run ([`Rendered::trace`]). Off by default: it
+    /// holds an event per job and transfer, gigabytes for a long run.
+    pub trace: bool,
 }
 
 /// Streaming clients: frames are requested for `duration` seconds of the run's clock;
@@ -82,6 +85,7 @@ impl Default for RenderSettings {
             block_scale: 1.0,
             progress: None,
             stream: None,
+            trace: false,
         }
     }
 }
@@ -156,8 +160,8 @@ pub struct Rendered {
     /// One frame per request, in request order.
     pub images: Vec<Image>,
     pub report: Report,
-    /// Chrome/Perfetto trace of planned and actual timelines.
-    pub trace: serde_json::Value,
+    /// Chrome/Perfetto trace of planned and actual timelines, when the settings asked for it.
+    pub trace: Option<serde_json::Value>,
     /// What ran when, for experiments that chart a run over time.
     pub flow: Flow,
     /// The schedule as it ran, and the job kinds' names by id (for calibration).
@@ -431,7 +435,7 @@ pub fn render_requests(
 
     let kind_names: Vec<String> = rt.kinds().iter().map(|k| k.name.clone()).collect();
     let out = rt.run(registry, opts)?;
-    let trace = kairos_runtime::trace::chrome_trace(&dcg, &out.schedule, &kind_names);
+    let trace = settings.trace.then(|| kairos_runtime::trace::chrome_trace(&dcg, &out.schedule, &kind_names));
     let mut flow = Flow::default();
     for e in &out.schedule.execs {
         if let (Some(at), true) = (e.actual, e.kind == kinds.intersect || e.kind == kinds.shadow) {
