@@ -196,6 +196,14 @@ impl DcgBuilder {
         }
         self.memory_on(0, name, kind, capacity, vec![])
     }
+    /// Starts a node: memories added with [`memory_at`](Self::memory_at) it belong to it.
+    pub fn node(&mut self, name: &str) -> usize {
+        self.nodes.push(name.into());
+        self.nodes.len() - 1
+    }
+    pub fn memory_at(&mut self, node: usize, name: &str, kind: &str, capacity: Bytes) -> MemId {
+        self.memory_on(node, name, kind, capacity, vec![])
+    }
     fn memory_on(&mut self, node: usize, name: &str, kind: &str, capacity: Bytes, holds: Vec<String>) -> MemId {
         self.memories.push(MemoryDevice { name: name.into(), kind: kind.into(), capacity, node, holds });
         MemId(self.memories.len() as u32 - 1)

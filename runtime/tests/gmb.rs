@@ -508,3 +508,61 @@ fn gmb_places_the_chosen_job_where_it_finishes_first() {
     // Busy for 5 s, the GPU would finish later than the CPU: the CPU keeps it.
     assert_eq!(plan_cpu_and_gpu(true, 5.0).0, "cpu");
 }
+
+/// Node `a`: a CPU thread free now beside a GPU planned busy for 1 s; node `b`: a CPU thread
+/// free now, 50 ms away. A job whose tile is on `a`, `source` or not, chosen for `a`'s CPU
+/// (10 ms there). Returns the device it was planned on.
+fn plan_new_work(source: bool) -> String {
+    let mut b = DcgBuilder::default();
+    let (na, nb) = (b.node("a"), b.node("b"));
+    let ram_a = b.memory_at(na, "a.ram", "host", Bytes(1 << 34));
+    let vram_a = b.memory_at(na, "a.vram", "gpu", Bytes(1 << 34));
+    let ram_b = b.memory_at(nb, "b.ram", "host", Bytes(1 << 34));
+    b.channel(ram_a, vram_a, Seconds(1e-5), BytesPerSec(10e9));
+    b.channel(ram_a, ram_b, Seconds(5e-2), BytesPerSec(100e6));
+    b.channel(ram_b, ram_a, Seconds(5e-2), BytesPerSec(100e6));
+    b.compute("a.cpu", "cpu", "core", ram_a);
+    b.compute("a.gpu", "cpu", "titan", vram_a);
+    b.compute("b.cpu", "cpu", "core", ram_b);
+    let dcg = b.build();
+    let mut data = DataTable::default();
+    let class = data.add_class(DataClass { name: "t".into(), semantics: Semantics::Movable, merge: None });
+    let tile = data.add(DataInfo { name: "tile".into(), class, size: Bytes(1000), merge_key: 0, tag: None });
+    let busy = data.add(DataInfo { name: "busy".into(), class, size: Bytes(1_000_000_000), merge_key: 0, tag: None });
+    let kind = |name: &str, source: bool| JobKind {
+        source,
+        name: name.into(),
+        backends: vec!["cpu".into()],
+        gathers: false,
+        host: Arc::new(|_| Ok(())),
+        cost: ExecParams { setup: Seconds(1e-2), per_byte: vec![0.0] },
+    };
+    let kinds = vec![kind("new", source), kind("busy", false)];
+    let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
+    let (core, titan) = (dcg.class_id("core").unwrap(), dcg.class_id("titan").unwrap());
+    model.set_exec(core, KindId(0), ExecParams { setup: Seconds(1e-2), per_byte: vec![0.0] });
+    model.set_exec(titan, KindId(0), ExecParams { setup: Seconds(2e-4), per_byte: vec![0.0] });
+    model.set_exec(titan, KindId(1), ExecParams { setup: Seconds(0.0), per_byte: vec![1e-9] });
+    let mut sched = Schedule::new(&dcg);
+    sched.place_initial(ram_a, tile, data.size(tile), false, Seconds::ZERO).unwrap();
+    sched.place_initial(vram_a, busy, data.size(busy), false, Seconds::ZERO).unwrap();
+    let mut jobs = kairos_runtime::job::JobTable::default();
+    let warm = jobs.submit(JobSpec { kind: KindId(1), inputs: vec![busy], ..Default::default() }, None, false, Seconds::ZERO);
+    let runnable = vec![vec![true; 3], vec![true; 3]];
+    {
+        let mut ctx = PlanCtx::new(Seconds::ZERO, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
+        ctx.place(warm, DevId(1), kairos_runtime::route::RoutePolicy::Sdc).unwrap();
+    }
+    let j = jobs.submit(JobSpec { kind: KindId(0), inputs: vec![tile], ..Default::default() }, None, false, Seconds::ZERO);
+    let mut ctx = PlanCtx::new(Seconds::ZERO, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
+    Gmb::new(GmbConfig { horizon: Seconds(10.0), batch: 0.0, ..GmbConfig::default() }).plan(&mut ctx).unwrap();
+    let e = sched.execs.iter().find(|e| e.jobs[0] == j).expect("the job was planned");
+    dcg.compute(e.device).name.clone()
+}
+
+#[test]
+fn new_work_goes_to_the_node_with_room_for_it() {
+    assert_eq!(plan_new_work(false), "a.cpu", "an ordinary job runs where it finishes first");
+    // A source job's work stays on its node: `a` is busy for about a second by its GPU.
+    assert_eq!(plan_new_work(true), "b.cpu", "new work goes to the idle node");
+}

@@ -258,9 +258,6 @@ fn signature(ctx: &PlanCtx<'_>, j: JobId) -> u64 {
     h.finish()
 }
 
-/// How many places the finish guard routes exactly, best load-blind finish first.
-const EXACT_TRIES: usize = 3;
-
 /// A job held back by the batch rule: (device, group, exec time over fetch time, load-blind
 /// arrival of its inputs).
 type Small = (DevId, usize, f64, Seconds);
@@ -371,9 +368,10 @@ impl Gmb {
     /// The device that finishes group `gi` first (finish-time placement), `d` unless another
     /// one, on any node, is sooner by more than float noise: judged first by each place's
     /// earliest-free device in the window, the inputs' load-blind arrival in its memory
-    /// (exact where they are there already) and its exec time there; the best few are then
-    /// routed exactly and must still beat `d`'s exact finish, `d_finish`. Places whose memory
-    /// cannot hold or admit the job, or that an anchored input keeps it out of, do not count.
+    /// (exact where they are there already) and its exec time there; they are then routed
+    /// exactly, best bound first, and must still beat `d`'s exact finish, `d_finish`. Places
+    /// whose memory cannot hold or admit the job, or that an anchored input keeps it out of,
+    /// do not count. A source job also waits for its node's planned work (see below).
     #[allow(clippy::too_many_arguments)]
     fn finishes_first(
         &self,
@@ -391,11 +389,46 @@ impl Gmb {
             let g = &groups.list[gi];
             (g.kind, g.members[0], g.after, g.need)
         };
-        // Candidates by their load-blind finish; the first few are then routed exactly. A
-        // device on which a placement failed this round is none: offering it again would
-        // repeat that failure for as long as `d` stays first.
-        let mut cands: Vec<(Seconds, DevId, MemId, Seconds)> = Vec::new();
-        for (m, class, devs) in &places.list {
+        // A source job starts new work where it runs, work that will mostly be done on that
+        // node: so it waits there, in effect, until the node's planned work is done, by
+        // the node's throughput-weighted backlog (each device weighted by how fast it runs
+        // the job). On an idle cluster that is nothing and the fastest device takes it; on a
+        // loaded one new work goes to the node that has room for it.
+        let source = ctx.kinds[kind.index()].source;
+        let mut node_wait = vec![Seconds::ZERO; if source { ctx.dcg.nodes().len() } else { 0 }];
+        if source {
+            let mut weight = vec![0.0; node_wait.len()];
+            for o in ctx.dcg.dev_ids() {
+                if !ctx.can_run(kind, o) {
+                    continue;
+                }
+                let class = ctx.dcg.compute(o).class;
+                let exec = groups.list[gi].exec.get_or(class.0 as usize, || ctx.exec_time(rep, class)).0;
+                let w = 1.0 / exec.0.max(1e-12);
+                let n = ctx.dcg.compute(o).node;
+                node_wait[n].0 += w * (ctx.device_free(o) - ctx.now).0.max(0.0);
+                weight[n] += w;
+            }
+            for (t, w) in node_wait.iter_mut().zip(weight) {
+                *t = ctx.now + Seconds(if w > 0.0 { t.0 / w } else { 0.0 });
+            }
+        }
+        let waits = |p: usize| if source { node_wait[ctx.dcg.memory(places.list[p].0).node] } else { Seconds::ZERO };
+        let d_finish = if source {
+            let p = places.of[d.index()];
+            let exec = groups.list[gi].exec.get_or(places.list[p].1.0 as usize, || ctx.exec_time(rep, places.list[p].1)).0;
+            d_finish.max(waits(p) + exec)
+        } else {
+            d_finish
+        };
+        // Candidates by their load-blind finish, a lower bound on the exact one; they are
+        // routed exactly in that order until a bound cannot beat the best exact finish. (Only
+        // the first few, as before, missed the winner: the bounds ignore channel load, so
+        // the best by bound were those whose routes were busy.) A device on which a placement
+        // failed this round is none: offering it again would repeat that failure for as long
+        // as `d` stays first.
+        let mut cands: Vec<(Seconds, DevId, MemId, Seconds, Seconds)> = Vec::new();
+        for (p, (m, class, devs)) in places.list.iter().enumerate() {
             let Some((free, o)) = devs.iter().filter(|&&o| o != d && !exhausted[o.index()]).map(|&o| (ctx.device_free(o), o)).min() else { continue };
             if free >= limit
                 || free.max(after) >= d_finish
@@ -411,19 +444,19 @@ impl Gmb {
                 continue;
             }
             let (arrival, _) = group_bound(ctx, groups, bounds, gi, *m);
-            let f = free.max(after).max(arrival) + exec;
+            let f = free.max(after).max(arrival).max(waits(p)) + exec;
             if f < d_finish {
-                cands.push((f, o, *m, exec));
+                cands.push((f, o, *m, exec, waits(p)));
             }
         }
         cands.sort_by_key(|c| c.0);
         let mut best = (d_finish - Seconds(1e-9), d);
-        for &(f, o, m, exec) in cands.iter().take(EXACT_TRIES) {
+        for &(f, o, m, exec, wait) in &cands {
             if f >= best.0 {
                 break;
             }
             if let Some((t, _, _)) = ctx.inputs_arrival(rep, m, self.cfg.route) {
-                let exact = ctx.device_free(o).max(after).max(t) + exec;
+                let exact = ctx.device_free(o).max(after).max(t).max(wait) + exec;
                 if exact < best.0 {
                     best = (exact, o);
                 }
