@@ -341,6 +341,35 @@ fn anchors_allow(ctx: &PlanCtx<'_>, groups: &mut Groups, gi: usize, m: MemId) ->
     g.allow.get_or(m.index(), || ctx.anchors_allow(g.members[0], m))
 }
 
+/// When each node could start new work for group `gi`: `now` plus its devices' planned
+/// work past `now`, each device weighted by how fast it runs the group's representative.
+/// On an idle cluster that is `now` everywhere, so the fastest device takes new work; on a
+/// loaded one new work goes to the node that has room for it.
+fn node_backlog(ctx: &PlanCtx<'_>, groups: &mut Groups, gi: usize) -> Vec<Seconds> {
+    let (kind, rep) = (groups.list[gi].kind, groups.list[gi].members[0]);
+    let mut wait = vec![0.0; ctx.dcg.nodes().len()];
+    let mut weight = vec![0.0; wait.len()];
+    for o in ctx.dcg.dev_ids().filter(|&o| ctx.can_run(kind, o)) {
+        let c = ctx.dcg.compute(o);
+        let exec = groups.list[gi].exec.get_or(c.class.0 as usize, || ctx.exec_time(rep, c.class)).0;
+        let w = 1.0 / exec.0.max(1e-12);
+        wait[c.node] += w * (ctx.device_free(o) - ctx.now).0.max(0.0);
+        weight[c.node] += w;
+    }
+    wait.iter().zip(weight).map(|(t, w)| ctx.now + Seconds(if w > 0.0 { t / w } else { 0.0 })).collect()
+}
+
+/// Whether every replicable input of job `j` missing from memory `m` fits beside what `m`
+/// holds or is getting: fetched, it stays for all the work to come.
+fn stays_once_fetched(ctx: &PlanCtx<'_>, j: JobId, m: MemId) -> bool {
+    let r = &ctx.sched.residency[m.index()];
+    ctx.jobs
+        .get(j)
+        .inputs
+        .iter()
+        .all(|&x| ctx.data.semantics(x) != Semantics::Replicable || r.contains(x) || r.used() + ctx.data.size(x) <= r.capacity)
+}
+
 /// Group `gi`'s inputs in memory `m`: when they are all there already (`true`: exact), or
 /// a load-blind lower bound on when they can be (cached per group and memory).
 fn group_bound(ctx: &PlanCtx<'_>, groups: &mut Groups, bounds: &Bounds, gi: usize, m: MemId) -> (Seconds, bool) {
@@ -389,44 +418,23 @@ impl Gmb {
             let g = &groups.list[gi];
             (g.kind, g.members[0], g.after, g.need)
         };
-        // A source job starts new work where it runs, work that will mostly be done on that
-        // node: so it waits there, in effect, until the node's planned work is done, by
-        // the node's throughput-weighted backlog (each device weighted by how fast it runs
-        // the job). On an idle cluster that is nothing and the fastest device takes it; on a
-        // loaded one new work goes to the node that has room for it.
+        // A source job starts new work, mostly done where it runs: it waits for its node's
+        // planned work (see `node_backlog`).
         let source = ctx.kinds[kind.index()].source;
-        let mut node_wait = vec![Seconds::ZERO; if source { ctx.dcg.nodes().len() } else { 0 }];
-        if source {
-            let mut weight = vec![0.0; node_wait.len()];
-            for o in ctx.dcg.dev_ids() {
-                if !ctx.can_run(kind, o) {
-                    continue;
-                }
-                let class = ctx.dcg.compute(o).class;
-                let exec = groups.list[gi].exec.get_or(class.0 as usize, || ctx.exec_time(rep, class)).0;
-                let w = 1.0 / exec.0.max(1e-12);
-                let n = ctx.dcg.compute(o).node;
-                node_wait[n].0 += w * (ctx.device_free(o) - ctx.now).0.max(0.0);
-                weight[n] += w;
-            }
-            for (t, w) in node_wait.iter_mut().zip(weight) {
-                *t = ctx.now + Seconds(if w > 0.0 { t.0 / w } else { 0.0 });
-            }
-        }
+        let node_wait = if source { node_backlog(ctx, groups, gi) } else { Vec::new() };
         let waits = |p: usize| if source { node_wait[ctx.dcg.memory(places.list[p].0).node] } else { Seconds::ZERO };
         let d_finish = if source {
-            let p = places.of[d.index()];
-            let exec = groups.list[gi].exec.get_or(places.list[p].1.0 as usize, || ctx.exec_time(rep, places.list[p].1)).0;
-            d_finish.max(waits(p) + exec)
+            let class = ctx.dcg.compute(d).class;
+            let exec = groups.list[gi].exec.get_or(class.0 as usize, || ctx.exec_time(rep, class)).0;
+            d_finish.max(waits(places.of[d.index()]) + exec)
         } else {
             d_finish
         };
         // Candidates by their load-blind finish, a lower bound on the exact one; they are
-        // routed exactly in that order until a bound cannot beat the best exact finish. (Only
-        // the first few, as before, missed the winner: the bounds ignore channel load, so
-        // the best by bound were those whose routes were busy.) A device on which a placement
-        // failed this round is none: offering it again would repeat that failure for as long
-        // as `d` stays first.
+        // routed exactly in that order until a bound cannot beat the best exact finish (the
+        // bound ignores channel load, so the best by bound are often the busy routes). A
+        // device on which a placement failed this round is none: offering it again would
+        // repeat that failure for as long as `d` stays first.
         let mut cands: Vec<(Seconds, DevId, MemId, Seconds, Seconds)> = Vec::new();
         for (p, (m, class, devs)) in places.list.iter().enumerate() {
             let Some((free, o)) = devs.iter().filter(|&&o| o != d && !exhausted[o.index()]).map(|&o| (ctx.device_free(o), o)).min() else { continue };
@@ -444,9 +452,10 @@ impl Gmb {
                 continue;
             }
             let (arrival, _) = group_bound(ctx, groups, bounds, gi, *m);
-            let f = free.max(after).max(arrival).max(waits(p)) + exec;
+            let wait = waits(p);
+            let f = free.max(after).max(arrival).max(wait) + exec;
             if f < d_finish {
-                cands.push((f, o, *m, exec, waits(p)));
+                cands.push((f, o, *m, exec, wait));
             }
         }
         cands.sort_by_key(|c| c.0);
@@ -626,18 +635,10 @@ impl Scheduler for Gmb {
                             w
                         }
                     };
-                    // Blocks that fit beside what is there (or is coming) stay once fetched: the
-                    // fetch is paid once for all the work to come for them, so it is no reason
-                    // to wait. (Not cached: room shrinks within a round.)
-                    let r = &ctx.sched.residency[m.index()];
-                    let stays =
-                        || {
-                            ctx.jobs.get(groups.list[gi].members[0]).inputs.iter().all(|&x| {
-                                ctx.data.semantics(x) != Semantics::Replicable || r.contains(x) || r.used() + ctx.data.size(x) <= r.capacity
-                            })
-                        };
+                    // A block that stays once fetched is paid for once, for all the work to
+                    // come: no reason to wait. (Not cached: room shrinks within a round.)
                     if let Some(w) = w
-                        && !stays()
+                        && !stays_once_fetched(ctx, groups.list[gi].members[0], m)
                     {
                         worth.insert(gi, w);
                     }
