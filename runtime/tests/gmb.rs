@@ -566,3 +566,50 @@ fn new_work_goes_to_the_node_with_room_for_it() {
     // A source job's work stays on its node: `a` is busy for about a second by its GPU.
     assert_eq!(plan_new_work(true), "b.cpu", "new work goes to the idle node");
 }
+
+/// One GMB planning two rounds, the model's channel to the GPU slow (100 s) in the first and
+/// fast in the second: what it keeps between rounds must follow the model, so the second
+/// round's job runs on the GPU (busy 0.5 s, then 20 ms) rather than the CPU (1 s).
+#[test]
+fn gmb_plans_with_the_channels_the_model_has_now() {
+    let mut b = DcgBuilder::default();
+    let ram = b.memory("ram", "host", Bytes(1 << 34));
+    let vram = b.memory("vram", "gpu", Bytes(1 << 34));
+    let c = b.channel(ram, vram, Seconds(100.0), BytesPerSec(10e9));
+    b.compute("cpu", "cpu", "core", ram);
+    b.compute("gpu", "cpu", "titan", vram);
+    let dcg = b.build();
+    let mut data = DataTable::default();
+    let class = data.add_class(DataClass { name: "q".into(), semantics: Semantics::Movable, merge: None });
+    let q = data.add(DataInfo { name: "q".into(), class, size: Bytes(10_000_000), merge_key: 0, tag: None });
+    let busy = data.add(DataInfo { name: "busy".into(), class, size: Bytes(250_000_000), merge_key: 0, tag: None });
+    let kinds = vec![JobKind {
+        source: false,
+        name: "k".into(),
+        backends: vec!["cpu".into()],
+        gathers: false,
+        host: Arc::new(|_| Ok(())),
+        cost: ExecParams { setup: Seconds(0.0), per_byte: vec![1e-7] },
+    }];
+    let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
+    let titan = dcg.class_id("titan").unwrap();
+    model.set_exec(titan, KindId(0), ExecParams { setup: Seconds(0.0), per_byte: vec![2e-9] });
+    let mut sched = Schedule::new(&dcg);
+    sched.place_initial(ram, q, data.size(q), false, Seconds::ZERO).unwrap();
+    sched.place_initial(vram, busy, data.size(busy), false, Seconds::ZERO).unwrap();
+    let mut jobs = kairos_runtime::job::JobTable::default();
+    let warm = jobs.submit(JobSpec { kind: KindId(0), inputs: vec![busy], ..Default::default() }, None, false, Seconds::ZERO);
+    let runnable = vec![vec![true, true]];
+    let mut gmb = Gmb::new(GmbConfig { horizon: Seconds(10.0), batch: 0.0, ..GmbConfig::default() });
+    {
+        let mut ctx = PlanCtx::new(Seconds::ZERO, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
+        ctx.place(warm, DevId(1), kairos_runtime::route::RoutePolicy::Sdc).unwrap();
+        gmb.plan(&mut ctx).unwrap();
+    }
+    model.set_channel(c, ChannelParams { latency: Seconds(1e-5), bandwidth: BytesPerSec(10e9) });
+    let j = jobs.submit(JobSpec { kind: KindId(0), inputs: vec![q], ..Default::default() }, None, false, Seconds::ZERO);
+    let mut ctx = PlanCtx::new(Seconds::ZERO, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
+    gmb.plan(&mut ctx).unwrap();
+    let e = sched.execs.iter().find(|e| e.jobs[0] == j).expect("the job was planned");
+    assert_eq!(dcg.compute(e.device).name, "gpu", "planned to end at {:?}", e.at.end);
+}

@@ -100,3 +100,36 @@ fn a_few_small_fast_transfers_cannot_make_a_slow_link_look_fast() {
     let p = model.channel(c);
     assert!((p.bandwidth.0 / 25e6 - 1.0).abs() < 0.05 && (p.latency.0 / 3e-4 - 1.0).abs() < 0.2, "{p:?}");
 }
+
+/// The channel stamp, by which planners keep what they derived from channel constants: it
+/// moves when the constants do, and not otherwise.
+#[test]
+fn the_channel_stamp_moves_with_the_channel_constants() {
+    let (dcg, kinds) = two_classes();
+    let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
+    let s0 = model.channel_stamp();
+    model.observe_exec(dcg.class_id("class-a").unwrap(), KindId(0), &[Bytes(1000)], Seconds(1e-3));
+    assert_eq!(model.channel_stamp(), s0, "an E-job measured changes no channel");
+    let copy = model.clone();
+    assert_eq!(copy.channel_stamp(), s0, "a copy has the same constants");
+    assert_ne!(model.scaled(2.0).channel_stamp(), s0, "scaled channels are other constants");
+
+    let mut b = DcgBuilder::default();
+    let (m0, m1) = (b.memory("a", "host", Bytes(1 << 30)), b.memory("b", "host", Bytes(1 << 30)));
+    let c = b.channel(m0, m1, Seconds(3e-4), BytesPerSec(12.5e6));
+    let dcg = b.build();
+    let mut model = TimingModel::new(&dcg, vec![]);
+    let s1 = model.channel_stamp();
+    assert_ne!(s1, s0, "another model's constants have their own stamp");
+    let before = model.channel(c);
+    for i in 0..8u64 {
+        let size = Bytes((1 << 16) << i);
+        model.observe_transfer(c, size, Seconds(3e-4) + size / BytesPerSec(25e6));
+    }
+    assert_ne!(model.channel(c), before);
+    assert_ne!(model.channel_stamp(), s1, "a refit that moved the constants moves the stamp");
+    let s2 = model.channel_stamp();
+    model.learn = false;
+    model.observe_transfer(c, Bytes(1 << 20), Seconds(1.0));
+    assert_eq!(model.channel_stamp(), s2, "no learning, no change");
+}

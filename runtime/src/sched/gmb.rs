@@ -41,6 +41,7 @@ impl Default for GmbConfig {
 
 /// Compute devices grouped by (memory, class): the places a job could run, each with its
 /// devices, for the finish guard.
+#[derive(Debug)]
 struct Places {
     list: Vec<(MemId, crate::dcg::ClassId, Vec<DevId>)>,
     /// Each device's place in `list`.
@@ -66,16 +67,30 @@ impl Places {
         }
         Places { list, of }
     }
+
+    /// Whether these are the places of `ctx`'s devices.
+    fn matches(&self, ctx: &PlanCtx<'_>) -> bool {
+        self.of.len() == ctx.dcg.computes().len()
+            && ctx.dcg.dev_ids().all(|d| {
+                let (m, class, _) = &self.list[self.of[d.index()]];
+                let c = ctx.dcg.compute(d);
+                *m == c.memory && *class == c.class
+            })
+    }
 }
 
 #[derive(Debug)]
 pub struct Gmb {
     cfg: GmbConfig,
+    /// Kept between rounds: the transfer bounds while the model's channel stamp is the
+    /// same (computing them is cubic in memories), the places while the devices are.
+    bounds: Option<(u64, Bounds)>,
+    places: Option<Places>,
 }
 
 impl Gmb {
     pub fn new(cfg: GmbConfig) -> Gmb {
-        Gmb { cfg }
+        Gmb { cfg, bounds: None, places: None }
     }
 }
 
@@ -270,6 +285,42 @@ fn hold_back(small: &mut Vec<Small>, s: Small) {
     }
 }
 
+/// A group to route on a device visit, with the lower bounds it is searched in: the order
+/// of `consider` applied to those bounds, so that the first exact arrival that meets its
+/// bound ends the search (routing is the costly part). The heap pops the least first.
+#[derive(Clone, Copy, Debug)]
+struct Pending {
+    /// A lower bound on its start (−∞ for an aged group).
+    lo: Seconds,
+    /// Not a source job: source jobs win ties on start.
+    not_source: bool,
+    ratio: f64,
+    /// The load-blind arrival of its inputs.
+    bound: Seconds,
+    gi: usize,
+}
+
+impl Ord for Pending {
+    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+        // Reversed: `BinaryHeap` is a max-heap. The group index makes the order total.
+        (o.lo.cmp(&self.lo)).then(o.not_source.cmp(&self.not_source)).then(o.ratio.total_cmp(&self.ratio)).then(o.gi.cmp(&self.gi))
+    }
+}
+
+impl PartialOrd for Pending {
+    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
+    }
+}
+
+impl PartialEq for Pending {
+    fn eq(&self, o: &Self) -> bool {
+        self.cmp(o) == std::cmp::Ordering::Equal
+    }
+}
+
+impl Eq for Pending {}
+
 /// The best candidate so far for one device.
 #[derive(Clone, Copy, Debug)]
 struct Choice {
@@ -285,6 +336,7 @@ struct Choice {
 /// Lower bounds on transfer times between memories, from the planning model: over any
 /// path, `Σ latency + size · Σ 1/bandwidth ≥ min Σ latency + size · min Σ 1/bandwidth`,
 /// both minima by Floyd–Warshall, with channel load ignored.
+#[derive(Debug)]
 struct Bounds {
     n: usize,
     latency: Vec<f64>,
@@ -521,6 +573,23 @@ impl Scheduler for Gmb {
     }
 
     fn plan(&mut self, ctx: &mut PlanCtx<'_>) -> Result<(), PlaceError> {
+        let stamp = ctx.model.channel_stamp();
+        if !self.bounds.as_ref().is_some_and(|(s, b)| *s == stamp && b.n == ctx.dcg.memories().len()) {
+            self.bounds = Some((stamp, Bounds::new(ctx)));
+        }
+        if !self.places.as_ref().is_some_and(|p| p.matches(ctx)) {
+            self.places = Some(Places::new(ctx));
+        }
+        let (Some((_, bounds)), Some(places)) = (self.bounds.take(), self.places.take()) else { unreachable!("both set above") };
+        let r = self.plan_with(ctx, &bounds, &places);
+        self.bounds = Some((stamp, bounds));
+        self.places = Some(places);
+        r
+    }
+}
+
+impl Gmb {
+    fn plan_with(&mut self, ctx: &mut PlanCtx<'_>, bounds: &Bounds, places: &Places) -> Result<(), PlaceError> {
         let limit = ctx.now + self.cfg.horizon;
         let aging = self.cfg.aging.unwrap_or(self.cfg.horizon * 2.0);
         let ndev = ctx.dcg.computes().len();
@@ -553,14 +622,12 @@ impl Scheduler for Gmb {
                 return Err(PlaceError::Unplaceable { job: j, kind, why });
             }
         }
-        let bounds = Bounds::new(ctx);
-        let places = Places::new(ctx);
         let mut exhausted = vec![false; ndev];
         let mut deferred: Vec<(DevId, JobId)> = Vec::new();
         let mut small: Vec<Small> = Vec::new();
         // Per device visit, kept to save allocations: groups to route, in the order of the
         // choice on lower bounds (that order, the bound, the group); batch-rule worth.
-        let mut pending: Vec<((Seconds, bool, f64), Seconds, usize)> = Vec::new();
+        let mut pending: Vec<Pending> = Vec::new();
         let mut worth: HashMap<usize, f64> = HashMap::default();
         loop {
             let Some(d) = (0..ndev)
@@ -602,18 +669,15 @@ impl Scheduler for Gmb {
                     let ratio = g.exec.get_or(class.0 as usize, || ctx.exec_time(rep, class)).1;
                     let tight = known.map_or(bound, |k| k.max(bound));
                     let lo = if aged { Seconds(f64::NEG_INFINITY) } else { tight.max(free).max(g.after) };
-                    pending.push(((lo, !ctx.kinds[g.kind.index()].source, ratio), bound, gi));
+                    pending.push(Pending { lo, not_source: !ctx.kinds[g.kind.index()].source, ratio, bound, gi });
                 }
             }
-            // In the order of `consider` applied to lower bounds, so that the first exact
-            // arrival that meets its bound ends the search (routing is the costly part).
-            pending.sort_by(|a, b| a.0.0.cmp(&b.0.0).then(a.0.1.cmp(&b.0.1)).then(a.0.2.total_cmp(&b.0.2)));
             // The batch rule: how much of its fetch each job's run is worth, where less than
             // the batch factor; only the most worthwhile of these may take a free route.
             worth.clear();
             if self.cfg.batch > 0.0 {
                 let class = ctx.dcg.compute(d).class;
-                for &(_, _, gi) in &pending {
+                for &Pending { gi, .. } in &pending {
                     if ctx.now - groups.list[gi].oldest > aging {
                         continue;
                     }
@@ -645,7 +709,9 @@ impl Scheduler for Gmb {
                 }
             }
             let best_small = worth.iter().map(|(&gi, &w)| (w, gi)).max_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1))).map(|x| x.1);
-            for &((lo, _, _), bound, gi) in &pending {
+            // A heap, not a sort: the search mostly ends after the first few.
+            let mut heap = std::collections::BinaryHeap::from(std::mem::take(&mut pending));
+            while let Some(Pending { lo, bound, gi, .. }) = heap.pop() {
                 let g = &groups.list[gi];
                 let aged = ctx.now - g.oldest > aging;
                 let small_worth = worth.get(&gi).copied();
@@ -706,6 +772,7 @@ impl Scheduler for Gmb {
                 }
                 self.consider(ctx, &mut groups, gi, d, arrival, aged, &mut best);
             }
+            pending = heap.into_vec();
             // A job that could not start within the window (its inputs arrive after
             // `now + k`) is not planned this round: the device would wait on the fetch with
             // nothing else planned, and a later round may find it a better job or place.

@@ -138,16 +138,27 @@ fn median_rel_err(v: &[Sample], c: &[f64]) -> f64 {
     fit::median(&mut fit::rel_errors(v, c))
 }
 
+fn next_stamp() -> u64 {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+}
+
 /// The planning model: what schedulers believe about times.
 #[derive(Debug, Clone)]
 pub struct TimingModel {
     exec: HashMap<(ClassId, KindId), Learned<ExecParams>>,
     kind_defaults: Vec<ExecParams>,
     channels: Vec<Learned<ChannelParams>>,
+    /// Stamps the channel constants: unique to each state of them across all models, so a
+    /// planner may keep what it derived from them while the stamp is the same.
+    channel_stamp: u64,
     rel_errors: VecDeque<f64>,
     observed: usize,
     /// Per compute device: recent measured / class-predicted ratios, and their median.
     dev_ratios: Vec<VecDeque<f64>>,
+    /// The median of each device's `dev_ratios`, kept beside them (`None` while empty): a
+    /// measurement changes one device's, and the factor needs every device's.
+    dev_median: Vec<Option<f64>>,
     dev_factor: Vec<f64>,
     /// Whether measurements update the constants (they are always scored).
     pub learn: bool,
@@ -161,9 +172,11 @@ impl TimingModel {
             exec: HashMap::new(),
             kind_defaults,
             channels: dcg.channels().iter().map(|c| Learned::new(c.params)).collect(),
+            channel_stamp: next_stamp(),
             rel_errors: VecDeque::new(),
             observed: 0,
             dev_ratios: vec![VecDeque::new(); dcg.computes().len()],
+            dev_median: vec![None; dcg.computes().len()],
             dev_factor: vec![1.0; dcg.computes().len()],
             learn: true,
         }
@@ -175,6 +188,7 @@ impl TimingModel {
 
     pub fn set_channel(&mut self, c: ChanId, p: ChannelParams) {
         self.channels[c.index()] = Learned::new(p);
+        self.channel_stamp = next_stamp();
     }
 
     pub fn exec_params(&self, class: ClassId, kind: KindId) -> &ExecParams {
@@ -235,8 +249,8 @@ impl TimingModel {
             // this device differs from the class's median device.
             let mut own: Vec<f64> = r.iter().copied().collect();
             let mine = fit::median(&mut own);
-            let mut all: Vec<f64> =
-                self.dev_ratios.iter().filter(|v| !v.is_empty()).map(|v| fit::median(&mut v.iter().copied().collect::<Vec<_>>())).collect();
+            self.dev_median[d.index()] = Some(mine);
+            let mut all: Vec<f64> = self.dev_median.iter().flatten().copied().collect();
             let typical = fit::median(&mut all).max(f64::MIN_POSITIVE);
             self.dev_factor[d.index()] = (mine / typical).clamp(1e-3, 1e3);
         }
@@ -287,10 +301,14 @@ impl TimingModel {
             let v: Vec<Sample> = l.samples.iter().cloned().collect();
             let k = if identifiable { refit(&l.samples, 1, &prior) } else { scale_prior(&v, &prior) };
             let bw = if k[1] > 0.0 { 1.0 / k[1] } else { bw0 };
-            l.current = ChannelParams {
+            let fitted = ChannelParams {
                 latency: Seconds(k[0].clamp(lat0 / CHANNEL_BOUND, lat0 * CHANNEL_BOUND)),
                 bandwidth: BytesPerSec(bw.clamp(bw0 / CHANNEL_BOUND, bw0 * CHANNEL_BOUND)),
             };
+            if fitted != l.current {
+                l.current = fitted;
+                self.channel_stamp = next_stamp();
+            }
         }
     }
 
@@ -313,6 +331,12 @@ impl TimingModel {
             let p = ChannelParams { latency: l.current.latency * k, bandwidth: BytesPerSec(l.current.bandwidth.0 / k) };
             *l = Learned::new(p);
         }
+        m.channel_stamp = next_stamp();
         m
+    }
+
+    /// The stamp of the channel constants: while it is the same, so are they.
+    pub fn channel_stamp(&self) -> u64 {
+        self.channel_stamp
     }
 }
