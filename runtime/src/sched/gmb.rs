@@ -629,17 +629,14 @@ impl Gmb {
         // choice on lower bounds (that order, the bound, the group); batch-rule worth.
         let mut pending: Vec<Pending> = Vec::new();
         let mut worth: HashMap<usize, f64> = HashMap::default();
-        loop {
-            let Some(d) = (0..ndev)
-                .map(|i| DevId(i as u32))
-                .filter(|&d| !exhausted[d.index()])
-                .map(|d| (ctx.device_free(d), d))
-                .filter(|(t, _)| *t < limit)
-                .min()
-                .map(|(_, d)| d)
-            else {
-                break;
-            };
+        while let Some(d) = (0..ndev)
+            .map(|i| DevId(i as u32))
+            .filter(|&d| !exhausted[d.index()])
+            .map(|d| (ctx.device_free(d), d))
+            .filter(|(t, _)| *t < limit)
+            .min()
+            .map(|(_, d)| d)
+        {
             let m = ctx.dcg.compute(d).memory;
             let class = ctx.dcg.compute(d).class;
             let mem_capacity = ctx.dcg.memory(m).capacity;
@@ -658,7 +655,7 @@ impl Gmb {
                     continue;
                 }
                 let aged = ctx.now - groups.list[gi].oldest > aging;
-                let (bound, all_here) = group_bound(ctx, &mut groups, &bounds, gi, m);
+                let (bound, all_here) = group_bound(ctx, &mut groups, bounds, gi, m);
                 if all_here {
                     self.consider(ctx, &mut groups, gi, d, bound, aged, &mut best);
                 } else {
@@ -807,7 +804,7 @@ impl Gmb {
                 } else {
                     (start, limit)
                 };
-                self.finishes_first(ctx, &mut groups, &bounds, &places, gi, d, start + exec, window, &exhausted)
+                self.finishes_first(ctx, &mut groups, bounds, places, gi, d, start + exec, window, &exhausted)
             } else {
                 d
             };
