@@ -39,7 +39,7 @@ pub fn fig7_problem(root: &std::path::Path, blocks: usize, jobs: usize, seed: u6
         backends: vec!["cpu".into(), "wgpu".into()],
         gathers: false,
         host: Arc::new(|_| Ok(())),
-        cost: ExecParams { setup: Seconds(50e-6), per_byte: vec![0.0, 0.5e-9] },
+        cost: ExecParams::linear(Seconds(50e-6), vec![0.0, 0.5e-9]),
     }];
     let mut rt = Runtime::new(&spec);
     rt.add_kind(kinds[0].clone());

@@ -11,8 +11,8 @@ use crate::data::{DataId, Payload};
 use crate::dcg::Dcg;
 use crate::ondisk::{LoadFn, OnDisk};
 use crate::schedule::Schedule;
-use crate::timing::fit::{self, Sample};
-use crate::timing::{ChannelParams, ExecParams};
+use crate::timing::fit::{self, Sample, Weighting};
+use crate::timing::{ChannelParams, ExecParams, Terms};
 use crate::units::{Bytes, BytesPerSec, Seconds};
 use std::collections::BTreeMap;
 use std::io::{Read, Write};
@@ -106,6 +106,44 @@ pub fn probe_channels(dcg: &Dcg, registry: &Registry, sizes: &[Bytes], reps: usi
     result
 }
 
+/// Fewest samples for which the square-root terms are tried.
+const SQRT_MIN_SAMPLES: usize = 24;
+/// How much lower the loss must be for the square-root terms to be kept.
+const SQRT_GAIN: f64 = 0.9;
+
+/// Mean |ln(predicted / measured)|: the error of a fit as a factor, the same whichever way
+/// it is off, so neither a 10 µs job nor a 10 ms one dominates.
+fn log_loss(samples: &[Sample], coef: &[f64]) -> f64 {
+    let l: Vec<f64> = samples.iter().filter(|s| s.y > 0.0).map(|s| (fit::predict(coef, &s.x).max(1e-6 * s.y) / s.y).ln().abs()).collect();
+    if l.is_empty() { 0.0 } else { l.iter().sum::<f64>() / l.len() as f64 }
+}
+
+/// The exec fit of one (class, kind). Residuals in seconds, over the square root of each
+/// job's time or relative to it, whichever explains the samples better (by [`log_loss`]); Eq. 2's line, or the line with
+/// square-root terms where those cut the loss by a tenth or more.
+pub fn fit_exec(v: &[Sample]) -> Option<Fit<ExecParams>> {
+    let dims = v.iter().map(|x| x.x.len()).max().unwrap_or(0);
+    let with = |terms: Terms| -> Option<(ExecParams, f64, (f64, f64))> {
+        let xs: Vec<Sample> = v.iter().map(|s| Sample { x: terms.features(&s.x), y: s.y }).collect();
+        let n = xs.iter().map(|s| s.x.len()).max().unwrap_or(0);
+        [Weighting::Absolute, Weighting::Proportional, Weighting::Relative]
+            .into_iter()
+            .filter_map(|w| fit::robust_fit_weighted(&xs, n, w))
+            .map(|c| (ExecParams::from_coef(&c, dims), log_loss(&xs, &c), errors(&xs, &c)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+    };
+    let mut best = with(Terms::Linear)?;
+    if v.len() >= SQRT_MIN_SAMPLES
+        && let Some(sq) = with(Terms::WithSqrt)
+        && !sq.0.is_linear()
+        && sq.1 <= SQRT_GAIN * best.1
+    {
+        best = sq;
+    }
+    let (params, _, (median_rel_error, p90_rel_error)) = best;
+    Some(Fit { params, samples: v.len(), median_rel_error, p90_rel_error, bytes: range(v) })
+}
+
 /// A fitted constant set and how well it explains its samples.
 #[derive(Debug, Clone)]
 pub struct Fit<P> {
@@ -135,14 +173,13 @@ fn range(samples: &[Sample]) -> (f64, f64) {
 
 /// Least squares (robust, non-negative) per (class, kind) and per channel. Sets that cannot
 /// determine their constants (too few samples, sizes that never vary) are left out.
+///
+/// Exec fits are chosen as [`fit_exec`] says; channels are fitted in seconds.
 pub fn fit_all(s: &Samples) -> Fitted {
     let mut out = Fitted::default();
     for (key, v) in &s.exec {
-        let dims = v.iter().map(|x| x.x.len()).max().unwrap_or(0);
-        if let Some(c) = fit::robust_fit(v, dims) {
-            let (median_rel_error, p90_rel_error) = errors(v, &c);
-            out.exec
-                .insert(key.clone(), Fit { params: ExecParams::from_coef(&c), samples: v.len(), median_rel_error, p90_rel_error, bytes: range(v) });
+        if let Some(f) = fit_exec(v) {
+            out.exec.insert(key.clone(), f);
         }
     }
     for (name, v) in &s.channels {
@@ -164,8 +201,15 @@ impl Fitted {
         for ((class, kind), f) in &self.exec {
             let rates: Vec<String> =
                 f.params.per_byte.iter().map(|&k| if k > 0.0 { format!("{}", BytesPerSec(1.0 / k)) } else { "-".into() }).collect();
+            let sqrt = if f.params.is_linear() {
+                String::new()
+            } else {
+                let at: Vec<String> =
+                    f.params.per_sqrt_byte.iter().map(|&k| if k > 0.0 { format!("{}", Seconds(k * 32.0)) } else { "-".into() }).collect();
+                format!(" + [{}]·√KiB", at.join(", "))
+            };
             s += &format!(
-                "exec    {class:<10} {kind:<14} setup {:>10}  rate [{}]  {:>5} samples, {} to {}: median error {:.1}%, p90 {:.1}%\n",
+                "exec    {class:<10} {kind:<14} setup {:>10}  rate [{}]{sqrt}  {:>5} samples, {} to {}: median error {:.1}%, p90 {:.1}%\n",
                 f.params.setup.to_string(),
                 rates.join(", "),
                 f.samples,
@@ -254,10 +298,43 @@ impl Fitted {
                 .map(|&k| if k > 0.0 { toml::Value::String(format!("{} B/s", (1.0 / k).round())) } else { 0.0.into() })
                 .collect();
             t.insert("rate".into(), toml::Value::Array(rates));
+            if !f.params.is_linear() {
+                t.insert("per_sqrt_byte".into(), toml::Value::Array(f.params.per_sqrt_byte.iter().map(|&k| k.into()).collect()));
+            }
             exec.push(toml::Value::Table(t));
         }
         timing.insert("exec".into(), toml::Value::Array(exec));
         let body = toml::to_string(&doc).map_err(|e| e.to_string())?;
         Ok(format!("{header}{body}"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn jobs(f: impl Fn(f64) -> f64) -> Vec<Sample> {
+        // Sizes over four decades, each measured twice, ±5% apart (a noisy machine).
+        (0..40).map(|i| 10f64.powf(2.0 + i as f64 / 10.0)).flat_map(|x| [0.95, 1.05].map(|k| Sample { x: vec![x], y: k * f(x) })).collect()
+    }
+
+    #[test]
+    fn a_cost_that_is_a_line_is_fitted_as_one() {
+        let f = fit_exec(&jobs(|x| 1e-5 + 1e-9 * x)).unwrap();
+        assert!(f.params.is_linear(), "{:?}", f.params);
+        assert!((f.params.per_byte[0] / 1e-9 - 1.0).abs() < 0.05, "{:?}", f.params);
+        assert!(f.median_rel_error <= 0.06, "{}", f.median_rel_error);
+    }
+
+    #[test]
+    fn a_cost_that_bends_gets_its_square_root_term() {
+        // Per byte cheaper the more bytes (a working set that warms over the batch).
+        let v = jobs(|x| 1e-9 * x + 1e-7 * x.sqrt());
+        let f = fit_exec(&v).unwrap();
+        assert!(!f.params.is_linear(), "{:?}", f.params);
+        assert!(f.median_rel_error <= 0.06 && f.p90_rel_error <= 0.06, "{} / {}", f.median_rel_error, f.p90_rel_error);
+        let line = fit::robust_fit(&v, 1).unwrap();
+        let (med, _) = errors(&v, &line);
+        assert!(med > 2.0 * f.median_rel_error, "the line fits as well: {med}");
     }
 }

@@ -37,7 +37,7 @@
 //! let mut rt = Runtime::new(&spec);
 //! let numbers = rt.add_data_class(DataClass { name: "numbers".into(), semantics: Semantics::Replicable, merge: None });
 //! let sums = rt.add_data_class(DataClass { name: "sum".into(), semantics: Semantics::Movable, merge: None });
-//! let per_byte = |bytes_per_s: f64| ExecParams { setup: Seconds(1e-4), per_byte: vec![1.0 / bytes_per_s] };
+//! let per_byte = |bytes_per_s: f64| ExecParams::linear(Seconds(1e-4), vec![1.0 / bytes_per_s]);
 //! let double = rt.add_kind(JobKind {
 //!     source: false,
 //!     name: "double".into(),

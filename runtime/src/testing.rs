@@ -100,7 +100,7 @@ pub fn ray_workload(rt: &mut Runtime, sizes: &[u64], homes: &[MemId], rays: u32,
             }
             Ok(())
         }),
-        cost: ExecParams { setup: Seconds(1e-4), per_byte: vec![1e-10, 1e-8] },
+        cost: ExecParams::linear(Seconds(1e-4), vec![1e-10, 1e-8]),
     });
     *kind_slot.lock() = Some(kind);
     let mut first: Vec<Vec<(u32, u32)>> = vec![Vec::new(); nblocks];

@@ -134,7 +134,7 @@ fn a_job_whose_inputs_cannot_fit_together_is_refused() {
         backends: vec!["cpu".into()],
         gathers: false,
         host: Arc::new(|_| Ok(())),
-        cost: ExecParams { setup: Seconds(1e-3), per_byte: vec![] },
+        cost: ExecParams::linear(Seconds(1e-3), vec![]),
     });
     rt.submit(JobSpec { kind, inputs: vec![a, c], ..Default::default() });
     let err = rt.run(&Registry::new(), &RunOptions::default()).unwrap_err().to_string();
@@ -179,7 +179,7 @@ fn aging_ends_starvation_with_a_small_horizon() {
                 }
                 Ok(())
             }),
-            cost: ExecParams { setup: Seconds(5e-3), per_byte: vec![0.0] },
+            cost: ExecParams::linear(Seconds(5e-3), vec![0.0]),
         });
         let remote_job = rt.submit(JobSpec { kind, inputs: vec![remote], ..Default::default() });
         for _ in 0..10 {
@@ -220,7 +220,7 @@ fn gmb_prefers_fetch_free_then_coarse_work() {
         backends: vec!["cpu".into()],
         gathers: false,
         host: Arc::new(|_| Ok(())),
-        cost: ExecParams { setup: Seconds(1e-2), per_byte: vec![1e-9] },
+        cost: ExecParams::linear(Seconds(1e-2), vec![1e-9]),
     }];
     let model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
     let mut sched = Schedule::new(&dcg);
@@ -261,7 +261,7 @@ fn plan_window(k: f64, with_near: bool) -> (Vec<JobId>, [JobId; 3]) {
         backends: vec!["cpu".into()],
         gathers: false,
         host: Arc::new(|_| Ok(())),
-        cost: ExecParams { setup: Seconds(1e-2), per_byte: vec![1e-9] },
+        cost: ExecParams::linear(Seconds(1e-2), vec![1e-9]),
     }];
     let model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
     let mut sched = Schedule::new(&dcg);
@@ -299,7 +299,7 @@ fn plan_batch(batch: f64, worth: bool, cheap: bool, room: u64) -> (Vec<JobId>, J
         backends: vec!["cpu".into()],
         gathers: false,
         host: Arc::new(|_| Ok(())),
-        cost: ExecParams { setup: Seconds(1e-2), per_byte: vec![per_byte] },
+        cost: ExecParams::linear(Seconds(1e-2), vec![per_byte]),
     };
     let kinds = vec![kind("heavy", 2.1e-8), kind("light", 1e-9)];
     let model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
@@ -374,7 +374,7 @@ fn add_one() -> JobKind {
             ctx.replace(0, Arc::new(v + 1));
             Ok(())
         }),
-        cost: ExecParams { setup: Seconds(1e-3), per_byte: vec![0.0] },
+        cost: ExecParams::linear(Seconds(1e-3), vec![0.0]),
     }
 }
 
@@ -437,7 +437,7 @@ fn anchored_blocks_stay_and_only_gathering_jobs_move_them() {
                 ctx.replace(0, Arc::new(v));
                 Ok(())
             }),
-            cost: ExecParams { setup: Seconds(1e-3), per_byte: vec![0.0, 0.0] },
+            cost: ExecParams::linear(Seconds(1e-3), vec![0.0, 0.0]),
         });
         let mut last = Vec::new();
         for _ in 0..30 {
@@ -476,12 +476,12 @@ fn plan_cpu_and_gpu(finish_guard: bool, gpu_busy: f64) -> (String, Seconds) {
         backends: vec!["cpu".into()],
         gathers: false,
         host: Arc::new(|_| Ok(())),
-        cost: ExecParams { setup: Seconds(1e-4), per_byte: vec![1e-7] },
+        cost: ExecParams::linear(Seconds(1e-4), vec![1e-7]),
     }];
     let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
     let (core, titan) = (dcg.class_id("core").unwrap(), dcg.class_id("titan").unwrap());
-    model.set_exec(core, KindId(0), ExecParams { setup: Seconds(1e-4), per_byte: vec![1e-7] });
-    model.set_exec(titan, KindId(0), ExecParams { setup: Seconds(1e-4), per_byte: vec![2e-9] });
+    model.set_exec(core, KindId(0), ExecParams::linear(Seconds(1e-4), vec![1e-7]));
+    model.set_exec(titan, KindId(0), ExecParams::linear(Seconds(1e-4), vec![2e-9]));
     let mut sched = Schedule::new(&dcg);
     sched.place_initial(ram, q, data.size(q), false, Seconds::ZERO).unwrap();
     sched.place_initial(vram, busy, data.size(busy), false, Seconds::ZERO).unwrap();
@@ -535,14 +535,14 @@ fn plan_new_work(source: bool) -> String {
         backends: vec!["cpu".into()],
         gathers: false,
         host: Arc::new(|_| Ok(())),
-        cost: ExecParams { setup: Seconds(1e-2), per_byte: vec![0.0] },
+        cost: ExecParams::linear(Seconds(1e-2), vec![0.0]),
     };
     let kinds = vec![kind("new", source), kind("busy", false)];
     let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
     let (core, titan) = (dcg.class_id("core").unwrap(), dcg.class_id("titan").unwrap());
-    model.set_exec(core, KindId(0), ExecParams { setup: Seconds(1e-2), per_byte: vec![0.0] });
-    model.set_exec(titan, KindId(0), ExecParams { setup: Seconds(2e-4), per_byte: vec![0.0] });
-    model.set_exec(titan, KindId(1), ExecParams { setup: Seconds(0.0), per_byte: vec![1e-9] });
+    model.set_exec(core, KindId(0), ExecParams::linear(Seconds(1e-2), vec![0.0]));
+    model.set_exec(titan, KindId(0), ExecParams::linear(Seconds(2e-4), vec![0.0]));
+    model.set_exec(titan, KindId(1), ExecParams::linear(Seconds(0.0), vec![1e-9]));
     let mut sched = Schedule::new(&dcg);
     sched.place_initial(ram_a, tile, data.size(tile), false, Seconds::ZERO).unwrap();
     sched.place_initial(vram_a, busy, data.size(busy), false, Seconds::ZERO).unwrap();
@@ -589,11 +589,11 @@ fn gmb_plans_with_the_channels_the_model_has_now() {
         backends: vec!["cpu".into()],
         gathers: false,
         host: Arc::new(|_| Ok(())),
-        cost: ExecParams { setup: Seconds(0.0), per_byte: vec![1e-7] },
+        cost: ExecParams::linear(Seconds(0.0), vec![1e-7]),
     }];
     let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
     let titan = dcg.class_id("titan").unwrap();
-    model.set_exec(titan, KindId(0), ExecParams { setup: Seconds(0.0), per_byte: vec![2e-9] });
+    model.set_exec(titan, KindId(0), ExecParams::linear(Seconds(0.0), vec![2e-9]));
     let mut sched = Schedule::new(&dcg);
     sched.place_initial(ram, q, data.size(q), false, Seconds::ZERO).unwrap();
     sched.place_initial(vram, busy, data.size(busy), false, Seconds::ZERO).unwrap();

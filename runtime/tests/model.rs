@@ -17,7 +17,7 @@ fn two_classes() -> (Dcg, Vec<JobKind>) {
         backends: vec!["cpu".into()],
         gathers: false,
         host: Arc::new(|_| Ok(())),
-        cost: ExecParams { setup: Seconds(1e-3), per_byte: vec![1e-8] },
+        cost: ExecParams::linear(Seconds(1e-3), vec![1e-8]),
     }];
     (b.build(), kinds)
 }
@@ -132,4 +132,60 @@ fn the_channel_stamp_moves_with_the_channel_constants() {
     model.learn = false;
     model.observe_transfer(c, Bytes(1 << 20), Seconds(1.0));
     assert_eq!(model.channel_stamp(), s2, "no learning, no change");
+}
+
+const SQRT_SPEC: &str = r#"
+    [[node]]
+    name = "n"
+    memory = [ { name = "ram", kind = "host", capacity = "1 GiB" } ]
+    compute = [ { name = "cpu", backend = "cpu", class = "core", count = 1, memory = "ram" } ]
+    [[timing.exec]]
+    class = "core"
+    kind = "intersect"
+    setup = "10 us"
+    rate = [0, "500 MB/s"]
+    per_sqrt_byte = SQRT
+"#;
+
+fn sqrt_spec(sqrt: &str) -> Result<ClusterSpec, String> {
+    let mut reg = Registry::new();
+    reg.add_known(Role::Memory, "host", "test");
+    reg.add_known(Role::Compute, "cpu", "test");
+    ClusterSpec::parse(&SQRT_SPEC.replace("SQRT", sqrt), "sqrt.toml".as_ref(), &reg).map_err(|e| e.to_string())
+}
+
+#[test]
+fn a_specs_square_root_terms_reach_the_exec_time() {
+    let spec = sqrt_spec("[0.0, 2e-7]").unwrap();
+    let p = &spec.exec[0].params;
+    let t = p.time(&[Bytes(1 << 20), Bytes(10_000)]);
+    let want = 10e-6 + 10_000.0 / 500e6 + 2e-7 * 100.0;
+    assert!((t.0 - want).abs() < 1e-12, "{t:?} against {want}");
+    assert!(!p.is_linear());
+    assert!(sqrt_spec("[]").unwrap().exec[0].params.is_linear());
+}
+
+#[test]
+fn a_negative_square_root_term_is_refused_naming_its_entry() {
+    let e = sqrt_spec("[0.0, -1e-7]").unwrap_err();
+    assert!(e.contains("sqrt.toml") && e.contains("per_sqrt_byte") && e.contains("core") && e.contains("intersect"), "{e}");
+}
+
+#[test]
+fn an_online_refit_keeps_the_square_root_terms_of_its_prior() {
+    let (dcg, kinds) = two_classes();
+    let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
+    let a = dcg.class_id("class-a").unwrap();
+    model.set_exec(a, KindId(0), ExecParams { setup: Seconds(1e-5), per_byte: vec![1e-9], per_sqrt_byte: vec![1e-7] });
+    // This machine runs the kind with twice the prior's bend and half its line.
+    let truth = |s: u64| Seconds(1e-5 + 0.5e-9 * s as f64 + 2e-7 * (s as f64).sqrt());
+    for i in 0..64u64 {
+        let size = 1u64 << (8 + i % 14);
+        model.observe_exec(a, KindId(0), &[Bytes(size)], truth(size));
+    }
+    assert!(!model.exec_params(a, KindId(0)).is_linear(), "{:?}", model.exec_params(a, KindId(0)));
+    for size in [1u64 << 9, 1 << 14, 1 << 20] {
+        let p = model.exec_time(a, KindId(0), &[Bytes(size)]);
+        assert!((p.0 / truth(size).0 - 1.0).abs() < 0.02, "predicted {p:?} for {size}, truth {:?}", truth(size));
+    }
 }

@@ -134,6 +134,10 @@ pub(super) struct RawExec {
     /// entries: the input does not add time). `T = setup + Σ |w_i| / rate_i`.
     #[serde(default)]
     pub rate: Vec<RawRate>,
+    /// Per input: seconds per √byte, the part of the cost that grows as the square root of
+    /// the input (what `kairos calibrate` writes where the data shows it). Absent: none.
+    #[serde(default)]
+    pub per_sqrt_byte: Vec<f64>,
 }
 
 #[derive(Debug, Deserialize, Clone)]

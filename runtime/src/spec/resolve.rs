@@ -389,7 +389,15 @@ fn exec_spec(cx: &Ctx<'_>, e: &Spanned<RawExec>) -> Result<ExecSpec, SpecError> 
         };
         per_byte.push(v);
     }
-    Ok(ExecSpec { class: r.class.clone(), kind: r.kind.clone(), params: ExecParams { setup: r.setup, per_byte }, span })
+    if let Some(x) = r.per_sqrt_byte.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
+        return Err(cx.err(
+            &span,
+            format!("bad per_sqrt_byte {x} for `{}`/`{}`", r.class, r.kind),
+            "per_sqrt_byte holds seconds per square-root byte, 0 or more, one per input",
+        ));
+    }
+    let params = ExecParams { setup: r.setup, per_byte, per_sqrt_byte: r.per_sqrt_byte.clone() };
+    Ok(ExecSpec { class: r.class.clone(), kind: r.kind.clone(), params, span })
 }
 
 /// Every data set held somewhere must be able to reach every compute device's memory.

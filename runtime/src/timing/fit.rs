@@ -12,9 +12,30 @@ pub struct Sample {
     pub y: f64,
 }
 
-/// Fits `[c0, c1, ..]` to the samples. `None` when the samples cannot determine them
-/// (fewer samples than unknowns, or regressors that do not vary independently).
+/// What a residual is measured against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Weighting {
+    /// Residuals in seconds: the fit follows the longest samples.
+    Absolute,
+    /// Residuals over the square root of each sample's time, as for a time whose spread
+    /// grows with it (Poisson-like): between the other two.
+    Proportional,
+    /// Residuals as a fraction of each sample's time: a 10 µs job counts as much as a 10 ms
+    /// one, as in the relative error the model is scored by. For jobs, whose sizes span
+    /// decades and whose counts are mostly small.
+    Relative,
+}
+
+/// Fits `[c0, c1, ..]` to the samples, residuals in seconds. `None` when the samples cannot
+/// determine them (fewer samples than unknowns, or regressors that do not vary
+/// independently).
 pub fn robust_fit(samples: &[Sample], dims: usize) -> Option<Vec<f64>> {
+    robust_fit_weighted(samples, dims, Weighting::Absolute)
+}
+
+/// [`robust_fit`] with residuals measured as `weighting` says. Samples measured at zero or
+/// below carry no weight in a relative fit.
+pub fn robust_fit_weighted(samples: &[Sample], dims: usize, weighting: Weighting) -> Option<Vec<f64>> {
     let n_unknowns = dims + 1;
     if samples.len() < n_unknowns + 1 {
         return None;
@@ -27,6 +48,16 @@ pub fn robust_fit(samples: &[Sample], dims: usize) -> Option<Vec<f64>> {
             informative[d + 1] = false;
         }
     }
+    let base: Vec<f64> = match weighting {
+        Weighting::Absolute => vec![1.0; samples.len()],
+        Weighting::Proportional => samples.iter().map(|s| if s.y > 0.0 { 1.0 / s.y } else { 0.0 }).collect(),
+        Weighting::Relative => samples.iter().map(|s| if s.y > 0.0 { 1.0 / (s.y * s.y) } else { 0.0 }).collect(),
+    };
+    let unit = |s: &Sample| match weighting {
+        Weighting::Absolute => 1.0,
+        Weighting::Proportional => s.y.max(f64::MIN_POSITIVE).sqrt(),
+        Weighting::Relative => s.y.max(f64::MIN_POSITIVE),
+    };
     let mut weights = vec![1.0; samples.len()];
     let mut coef = vec![0.0; n_unknowns];
     for _round in 0..12 {
@@ -34,7 +65,8 @@ pub fn robust_fit(samples: &[Sample], dims: usize) -> Option<Vec<f64>> {
         // coefficient pinned because of an outlier comes back once the outlier is down-weighted.
         let mut active = informative.clone();
         loop {
-            coef = weighted_ls(samples, &weights, &active)?;
+            let w: Vec<f64> = weights.iter().zip(&base).map(|(h, b)| h * b).collect();
+            coef = weighted_ls(samples, &w, &active)?;
             let neg: Vec<usize> = (0..n_unknowns).filter(|&i| active[i] && coef[i] < 0.0).collect();
             if neg.is_empty() {
                 break;
@@ -46,7 +78,7 @@ pub fn robust_fit(samples: &[Sample], dims: usize) -> Option<Vec<f64>> {
                 return None;
             }
         }
-        let resid: Vec<f64> = samples.iter().map(|s| s.y - predict(&coef, &s.x)).collect();
+        let resid: Vec<f64> = samples.iter().map(|s| (s.y - predict(&coef, &s.x)) / unit(s)).collect();
         let mut abs: Vec<f64> = resid.iter().map(|r| r.abs()).collect();
         let mad = median(&mut abs);
         let scale = 1.4826 * mad;
@@ -205,5 +237,30 @@ mod tests {
         assert!(c.iter().all(|&v| v >= 0.0), "{c:?}");
         // y grows with x1 and falls with x2: the x2 coefficient is the one pinned.
         assert!(c[1] > 0.0 && c[2] == 0.0, "{c:?}");
+    }
+
+    #[test]
+    fn relative_residuals_fit_the_small_jobs_an_absolute_fit_gives_up() {
+        // Small jobs cost 2 + x, large ones were measured 3× off the line: seconds are
+        // dominated by the large ones, fractions of each job's time are not.
+        let mut s = line(2.0, 1.0, &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]);
+        s.extend([1e3, 2e3, 3e3].iter().map(|&x| Sample { x: vec![x], y: 3.0 * x }));
+        let med = |c: &[f64]| median(&mut rel_errors(&s[..8], c));
+        let abs = robust_fit_weighted(&s, 1, Weighting::Absolute).unwrap();
+        let rel = robust_fit_weighted(&s, 1, Weighting::Relative).unwrap();
+        assert!(med(&rel) < 0.1, "relative {rel:?}: {}", med(&rel));
+        assert!(med(&abs) > 3.0 * med(&rel), "absolute {abs:?}: {}", med(&abs));
+    }
+
+    #[test]
+    fn a_square_root_regressor_is_recovered() {
+        let s: Vec<Sample> = [1e2, 1e3, 1e4, 3e4, 1e5, 4e5, 1e6]
+            .iter()
+            .map(|&x: &f64| Sample { x: vec![x, x.sqrt()], y: 1e-6 + 2e-9 * x + 3e-7 * x.sqrt() })
+            .collect();
+        for w in [Weighting::Absolute, Weighting::Proportional, Weighting::Relative] {
+            let c = robust_fit_weighted(&s, 2, w).unwrap();
+            assert!((c[1] / 2e-9 - 1.0).abs() < 1e-6 && (c[2] / 3e-7 - 1.0).abs() < 1e-6, "{w:?}: {c:?}");
+        }
     }
 }

@@ -18,29 +18,83 @@ use fit::Sample;
 use serde::Serialize;
 use std::collections::{HashMap, VecDeque};
 
-/// `T_exec = setup + Σ per_byte[i] · |w_i|`, in seconds; missing entries count 0.
-#[derive(Debug, Clone, PartialEq)]
+/// `T_exec = setup + Σ per_byte[i] · |w_i| + Σ per_sqrt_byte[i] · √|w_i|`, in seconds;
+/// missing entries count 0.
+///
+/// The square-root terms are Eq. 2 widened where the data asks for it: a kernel whose
+/// working set warms in cache over a batch (a block's BVH under a queue of rays) costs less
+/// per byte the more bytes it is given. Calibration fits them only where they explain the
+/// measurements clearly better than the line; specs and planners without them are linear.
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct ExecParams {
     pub setup: Seconds,
     pub per_byte: Vec<f64>,
+    pub per_sqrt_byte: Vec<f64>,
 }
 
 impl ExecParams {
+    /// Eq. 2 as the paper has it: a setup and a rate per input.
+    pub fn linear(setup: Seconds, per_byte: Vec<f64>) -> ExecParams {
+        ExecParams { setup, per_byte, per_sqrt_byte: Vec::new() }
+    }
+
     pub fn time(&self, sizes: &[Bytes]) -> Seconds {
         let var: f64 = self.per_byte.iter().zip(sizes).map(|(k, s)| k * s.as_f64()).sum();
-        Seconds(self.setup.0 + var)
+        let sub: f64 = self.per_sqrt_byte.iter().zip(sizes).map(|(k, s)| k * s.as_f64().sqrt()).sum();
+        Seconds(self.setup.0 + var + sub)
     }
-    fn coef(&self, dims: usize) -> Vec<f64> {
+
+    /// Whether any square-root term is set.
+    pub fn is_linear(&self) -> bool {
+        self.per_sqrt_byte.iter().all(|&k| k == 0.0)
+    }
+
+    /// `[setup, per_byte × dims]`, then `per_sqrt_byte × dims` when `terms` has them: the
+    /// coefficients over [`Terms::features`].
+    fn coef(&self, dims: usize, terms: Terms) -> Vec<f64> {
         let mut c = vec![self.setup.0];
         c.extend((0..dims).map(|i| self.per_byte.get(i).copied().unwrap_or(0.0)));
+        if terms == Terms::WithSqrt {
+            c.extend((0..dims).map(|i| self.per_sqrt_byte.get(i).copied().unwrap_or(0.0)));
+        }
         c
     }
-    pub(crate) fn from_coef(c: &[f64]) -> ExecParams {
-        ExecParams { setup: Seconds(c[0]), per_byte: c[1..].to_vec() }
+
+    /// The inverse of `coef` for `dims` inputs.
+    pub(crate) fn from_coef(c: &[f64], dims: usize) -> ExecParams {
+        let per_sqrt_byte = if c.len() > dims + 1 { c[dims + 1..].to_vec() } else { Vec::new() };
+        ExecParams { setup: Seconds(c[0]), per_byte: c[1..=dims.min(c.len() - 1)].to_vec(), per_sqrt_byte }
     }
+
     /// Every constant times `k`.
     pub fn scaled(&self, k: f64) -> ExecParams {
-        ExecParams { setup: self.setup * k, per_byte: self.per_byte.iter().map(|v| v * k).collect() }
+        ExecParams {
+            setup: self.setup * k,
+            per_byte: self.per_byte.iter().map(|v| v * k).collect(),
+            per_sqrt_byte: self.per_sqrt_byte.iter().map(|v| v * k).collect(),
+        }
+    }
+}
+
+/// Which terms an exec fit has: Eq. 2's line, or the line and a square root per input.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Terms {
+    Linear,
+    WithSqrt,
+}
+
+impl Terms {
+    /// The regressors of input sizes `x` for a fit with these terms.
+    pub fn features(self, x: &[f64]) -> Vec<f64> {
+        let mut f = x.to_vec();
+        if self == Terms::WithSqrt {
+            f.extend(x.iter().map(|v| v.max(0.0).sqrt()));
+        }
+        f
+    }
+
+    pub(crate) fn of(p: &ExecParams) -> Terms {
+        if p.is_linear() { Terms::Linear } else { Terms::WithSqrt }
     }
 }
 
@@ -103,9 +157,9 @@ impl<P: Clone> Learned<P> {
 
 /// Refits `coef` from samples; where they cannot determine every constant, the prior is
 /// scaled by the median ratio measured/predicted instead.
-fn refit(samples: &VecDeque<Sample>, dims: usize, prior: &[f64]) -> Vec<f64> {
+fn refit(samples: &VecDeque<Sample>, weighting: fit::Weighting, prior: &[f64]) -> Vec<f64> {
     let v: Vec<Sample> = samples.iter().cloned().collect();
-    if let Some(c) = fit::robust_fit(&v, dims)
+    if let Some(c) = fit::robust_fit_weighted(&v, prior.len() - 1, weighting)
         && c.iter().all(|x| x.is_finite())
         && fit::predict(&c, &v[0].x.iter().map(|_| 0.0).collect::<Vec<_>>()) >= 0.0
     {
@@ -272,9 +326,11 @@ impl TimingModel {
         let l = self.exec.entry((class, kind)).or_insert_with(|| Learned::new(default));
         let x: Vec<f64> = sizes.iter().map(|s| s.as_f64()).collect();
         let dims = x.len();
-        if l.push(Sample { x, y: actual.0 }) {
-            let c = refit(&l.samples, dims, &l.prior.coef(dims));
-            l.current = ExecParams::from_coef(&c);
+        // The refit keeps the terms its prior has: the spec (or calibration) chose them.
+        let terms = Terms::of(&l.prior);
+        if l.push(Sample { x: terms.features(&x), y: actual.0 }) {
+            let c = refit(&l.samples, fit::Weighting::Proportional, &l.prior.coef(dims, terms));
+            l.current = ExecParams::from_coef(&c, dims);
         }
     }
 
@@ -299,7 +355,7 @@ impl TimingModel {
             let (lo, hi) = sizes.fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
             let identifiable = hi >= 2.0 * lo && hi / bw0 >= 0.25 * lat0;
             let v: Vec<Sample> = l.samples.iter().cloned().collect();
-            let k = if identifiable { refit(&l.samples, 1, &prior) } else { scale_prior(&v, &prior) };
+            let k = if identifiable { refit(&l.samples, fit::Weighting::Absolute, &prior) } else { scale_prior(&v, &prior) };
             let bw = if k[1] > 0.0 { 1.0 / k[1] } else { bw0 };
             let fitted = ChannelParams {
                 latency: Seconds(k[0].clamp(lat0 / CHANNEL_BOUND, lat0 * CHANNEL_BOUND)),

@@ -408,7 +408,7 @@ pub fn render_requests(
             // Films never move (anchored): flushes send what they hold.
             gathers: false,
             host: Arc::new(move |c: &mut JobCtx| f(&s, c)),
-            cost: ExecParams { setup: Seconds(setup), per_byte },
+            cost: ExecParams::linear(Seconds(setup), per_byte),
         })
     };
     let kinds = Kinds {
