@@ -67,7 +67,7 @@ fn the_empty_backend_finishes_jobs_without_running_them() {
         backends: vec!["empty".into()],
         gathers: false,
         host: std::sync::Arc::new(|_| Err("the empty backend ran a kernel".into())),
-        cost: ExecParams { setup: Seconds(1e-3), per_byte: vec![] },
+        cost: ExecParams::linear(Seconds(1e-3), vec![]),
     });
     for _ in 0..5 {
         rt.submit(JobSpec { kind, inputs: vec![d], ..Default::default() });

@@ -105,6 +105,12 @@ impl DataTable {
     pub fn size(&self, d: DataId) -> Bytes {
         self.infos[d.index()].size
     }
+    /// The first replicable input of a job's `inputs`: the block its kernel works on, what
+    /// the timing model keys a job's own cost factor by.
+    pub fn block_of(&self, inputs: &[DataId]) -> Option<DataId> {
+        inputs.iter().copied().find(|&x| self.semantics(x) == Semantics::Replicable)
+    }
+
     pub fn semantics(&self, d: DataId) -> Semantics {
         self.classes[self.infos[d.index()].class.index()].semantics
     }

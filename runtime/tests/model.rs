@@ -189,3 +189,27 @@ fn an_online_refit_keeps_the_square_root_terms_of_its_prior() {
         assert!((p.0 / truth(size).0 - 1.0).abs() < 0.02, "predicted {p:?} for {size}, truth {:?}", truth(size));
     }
 }
+
+#[test]
+fn a_block_that_runs_slower_than_its_kinds_others_gets_its_own_factor() {
+    let (dcg, kinds) = two_classes();
+    let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
+    let a = dcg.class_id("class-a").unwrap();
+    let d = dcg.dev_ids().next().unwrap();
+    let (plain, dense, quiet) = (DataId(1), DataId(2), DataId(3));
+    let base = |s: u64| 1e-3 + 1e-8 * s as f64;
+    // The dense block's jobs take 2.5× what the plain one's of the same size take.
+    for i in 0..48u64 {
+        let size = 50_000 + 10_000 * (i % 7);
+        let (block, k) = [(plain, 1.0), (dense, 2.5), (quiet, 1.0)][(i % 3) as usize];
+        model.observe_exec_on(d, a, KindId(0), Some(block), &[Bytes(size)], Seconds(k * base(size)));
+    }
+    let f = |x| model.data_factor(KindId(0), Some(x));
+    assert!((f(dense) / f(plain) - 2.5).abs() < 0.05, "dense {} plain {}", f(dense), f(plain));
+    assert_eq!(f(quiet), f(plain), "blocks that run alike share a factor");
+    assert_eq!(model.data_factor(KindId(0), Some(DataId(9))), 1.0, "an unmeasured block is the kind's");
+    assert_eq!(model.data_factor(KindId(0), None), 1.0);
+    let size = 80_000;
+    let planned = model.exec_time_on(d, a, KindId(0), &[Bytes(size)]).0 * f(dense);
+    assert!((planned / (2.5 * base(size)) - 1.0).abs() < 0.05, "planned {planned}, took {}", 2.5 * base(size));
+}

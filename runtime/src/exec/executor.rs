@@ -533,7 +533,8 @@ impl<'a> Executor<'a> {
         self.devs[d.index()].busy_s += dur.0;
         self.devs[d.index()].setup_s += setup.0.min(dur.0);
         self.devs[d.index()].jobs += 1;
-        self.model.observe_exec_on(d, dev.class, ex.kind, &ex.sizes, dur);
+        let block = self.data.block_of(&ex.inputs);
+        self.model.observe_exec_on(d, dev.class, ex.kind, block, &ex.sizes, dur);
 
         // What the job creates comes out of its reservation first; the rest is released.
         let mut budget = ex.reserve;
@@ -963,7 +964,7 @@ impl<'a> Executor<'a> {
             links,
             memories,
             prediction: PredictionReport { predicted, confirmed, accuracy: if predicted > 0 { confirmed as f64 / predicted as f64 } else { 0.0 } },
-            model: self.model.error(),
+            model: self.model.error_by_kind(&self.kinds.iter().map(|k| k.name.clone()).collect::<Vec<_>>()),
             peak_rss_bytes: crate::report::peak_rss_bytes(),
             app: Default::default(),
         }

@@ -289,8 +289,9 @@ impl<'a> PlanCtx<'a> {
 
     /// Planned exec time of job `j` on a device of class `class`, and `T_setup / T_exec`.
     pub fn exec_time(&self, j: JobId, class: crate::dcg::ClassId) -> (Seconds, f64) {
-        let p = self.model.exec_params(class, self.jobs.get(j).kind);
-        let t = p.time(&self.sizes(j));
+        let job = self.jobs.get(j);
+        let p = self.model.exec_params(class, job.kind);
+        let t = p.time(&self.sizes(j)) * self.model.data_factor(job.kind, self.data.block_of(&job.inputs));
         (t, if t.0 > 0.0 { p.setup.0 / t.0 } else { 1.0 })
     }
 
@@ -379,7 +380,7 @@ impl<'a> PlanCtx<'a> {
         deps.dedup();
         let class = self.dcg.compute(d).class;
         let sizes = self.sizes(j);
-        let exec = self.model.exec_time_on(d, class, job.kind, &sizes);
+        let exec = self.model.exec_time_on(d, class, job.kind, &sizes) * self.model.data_factor(job.kind, self.data.block_of(&job.inputs));
         let mut at = Interval::new(ready, ready + exec);
         // Room for the output, while the inputs are still pinned so it cannot evict them.
         let room = if job.output_estimate > Bytes::ZERO { self.sched.reserve_room(m, job.output_estimate) } else { Some(Seconds::ZERO) };

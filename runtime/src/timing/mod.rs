@@ -11,6 +11,7 @@
 
 pub mod fit;
 
+use crate::data::DataId;
 use crate::dcg::{ChanId, ClassId, Dcg, DevId};
 use crate::job::KindId;
 use crate::units::{Bytes, BytesPerSec, Seconds};
@@ -118,6 +119,53 @@ pub struct ModelError {
     /// Median of |predicted − measured| / measured.
     pub median_rel_error: f64,
     pub p90_rel_error: f64,
+    /// The same per job kind (by name) and for transfers (`"transfer"`).
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub by_kind: std::collections::BTreeMap<String, ModelError>,
+}
+
+/// Recent relative errors of one set of predictions.
+#[derive(Debug, Clone, Default)]
+struct Scores {
+    rel: VecDeque<f64>,
+    observed: usize,
+}
+
+impl Scores {
+    fn push(&mut self, predicted: Seconds, actual: Seconds) {
+        if actual.0 > 0.0 {
+            if self.rel.len() == KEEP_ERRORS {
+                self.rel.pop_front();
+            }
+            self.rel.push_back(((predicted.0 - actual.0) / actual.0).abs());
+        }
+        self.observed += 1;
+    }
+    fn error(&self) -> ModelError {
+        let mut e: Vec<f64> = self.rel.iter().copied().collect();
+        let (med, p90) = fit::median_and_p90(&mut e);
+        ModelError { samples: self.observed, median_rel_error: med, p90_rel_error: p90, by_kind: Default::default() }
+    }
+}
+
+/// Recent measured / predicted ratios of one device, or of one kind on one block, and the
+/// median of them (what planning multiplies by).
+#[derive(Debug, Clone, Default)]
+struct Ratios {
+    recent: VecDeque<f64>,
+    median: Option<f64>,
+}
+
+impl Ratios {
+    fn push(&mut self, r: f64) -> f64 {
+        if self.recent.len() == KEEP_RATIOS {
+            self.recent.pop_front();
+        }
+        self.recent.push_back(r);
+        let m = fit::median(&mut self.recent.iter().copied().collect::<Vec<_>>());
+        self.median = Some(m);
+        m
+    }
 }
 
 /// How far online refits may move a channel's latency or bandwidth from the spec's.
@@ -127,6 +175,10 @@ const KEEP_SAMPLES: usize = 128;
 const REFIT_EVERY: usize = 4;
 const KEEP_ERRORS: usize = 4096;
 const KEEP_RATIOS: usize = 16;
+/// Jobs of a kind on a block before its factor counts (one odd job must not set it).
+const DATA_MIN_JOBS: usize = 4;
+/// |ln factor| under which a block's factor is taken as 1.
+const DATA_DEAD_BAND: f64 = 0.05;
 
 #[derive(Debug, Clone)]
 struct Learned<P> {
@@ -206,14 +258,21 @@ pub struct TimingModel {
     /// Stamps the channel constants: unique to each state of them across all models, so a
     /// planner may keep what it derived from them while the stamp is the same.
     channel_stamp: u64,
-    rel_errors: VecDeque<f64>,
-    observed: usize,
-    /// Per compute device: recent measured / class-predicted ratios, and their median.
-    dev_ratios: Vec<VecDeque<f64>>,
-    /// The median of each device's `dev_ratios`, kept beside them (`None` while empty): a
-    /// measurement changes one device's, and the factor needs every device's.
-    dev_median: Vec<Option<f64>>,
+    scores: Scores,
+    kind_scores: Vec<Scores>,
+    transfer_scores: Scores,
+    /// Per compute device: recent measured / class-predicted ratios and their median.
+    dev_ratios: Vec<Ratios>,
     dev_factor: Vec<f64>,
+    /// Per compute device: recent measured / planned ratios (class, device factor) of jobs
+    /// that have a block, what a block's jobs are compared with.
+    dev_resid: Vec<Ratios>,
+    /// Per (job kind, block): how its jobs ran against the class and device prediction. Jobs
+    /// of one size differ by 2–3× between blocks (how a block's geometry meets the rays),
+    /// which no function of the input sizes can see; the median ratio of each block's recent
+    /// jobs can, each relative to its device's recent jobs.
+    data_ratios: HashMap<(KindId, DataId), Ratios>,
+    data_factor: HashMap<(KindId, DataId), f64>,
     /// Whether measurements update the constants (they are always scored).
     pub learn: bool,
 }
@@ -224,14 +283,17 @@ impl TimingModel {
     pub fn new(dcg: &Dcg, kind_defaults: Vec<ExecParams>) -> TimingModel {
         TimingModel {
             exec: HashMap::new(),
+            kind_scores: vec![Scores::default(); kind_defaults.len()],
             kind_defaults,
             channels: dcg.channels().iter().map(|c| Learned::new(c.params)).collect(),
             channel_stamp: next_stamp(),
-            rel_errors: VecDeque::new(),
-            observed: 0,
-            dev_ratios: vec![VecDeque::new(); dcg.computes().len()],
-            dev_median: vec![None; dcg.computes().len()],
+            scores: Scores::default(),
+            transfer_scores: Scores::default(),
+            dev_ratios: vec![Ratios::default(); dcg.computes().len()],
             dev_factor: vec![1.0; dcg.computes().len()],
+            dev_resid: vec![Ratios::default(); dcg.computes().len()],
+            data_ratios: HashMap::new(),
+            data_factor: HashMap::new(),
             learn: true,
         }
     }
@@ -267,6 +329,12 @@ impl TimingModel {
         self.dev_factor[d.index()]
     }
 
+    /// How much slower (>1) or faster than the kind's median block jobs of `kind` on block
+    /// `data` have been running (1 where none has been measured).
+    pub fn data_factor(&self, kind: KindId, data: Option<DataId>) -> f64 {
+        data.and_then(|x| self.data_factor.get(&(kind, x)).copied()).unwrap_or(1.0)
+    }
+
     pub fn channel(&self, c: ChanId) -> ChannelParams {
         self.channels[c.index()].current
     }
@@ -275,47 +343,60 @@ impl TimingModel {
         self.channels[c.index()].current.time(size)
     }
 
-    fn score(&mut self, predicted: Seconds, actual: Seconds) {
-        if actual.0 > 0.0 {
-            if self.rel_errors.len() == KEEP_ERRORS {
-                self.rel_errors.pop_front();
+    fn score(&mut self, kind: Option<KindId>, predicted: Seconds, actual: Seconds) {
+        self.scores.push(predicted, actual);
+        match kind {
+            Some(k) => {
+                if self.kind_scores.len() <= k.index() {
+                    self.kind_scores.resize(k.index() + 1, Scores::default());
+                }
+                self.kind_scores[k.index()].push(predicted, actual)
             }
-            self.rel_errors.push_back(((predicted.0 - actual.0) / actual.0).abs());
+            None => self.transfer_scores.push(predicted, actual),
         }
-        self.observed += 1;
     }
 
-    /// Records an E-job measured on device `d` and, when learning, updates the device's
-    /// factor and refits its class from the measurement with that factor taken out.
-    pub fn observe_exec_on(&mut self, d: DevId, class: ClassId, kind: KindId, sizes: &[Bytes], actual: Seconds) {
+    /// Records an E-job of `kind` on block `data` (its replicable input, if any) measured on
+    /// device `d`, predicted as `exec_time_on × data_factor`, and, when learning, updates
+    /// the device's and the block's factors and refits the class from the measurement with
+    /// both taken out.
+    pub fn observe_exec_on(&mut self, d: DevId, class: ClassId, kind: KindId, data: Option<DataId>, sizes: &[Bytes], actual: Seconds) {
         let class_pred = self.exec_time(class, kind, sizes);
-        self.score(class_pred * self.dev_factor[d.index()], actual);
+        let data_f = self.data_factor(kind, data);
+        let predicted = class_pred * (self.dev_factor[d.index()] * data_f);
+        self.score(Some(kind), predicted, actual);
         if !self.learn {
             return;
         }
         if class_pred.0 > 0.0 && actual.0 > 0.0 {
-            let r = &mut self.dev_ratios[d.index()];
-            if r.len() == KEEP_RATIOS {
-                r.pop_front();
-            }
-            r.push_back(actual.0 / class_pred.0);
             // The class fit absorbs what all its devices share; the factor keeps only how
-            // this device differs from the class's median device.
-            let mut own: Vec<f64> = r.iter().copied().collect();
-            let mine = fit::median(&mut own);
-            self.dev_median[d.index()] = Some(mine);
-            let mut all: Vec<f64> = self.dev_median.iter().flatten().copied().collect();
+            // this device differs from the class's median device. Blocks likewise.
+            let mine = self.dev_ratios[d.index()].push(actual.0 / (class_pred.0 * data_f));
+            let mut all: Vec<f64> = self.dev_ratios.iter().filter_map(|r| r.median).collect();
             let typical = fit::median(&mut all).max(f64::MIN_POSITIVE);
             self.dev_factor[d.index()] = (mine / typical).clamp(1e-3, 1e3);
+            if let Some(x) = data {
+                // Against what this device's other recent jobs did, so neither a class refit
+                // still moving nor a device changing speed shows up as a block's own cost.
+                let ratio = actual.0 / (class_pred.0 * self.dev_factor[d.index()]);
+                let typical = self.dev_resid[d.index()].push(ratio).max(f64::MIN_POSITIVE);
+                let r = self.data_ratios.entry((kind, x)).or_default();
+                let mine = r.push(ratio / typical);
+                let mine = if r.recent.len() < DATA_MIN_JOBS { 1.0 } else { mine };
+                // Within the dead band a block runs as its kind does: no evidence, and a
+                // factor of 0.999 would only reorder ties the planner had right.
+                let f = if (mine.ln()).abs() < DATA_DEAD_BAND { 1.0 } else { mine.clamp(1e-3, 1e3) };
+                self.data_factor.insert((kind, x), f);
+            }
         }
-        let normalised = actual * (1.0 / self.dev_factor[d.index()]);
+        let normalised = actual * (1.0 / (self.dev_factor[d.index()] * self.data_factor(kind, data)));
         self.learn_exec(class, kind, sizes, normalised);
     }
 
     /// Records a measured E-job of a class and, when learning, refits that (class, kind).
     pub fn observe_exec(&mut self, class: ClassId, kind: KindId, sizes: &[Bytes], actual: Seconds) {
         let predicted = self.exec_time(class, kind, sizes);
-        self.score(predicted, actual);
+        self.score(Some(kind), predicted, actual);
         if self.learn {
             self.learn_exec(class, kind, sizes, actual);
         }
@@ -329,7 +410,7 @@ impl TimingModel {
         // The refit keeps the terms its prior has: the spec (or calibration) chose them.
         let terms = Terms::of(&l.prior);
         if l.push(Sample { x: terms.features(&x), y: actual.0 }) {
-            let c = refit(&l.samples, fit::Weighting::Proportional, &l.prior.coef(dims, terms));
+            let c = refit(&l.samples, fit::Weighting::Absolute, &l.prior.coef(dims, terms));
             l.current = ExecParams::from_coef(&c, dims);
         }
     }
@@ -343,7 +424,7 @@ impl TimingModel {
     /// cannot make a 100 Mb link look a hundred times faster than it is.
     pub fn observe_transfer(&mut self, c: ChanId, size: Bytes, actual: Seconds) {
         let predicted = self.transfer_time(c, size);
-        self.score(predicted, actual);
+        self.score(None, predicted, actual);
         if !self.learn {
             return;
         }
@@ -368,10 +449,23 @@ impl TimingModel {
         }
     }
 
+    /// All predictions scored so far; `by_kind` is filled by [`TimingModel::error_by_kind`].
     pub fn error(&self) -> ModelError {
-        let mut e: Vec<f64> = self.rel_errors.iter().copied().collect();
-        let (med, p90) = fit::median_and_p90(&mut e);
-        ModelError { samples: self.observed, median_rel_error: med, p90_rel_error: p90 }
+        self.scores.error()
+    }
+
+    /// [`TimingModel::error`] with each kind's (named by `names[kind]`) and the transfers'.
+    pub fn error_by_kind(&self, names: &[String]) -> ModelError {
+        let mut e = self.scores.error();
+        for (k, s) in self.kind_scores.iter().enumerate() {
+            if s.observed > 0 {
+                e.by_kind.insert(names.get(k).cloned().unwrap_or_else(|| format!("kind {k}")), s.error());
+            }
+        }
+        if self.transfer_scores.observed > 0 {
+            e.by_kind.insert("transfer".into(), self.transfer_scores.error());
+        }
+        e
     }
 
     /// A copy whose every constant is multiplied by `k`: how far off a planning model is
