@@ -107,7 +107,7 @@ pub use data::{DataClass, DataClassId, DataId, DataInfo, DataTable, Payload, Sem
 pub use dcg::{ChanId, ClassId, Dcg, DcgBuilder, DevId, MemId};
 pub use job::{DataRef, HostKernel, Job, JobCtx, JobId, JobKind, JobSpec, KindId, SpawnReq};
 pub use ondisk::OnDisk;
-pub use predict::{Prediction, Predictor, Spawned};
+pub use predict::{Prediction, Predictor, ReadFn, Spawned};
 pub use report::Report;
 pub use runtime::{ClockKind, Fault, RunError, RunOptions, RunOutcome, Runtime};
 pub use schedule::{Schedule, Violation};

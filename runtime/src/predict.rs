@@ -9,7 +9,7 @@
 //! predictions made from a dropped prediction are dropped with it. T-jobs already planned
 //! for a dropped prediction still run: they only warm a cache.
 
-use crate::data::{DataId, DataTable};
+use crate::data::{DataId, DataTable, Payload};
 use crate::job::{Job, KindId};
 use crate::units::Bytes;
 
@@ -34,9 +34,14 @@ pub struct Spawned {
     pub sizes: Vec<Bytes>,
 }
 
+/// Reads the payload of a data set where some memory of this node holds it (`None`: not
+/// held in a memory the runtime can read, or not yet written).
+pub type ReadFn<'a> = &'a dyn Fn(DataId) -> Option<Payload>;
+
 pub trait Predictor: Send {
-    /// Jobs `job` is expected to spawn when it runs.
-    fn predict(&mut self, job: &Job, data: &DataTable) -> Vec<Prediction>;
+    /// Jobs `job` is expected to spawn when it runs. `read` gives what its inputs hold
+    /// where they exist (a real job's queue), so a prediction can follow what is in them.
+    fn predict(&mut self, job: &Job, data: &DataTable, read: ReadFn<'_>) -> Vec<Prediction>;
     /// What `job` really spawned, to learn from. `predicted` are the predictions made for it
     /// (empty when none were), in the order `predict` returned them.
     fn observe(&mut self, job: &Job, spawned: &[Spawned], predicted: &[Prediction], data: &DataTable);

@@ -12,7 +12,7 @@ struct Neighbours {
 }
 
 impl Predictor for Neighbours {
-    fn predict(&mut self, job: &Job, data: &DataTable) -> Vec<Prediction> {
+    fn predict(&mut self, job: &Job, data: &DataTable, _read: ReadFn<'_>) -> Vec<Prediction> {
         let Some(b) = self.blocks.iter().position(|&x| x == job.inputs[0]) else { return vec![] };
         // A predicted job carries its predicted sizes instead of a queue.
         let rays = match &job.size_hint {

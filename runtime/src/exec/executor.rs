@@ -356,7 +356,9 @@ impl<'a> Executor<'a> {
                 continue;
             }
             let job = self.jobs.get(j).clone();
-            for pr in p.predict(&job, &self.data) {
+            let stores = &self.stores;
+            let read = |x: DataId| stores.iter().find_map(|s| s.get(x));
+            for pr in p.predict(&job, &self.data, &read) {
                 let spec = JobSpec { kind: pr.kind, inputs: pr.inputs, after: vec![j], output_estimate: Bytes::ZERO, size_hint: Some(pr.sizes) };
                 let id = self.jobs.submit(spec, Some(j), true, now);
                 self.predicted_children.entry(j).or_default().push(id);

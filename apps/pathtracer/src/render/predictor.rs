@@ -11,6 +11,14 @@
 //! Predictions are recursive: the runtime asks again for predicted jobs, to the depth the
 //! user sets (`RunOptions::predict_depth`).
 //!
+//! A real job's queue says more than the averages: each of its rays already knows the next
+//! block along it (the walk over block bounds the kernel does when the ray leaves this one).
+//! For a real `intersect(b)` or `shadow(b)` the rays bound for each next block are counted
+//! (on a sample of at most `SAMPLE` rays, scaled up), and the share of them that really goes
+//! on (not stopped in `b` by a hit or an occluder) is learnt per queue; queues of other
+//! kinds (shading) still come from the averages. Predicted jobs have no rays, so deeper
+//! levels use the averages alone.
+//!
 //! Accuracy, in the report: per finished job that had predictions, the predicted and actual
 //! rays per queue; `ray_accuracy` = Σ min(predicted, actual) / Σ max(predicted, actual) over
 //! all queues (1: exact; a missed queue and a phantom one both count against it). A job's
@@ -18,6 +26,8 @@
 //! that growth first, so the figure measures the model's rates.
 
 use super::kernels::{Kinds, RAY_BYTES};
+use super::queues::{Rays, Shadows};
+use super::top::TopLevel;
 use glam::Vec3;
 use kairos_runtime::*;
 use parking_lot::Mutex;
@@ -30,6 +40,27 @@ const RATE: f64 = 0.1;
 /// are not predicted: a job that small is not worth planning ahead for.
 const MIN_RAYS: f64 = 32.0;
 const MIN_SHARE: f64 = 0.01;
+/// Rays of a queue followed to their next block; more are counted as the sample says.
+const SAMPLE: usize = 256;
+/// The share of rays bound for a next block that go there, before any job has shown it.
+const GO_ON_PRIOR: f64 = 0.5;
+
+/// What a real job's queue holds, followed one step: rays per next block, and (for
+/// `intersect`) the rays whose hit is final already, bound for shading whatever this block
+/// holds.
+struct Ahead {
+    blocks: Vec<(usize, f64)>,
+    settled: f64,
+}
+
+impl Ahead {
+    /// In the units of `rays` (declared rays: a queue of `n` rays may stand for more).
+    fn scaled(mut self, k: f64) -> Ahead {
+        self.blocks.iter_mut().for_each(|x| x.1 *= k);
+        self.settled *= k;
+        self
+    }
+}
 
 /// A queue: a kind of ray job, and the block it reads (none for `generate` and `shade`).
 type Queue = (KindId, Option<usize>);
@@ -50,6 +81,16 @@ struct Model {
     neighbours: Vec<Vec<(usize, f64)>>,
     everywhere: Vec<(usize, f64)>,
     rows: HashMap<Queue, Row>,
+    top: TopLevel,
+    /// Per ray queue: the share of its rays bound for a next block that went there, and
+    /// the jobs it was learnt from.
+    go_on: HashMap<Queue, (f64, u64)>,
+    /// Per intersect queue: the share of its rays not settled yet that hit in its block,
+    /// and the jobs it was learnt from.
+    hit_here: HashMap<Queue, (f64, u64)>,
+    /// Each real job's queue when it was predicted from: rays bound for a next block, and
+    /// rays settled.
+    ahead_at_prediction: HashMap<JobId, (f64, f64)>,
     /// Rays each job read when it was predicted from: its queue may grow by merging before
     /// it runs, and accuracy compares rates, not the sizes of queues that kept growing.
     read_at_prediction: HashMap<JobId, f64>,
@@ -117,6 +158,10 @@ impl RayFlow {
             neighbours,
             everywhere,
             rows: HashMap::new(),
+            top: TopLevel::new(bounds),
+            go_on: HashMap::new(),
+            hit_here: HashMap::new(),
+            ahead_at_prediction: HashMap::new(),
             read_at_prediction: HashMap::new(),
             stats: PredictorReport::default(),
         };
@@ -161,6 +206,12 @@ impl Model {
         }
     }
 
+    /// Rays per ray read into each queue, once learnt from a job of the queue: what the
+    /// prior alone would say is not worth planning transfers for.
+    fn learnt_row(&self, q: Queue) -> HashMap<Queue, f64> {
+        self.rows.get(&q).map(|r| r.per_ray.clone()).unwrap_or_default()
+    }
+
     /// Rays per ray read into each queue: learnt, or the surface-area prior.
     fn row(&self, q: Queue) -> HashMap<Queue, f64> {
         if let Some(r) = self.rows.get(&q) {
@@ -180,6 +231,58 @@ impl Model {
             (kind, None) if kind == k.shade => spread(k.intersect, 0.7, &self.everywhere).chain(spread(k.shadow, 0.8, &self.everywhere)).collect(),
             _ => spread(k.intersect, 1.0, &self.everywhere).collect(),
         }
+    }
+
+    /// For a real ray job whose queue can be read: rays bound for each next block (of the
+    /// same kind), scaled up from a sample; for a real shade job, hits by the block their
+    /// point lies in (where the bounce and the shadow ray start).
+    fn ahead(&self, job: &Job, data: &DataTable, read: ReadFn<'_>) -> Option<Ahead> {
+        let k = self.kinds;
+        if job.predicted || !(job.kind == k.intersect || job.kind == k.shadow || job.kind == k.shade) {
+            return None;
+        }
+        let payload = read(*job.inputs.last()?)?;
+        let mut count: HashMap<usize, f64> = HashMap::new();
+        let mut settled = 0.0;
+        let mut read_rays = 0usize;
+        // `next(i)`: the block ray `i` goes to if this one does not stop it, or whether its
+        // hit is final already.
+        let mut tally = |n: usize, next: &dyn Fn(usize) -> Result<u16, bool>| {
+            read_rays = n;
+            let step = n.div_ceil(SAMPLE).max(1);
+            let scale = n as f64 / n.div_ceil(step).max(1) as f64;
+            for i in (0..n).step_by(step) {
+                match next(i) {
+                    Ok(b) => *count.entry(b as usize).or_default() += scale,
+                    Err(true) => settled += scale,
+                    Err(false) => {}
+                }
+            }
+        };
+        if job.kind == k.shade {
+            let q = payload.downcast_ref::<Rays>()?;
+            tally(q.len(), &|i| {
+                let (o, d) = (q.origin[i], q.dir[i]);
+                self.top.next(o + d * q.hit_t[i], -d, f32::INFINITY, None).map(|n| n.1).ok_or(false)
+            });
+        } else if job.kind == k.intersect {
+            let q = payload.downcast_ref::<Rays>()?;
+            tally(q.len(), &|i| {
+                let t = q.hit_t[i];
+                self.top.next(q.origin[i], q.dir[i], t, Some((q.at_entry[i], q.at_block[i]))).filter(|n| n.0 < t).map(|n| n.1).ok_or(t.is_finite())
+            });
+        } else {
+            let q = payload.downcast_ref::<Shadows>()?;
+            tally(q.len(), &|i| self.top.next(q.origin[i], q.dir[i], q.tmax[i], Some((q.at_entry[i], q.at_block[i]))).map(|n| n.1).ok_or(false));
+        }
+        let mut blocks: Vec<(usize, f64)> = count.into_iter().collect();
+        blocks.sort_by_key(|x| x.0);
+        let declared = self.queue_of(job, data)?.1;
+        Some(Ahead { blocks, settled }.scaled(if read_rays > 0 { declared / read_rays as f64 } else { 0.0 }))
+    }
+
+    fn go_on(&self, q: Queue) -> f64 {
+        self.go_on.get(&q).map_or(GO_ON_PRIOR, |x| x.0)
     }
 
     /// What `spawned` sent to each queue, in rays.
@@ -221,16 +324,45 @@ impl Model {
 }
 
 impl Predictor for RayFlow {
-    fn predict(&mut self, job: &Job, data: &DataTable) -> Vec<Prediction> {
+    fn predict(&mut self, job: &Job, data: &DataTable, read: ReadFn<'_>) -> Vec<Prediction> {
         let mut m = self.0.lock();
         let Some((q, rays)) = m.queue_of(job, data) else { return Vec::new() };
         if !job.predicted {
             m.read_at_prediction.insert(job.id, rays);
         }
-        let mut out: Vec<(Queue, f64)> =
-            m.row(q).into_iter().map(|(c, per)| (c, per * rays)).filter(|&(_, r)| r >= MIN_RAYS && r >= MIN_SHARE * rays).collect();
-        out.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
-        out.into_iter().map(|(c, r)| m.prediction(c, r)).collect()
+        let mut flow: Vec<(Queue, f64)> = match m.ahead(job, data, read) {
+            Some(Ahead { blocks: ahead, .. }) if q.0 == m.kinds.shade => {
+                // Bounces and shadow rays per hit as learnt, placed where the hits are.
+                let row = m.learnt_row(q);
+                let per = |kind: KindId| row.iter().filter(|(c, _)| c.0 == kind).map(|x| x.1).sum::<f64>();
+                let (k, total) = (m.kinds, ahead.iter().map(|x| x.1).sum::<f64>().max(1.0));
+                let (bounce, shadow) = (per(k.intersect) * rays / total, per(k.shadow) * rays / total);
+                let mut f: Vec<(Queue, f64)> =
+                    row.into_iter().filter(|(c, _)| c.0 != k.intersect && c.0 != k.shadow).map(|(c, p)| (c, p * rays)).collect();
+                for (b, n) in ahead {
+                    f.push(((k.intersect, Some(b)), bounce * n));
+                    f.push(((k.shadow, Some(b)), shadow * n));
+                }
+                f
+            }
+            Some(Ahead { blocks, settled }) => {
+                m.ahead_at_prediction.insert(job.id, (blocks.iter().map(|x| x.1).sum(), settled));
+                let go = m.go_on(q);
+                let k = m.kinds;
+                let mut f: Vec<(Queue, f64)> = Vec::new();
+                if q.0 == k.intersect {
+                    // Settled hits are shaded for sure; of the others, the learnt share.
+                    let open = (rays - settled).max(0.0);
+                    f.push(((k.shade, None), settled + m.hit_here.get(&q).map_or(0.0, |x| x.0) * open));
+                }
+                f.extend(blocks.into_iter().map(|(b, n)| ((q.0, Some(b)), go * n)));
+                f
+            }
+            None => m.row(q).into_iter().map(|(c, per)| (c, per * rays)).collect(),
+        };
+        flow.retain(|&(_, r)| r >= MIN_RAYS && r >= MIN_SHARE * rays);
+        flow.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+        flow.into_iter().map(|(c, r)| m.prediction(c, r)).collect()
     }
 
     fn observe(&mut self, job: &Job, spawned: &[Spawned], predicted: &[Prediction], data: &DataTable) {
@@ -241,6 +373,26 @@ impl Predictor for RayFlow {
         }
         let actual = m.actual(spawned);
         let then = m.read_at_prediction.remove(&job.id);
+        if let Some((ahead, settled)) = m.ahead_at_prediction.remove(&job.id) {
+            // The queue may have grown by merging since: compare shares, not counts.
+            let growth = then.filter(|&t| t > 0.0).map_or(1.0, |t| rays / t);
+            let open = (rays - settled * growth).max(0.0);
+            if q.0 == m.kinds.intersect && open > 0.0 {
+                let shaded = actual.get(&(m.kinds.shade, None)).copied().unwrap_or(0.0);
+                let e = m.hit_here.entry(q).or_insert((0.0, 0));
+                e.1 += 1;
+                let w = (1.0 / e.1 as f64).max(RATE);
+                e.0 = (1.0 - w) * e.0 + w * ((shaded - settled * growth) / open).clamp(0.0, 1.0);
+            }
+            let grown = ahead * growth;
+            if grown > 0.0 {
+                let went: f64 = actual.iter().filter(|(c, _)| c.0 == q.0).map(|x| x.1).sum();
+                let e = m.go_on.entry(q).or_insert((0.0, 0));
+                e.1 += 1;
+                let w = (1.0 / e.1 as f64).max(RATE);
+                e.0 = (1.0 - w) * e.0 + w * (went / grown).min(1.0);
+            }
+        }
         if !predicted.is_empty() {
             let scale = then.filter(|&t| t > 0.0).map_or(1.0, |t| rays / t);
             let mut p: HashMap<Queue, f64> = HashMap::new();
@@ -328,7 +480,7 @@ mod tests {
     #[test]
     fn the_prior_sends_rays_to_neighbours_by_surface_area() {
         let (mut f, k, data) = (flow(), kinds(), DataTable::default());
-        let p = f.predict(&job(k.intersect, Some(1), 1000), &data);
+        let p = f.predict(&job(k.intersect, Some(1), 1000), &data, &|_| None);
         assert_eq!(rays_to(&p, k.shade, None), 500.0);
         assert_eq!(rays_to(&p, k.intersect, Some(0)), 250.0);
         assert_eq!(rays_to(&p, k.intersect, Some(2)), 250.0);
@@ -340,10 +492,10 @@ mod tests {
         let (mut f, k, data) = (flow(), kinds(), DataTable::default());
         let real = [spawned(k.shade, None, 600), spawned(k.intersect, Some(1), 400), spawned(k.accumulate, None, 3)];
         for _ in 0..5 {
-            let predicted = f.predict(&job(k.intersect, Some(0), 1000), &data);
+            let predicted = f.predict(&job(k.intersect, Some(0), 1000), &data, &|_| None);
             f.observe(&job(k.intersect, Some(0), 1000), &real, &predicted, &data);
         }
-        let p = f.predict(&job(k.intersect, Some(0), 2000), &data);
+        let p = f.predict(&job(k.intersect, Some(0), 2000), &data, &|_| None);
         assert!((rays_to(&p, k.shade, None) - 1200.0).abs() < 1e-6);
         assert!((rays_to(&p, k.intersect, Some(1)) - 800.0).abs() < 1e-6);
         let r = f.report();
@@ -353,5 +505,51 @@ mod tests {
         // 1100; the four after it were exact.
         let want = (900.0 + 4.0 * 1000.0) / (1100.0 + 4.0 * 1000.0);
         assert!((r.ray_accuracy - want).abs() < 1e-9, "{} vs {want}", r.ray_accuracy);
+    }
+
+    fn ray(x: f32, hit_t: f32) -> crate::render::queues::PathRay {
+        crate::render::queues::PathRay {
+            client: 0,
+            pixel: 0,
+            sample: 0,
+            depth: 1,
+            origin: Vec3::new(x, 0.5, 0.5),
+            dir: Vec3::X,
+            throughput: Vec3::ONE,
+            bsdf_pdf: 0.0,
+            at_entry: 0.0,
+            at_block: 0,
+            hit_t,
+            hit_normal: Vec3::Z,
+            hit_material: 0,
+            tokens: 1,
+        }
+    }
+
+    #[test]
+    fn a_real_queue_is_followed_to_the_blocks_its_rays_go_to() {
+        let (mut f, k, data) = (flow(), kinds(), DataTable::default());
+        // In block 0: four rays bound along +x for block 1, two whose hit is final here. Six
+        // rays stand for 600 (a ray weight of 100).
+        let mut q = Rays::with_capacity(6);
+        for i in 0..6 {
+            q.push(ray(0.5, if i < 4 { f32::INFINITY } else { 0.2 }));
+        }
+        let queue: Payload = Arc::new(q);
+        let read = move |x: DataId| (x == DataId(20)).then(|| queue.clone());
+        let mut real = job(k.intersect, Some(0), 600);
+        real.inputs.push(DataId(20));
+        real.size_hint = Some(vec![Bytes(1000), Bytes(600 * RAY_BYTES)]);
+        real.predicted = false;
+        let p = f.predict(&real, &data, &read);
+        assert_eq!(rays_to(&p, k.intersect, Some(1)), GO_ON_PRIOR * 400.0);
+        assert_eq!(rays_to(&p, k.intersect, Some(2)), 0.0, "no ray of the queue is bound for block 2");
+        assert_eq!(rays_to(&p, k.shade, None), 200.0, "the settled hits, and nothing learnt of the others yet");
+        // Three in four of the rays bound on went on; one in four hit here.
+        let spawned = [spawned(k.intersect, Some(1), 300), spawned(k.shade, None, 300)];
+        f.observe(&real, &spawned, &p, &data);
+        let p = f.predict(&real, &data, &read);
+        assert!((rays_to(&p, k.intersect, Some(1)) - 300.0).abs() < 1e-9, "{p:?}");
+        assert!((rays_to(&p, k.shade, None) - 300.0).abs() < 1e-9, "{p:?}");
     }
 }
