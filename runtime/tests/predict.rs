@@ -68,3 +68,39 @@ fn deeper_prediction_predicts_more_and_still_does_the_same_work() {
     assert_eq!(r0.prediction.predicted, 0);
     assert!(s0.execs.iter().all(|e| !e.predicted));
 }
+
+/// Predicts, for every job, one job of its kind that reads no block.
+struct Blockless;
+
+impl Predictor for Blockless {
+    fn predict(&mut self, job: &Job, data: &DataTable, _read: ReadFn<'_>) -> Vec<Prediction> {
+        let rays = match &job.size_hint {
+            Some(h) => *h.last().unwrap(),
+            None => data.size(*job.inputs.last().unwrap()),
+        };
+        vec![Prediction { kind: job.kind, inputs: vec![], sizes: vec![Bytes(0), rays] }]
+    }
+    fn observe(&mut self, _job: &Job, _spawned: &[Spawned], _predicted: &[Prediction], _data: &DataTable) {}
+}
+
+fn run_blockless(depth: usize) -> Report {
+    let mut b = DcgBuilder::default();
+    let disk = b.memory("disk", "disk", Bytes(1 << 34));
+    let ram = b.memory("ram", "host", Bytes(120 << 20));
+    b.channel(disk, ram, Seconds(8e-3), BytesPerSec(130e6));
+    b.compute("cpu0", "cpu", "core", ram);
+    let mut rt = Runtime::from_dcg(b.build());
+    let w = ray_workload(&mut rt, &[20_000_000; 4], &[disk; 4], 2000, 3, &["cpu"]);
+    rt.set_predictor(Box::new(Blockless));
+    let out = rt.run(&Registry::new(), &RunOptions { predict_depth: depth, validate: true, ..Default::default() }).unwrap();
+    w.check().unwrap();
+    out.report
+}
+
+#[test]
+fn a_last_level_prediction_that_fetches_nothing_is_not_made() {
+    // At depth 1 it could only cost planning; at depth 2 the predictions made from it could
+    // still fetch, so it is made there.
+    assert_eq!(run_blockless(1).prediction.predicted, 0);
+    assert!(run_blockless(2).prediction.predicted > 0);
+}

@@ -358,7 +358,22 @@ impl<'a> Executor<'a> {
             let job = self.jobs.get(j).clone();
             let stores = &self.stores;
             let read = |x: DataId| stores.iter().find_map(|s| s.get(x));
+            // Where the job's own data (its queue) is: where it will most likely run and
+            // create what its children read. A prediction pays for fetching its blocks
+            // there, or for the predictions made from it; one of the last level that
+            // fetches nothing (no blocks, or all of them there already) would only cost
+            // planning.
+            let home = job
+                .inputs
+                .iter()
+                .find(|&&x| self.data.semantics(x) != Semantics::Replicable)
+                .and_then(|&x| self.sched.sources(x).first().map(|s| s.0));
+            let last = depth + 1 >= self.predict_depth;
             for pr in p.predict(&job, &self.data, &read) {
+                let there = |x: &DataId| home.is_some_and(|m| self.sched.residency[m.index()].get(*x).is_some());
+                if last && pr.inputs.iter().all(there) {
+                    continue;
+                }
                 let spec = JobSpec { kind: pr.kind, inputs: pr.inputs, after: vec![j], output_estimate: Bytes::ZERO, size_hint: Some(pr.sizes) };
                 let id = self.jobs.submit(spec, Some(j), true, now);
                 self.predicted_children.entry(j).or_default().push(id);
