@@ -119,8 +119,8 @@ fn log_loss(samples: &[Sample], coef: &[f64]) -> f64 {
 }
 
 /// The exec fit of one (class, kind). Residuals in seconds, over the square root of each
-/// job's time or relative to it, whichever explains the samples better (by [`log_loss`]); Eq. 2's line, or the line with
-/// square-root terms where those cut the loss by a tenth or more.
+/// job's time or relative to it, whichever explains the samples better (by [`log_loss`]);
+/// Eq. 2's line, or the line with square-root terms where those cut the loss by a tenth.
 pub fn fit_exec(v: &[Sample]) -> Option<Fit<ExecParams>> {
     let dims = v.iter().map(|x| x.x.len()).max().unwrap_or(0);
     let with = |terms: Terms| -> Option<(ExecParams, f64, (f64, f64))> {

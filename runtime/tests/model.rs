@@ -210,6 +210,6 @@ fn a_block_that_runs_slower_than_its_kinds_others_gets_its_own_factor() {
     assert_eq!(model.data_factor(KindId(0), Some(DataId(9))), 1.0, "an unmeasured block is the kind's");
     assert_eq!(model.data_factor(KindId(0), None), 1.0);
     let size = 80_000;
-    let planned = model.exec_time_on(d, a, KindId(0), &[Bytes(size)]).0 * f(dense);
+    let planned = model.exec_time_on(d, a, KindId(0), Some(dense), &[Bytes(size)]).0;
     assert!((planned / (2.5 * base(size)) - 1.0).abs() < 0.05, "planned {planned}, took {}", 2.5 * base(size));
 }

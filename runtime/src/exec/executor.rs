@@ -356,8 +356,8 @@ impl<'a> Executor<'a> {
                 continue;
             }
             let job = self.jobs.get(j).clone();
-            let stores = &self.stores;
-            let read = |x: DataId| stores.iter().find_map(|s| s.get(x));
+            let (stores, sched) = (&self.stores, &self.sched);
+            let read = |x: DataId| sched.sources(x).first().and_then(|&(m, _)| stores[m.index()].get(x));
             // Where the job's own data (its queue) is: where it will most likely run and
             // create what its children read. A prediction pays for fetching its blocks
             // there, or for the predictions made from it; one of the last level that

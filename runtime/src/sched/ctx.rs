@@ -380,7 +380,7 @@ impl<'a> PlanCtx<'a> {
         deps.dedup();
         let class = self.dcg.compute(d).class;
         let sizes = self.sizes(j);
-        let exec = self.model.exec_time_on(d, class, job.kind, &sizes) * self.model.data_factor(job.kind, self.data.block_of(&job.inputs));
+        let exec = self.model.exec_time_on(d, class, job.kind, self.data.block_of(&job.inputs), &sizes);
         let mut at = Interval::new(ready, ready + exec);
         // Room for the output, while the inputs are still pinned so it cannot evict them.
         let room = if job.output_estimate > Bytes::ZERO { self.sched.reserve_room(m, job.output_estimate) } else { Some(Seconds::ZERO) };

@@ -625,8 +625,8 @@ impl Gmb {
         let mut exhausted = vec![false; ndev];
         let mut deferred: Vec<(DevId, JobId)> = Vec::new();
         let mut small: Vec<Small> = Vec::new();
-        // Per device visit, kept to save allocations: groups to route, in the order of the
-        // choice on lower bounds (that order, the bound, the group); batch-rule worth.
+        // Per device visit, kept to save allocations: the groups to route and the batch
+        // rule's worth.
         let mut pending: Vec<Pending> = Vec::new();
         let mut worth: HashMap<usize, f64> = HashMap::default();
         while let Some(d) = (0..ndev)

@@ -45,7 +45,7 @@ impl ExecParams {
         Seconds(self.setup.0 + var + sub)
     }
 
-    /// Whether any square-root term is set.
+    /// Whether no square-root term is set (Eq. 2 as the paper has it).
     pub fn is_linear(&self) -> bool {
         self.per_sqrt_byte.iter().all(|&k| k == 0.0)
     }
@@ -168,6 +168,29 @@ impl Ratios {
     }
 }
 
+/// One (kind, block)'s recent ratios and the factor planning multiplies by.
+#[derive(Debug, Clone)]
+struct BlockCost {
+    ratios: Ratios,
+    factor: f64,
+}
+
+impl Default for BlockCost {
+    fn default() -> Self {
+        BlockCost { ratios: Ratios::default(), factor: 1.0 }
+    }
+}
+
+impl BlockCost {
+    fn push(&mut self, r: f64) {
+        let mine = self.ratios.push(r);
+        // Until a few jobs have run, and within the dead band, a block runs as its kind
+        // does: no evidence, and a factor of 0.999 would only reorder ties the planner had
+        // right.
+        self.factor = if self.ratios.recent.len() < DATA_MIN_JOBS || mine.ln().abs() < DATA_DEAD_BAND { 1.0 } else { mine.clamp(1e-3, 1e3) };
+    }
+}
+
 /// How far online refits may move a channel's latency or bandwidth from the spec's.
 pub const CHANNEL_BOUND: f64 = 4.0;
 
@@ -209,9 +232,9 @@ impl<P: Clone> Learned<P> {
 
 /// Refits `coef` from samples; where they cannot determine every constant, the prior is
 /// scaled by the median ratio measured/predicted instead.
-fn refit(samples: &VecDeque<Sample>, weighting: fit::Weighting, prior: &[f64]) -> Vec<f64> {
+fn refit(samples: &VecDeque<Sample>, prior: &[f64]) -> Vec<f64> {
     let v: Vec<Sample> = samples.iter().cloned().collect();
-    if let Some(c) = fit::robust_fit_weighted(&v, prior.len() - 1, weighting)
+    if let Some(c) = fit::robust_fit(&v, prior.len() - 1)
         && c.iter().all(|x| x.is_finite())
         && fit::predict(&c, &v[0].x.iter().map(|_| 0.0).collect::<Vec<_>>()) >= 0.0
     {
@@ -271,8 +294,7 @@ pub struct TimingModel {
     /// of one size differ by 2–3× between blocks (how a block's geometry meets the rays),
     /// which no function of the input sizes can see; the median ratio of each block's recent
     /// jobs can, each relative to its device's recent jobs.
-    data_ratios: HashMap<(KindId, DataId), Ratios>,
-    data_factor: HashMap<(KindId, DataId), f64>,
+    blocks: HashMap<(KindId, DataId), BlockCost>,
     /// Whether measurements update the constants (they are always scored).
     pub learn: bool,
 }
@@ -292,8 +314,7 @@ impl TimingModel {
             dev_ratios: vec![Ratios::default(); dcg.computes().len()],
             dev_factor: vec![1.0; dcg.computes().len()],
             dev_resid: vec![Ratios::default(); dcg.computes().len()],
-            data_ratios: HashMap::new(),
-            data_factor: HashMap::new(),
+            blocks: HashMap::new(),
             learn: true,
         }
     }
@@ -318,10 +339,11 @@ impl TimingModel {
         self.exec_params(class, kind).time(sizes)
     }
 
-    /// Planned time on device `d` (of class `class`): the class's constants times the
-    /// device's own factor.
-    pub fn exec_time_on(&self, d: DevId, class: ClassId, kind: KindId, sizes: &[Bytes]) -> Seconds {
-        self.exec_time(class, kind, sizes) * self.dev_factor[d.index()]
+    /// Planned time on device `d` (of class `class`) of a job on block `data` (its
+    /// replicable input, if any): the class's constants times the device's and the block's
+    /// factors.
+    pub fn exec_time_on(&self, d: DevId, class: ClassId, kind: KindId, data: Option<DataId>, sizes: &[Bytes]) -> Seconds {
+        self.exec_time(class, kind, sizes) * (self.dev_factor[d.index()] * self.data_factor(kind, data))
     }
 
     /// How much slower (>1) or faster than its class device `d` has been running.
@@ -332,7 +354,7 @@ impl TimingModel {
     /// How much slower (>1) or faster than the kind's median block jobs of `kind` on block
     /// `data` have been running (1 where none has been measured).
     pub fn data_factor(&self, kind: KindId, data: Option<DataId>) -> f64 {
-        data.and_then(|x| self.data_factor.get(&(kind, x)).copied()).unwrap_or(1.0)
+        data.and_then(|x| self.blocks.get(&(kind, x))).map_or(1.0, |b| b.factor)
     }
 
     pub fn channel(&self, c: ChanId) -> ChannelParams {
@@ -357,7 +379,7 @@ impl TimingModel {
     }
 
     /// Records an E-job of `kind` on block `data` (its replicable input, if any) measured on
-    /// device `d`, predicted as `exec_time_on × data_factor`, and, when learning, updates
+    /// device `d`, predicted as `exec_time_on` plans it, and, when learning, updates
     /// the device's and the block's factors and refits the class from the measurement with
     /// both taken out.
     pub fn observe_exec_on(&mut self, d: DevId, class: ClassId, kind: KindId, data: Option<DataId>, sizes: &[Bytes], actual: Seconds) {
@@ -380,13 +402,7 @@ impl TimingModel {
                 // still moving nor a device changing speed shows up as a block's own cost.
                 let ratio = actual.0 / (class_pred.0 * self.dev_factor[d.index()]);
                 let typical = self.dev_resid[d.index()].push(ratio).max(f64::MIN_POSITIVE);
-                let r = self.data_ratios.entry((kind, x)).or_default();
-                let mine = r.push(ratio / typical);
-                let mine = if r.recent.len() < DATA_MIN_JOBS { 1.0 } else { mine };
-                // Within the dead band a block runs as its kind does: no evidence, and a
-                // factor of 0.999 would only reorder ties the planner had right.
-                let f = if (mine.ln()).abs() < DATA_DEAD_BAND { 1.0 } else { mine.clamp(1e-3, 1e3) };
-                self.data_factor.insert((kind, x), f);
+                self.blocks.entry((kind, x)).or_default().push(ratio / typical);
             }
         }
         let normalised = actual * (1.0 / (self.dev_factor[d.index()] * self.data_factor(kind, data)));
@@ -410,7 +426,7 @@ impl TimingModel {
         // The refit keeps the terms its prior has: the spec (or calibration) chose them.
         let terms = Terms::of(&l.prior);
         if l.push(Sample { x: terms.features(&x), y: actual.0 }) {
-            let c = refit(&l.samples, fit::Weighting::Absolute, &l.prior.coef(dims, terms));
+            let c = refit(&l.samples, &l.prior.coef(dims, terms));
             l.current = ExecParams::from_coef(&c, dims);
         }
     }
@@ -436,7 +452,7 @@ impl TimingModel {
             let (lo, hi) = sizes.fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
             let identifiable = hi >= 2.0 * lo && hi / bw0 >= 0.25 * lat0;
             let v: Vec<Sample> = l.samples.iter().cloned().collect();
-            let k = if identifiable { refit(&l.samples, fit::Weighting::Absolute, &prior) } else { scale_prior(&v, &prior) };
+            let k = if identifiable { refit(&l.samples, &prior) } else { scale_prior(&v, &prior) };
             let bw = if k[1] > 0.0 { 1.0 / k[1] } else { bw0 };
             let fitted = ChannelParams {
                 latency: Seconds(k[0].clamp(lat0 / CHANNEL_BOUND, lat0 * CHANNEL_BOUND)),

@@ -11,13 +11,15 @@
 //! Predictions are recursive: the runtime asks again for predicted jobs, to the depth the
 //! user sets (`RunOptions::predict_depth`).
 //!
-//! A real job's queue says more than the averages: each of its rays already knows the next
-//! block along it (the walk over block bounds the kernel does when the ray leaves this one).
-//! For a real `intersect(b)` or `shadow(b)` the rays bound for each next block are counted
-//! (on a sample of at most `SAMPLE` rays, scaled up), and the share of them that really goes
-//! on (not stopped in `b` by a hit or an occluder) is learnt per queue; queues of other
-//! kinds (shading) still come from the averages. Predicted jobs have no rays, so deeper
-//! levels use the averages alone.
+//! A real job's queue says more than the averages (on a sample of at most `SAMPLE` rays,
+//! scaled up). For `intersect(b)` and `shadow(b)`, each ray knows the next block along it
+//! (the walk over block bounds the kernel does when the ray leaves this one), and an
+//! intersect ray whose hit is final already is shaded whatever `b` holds; learnt per queue
+//! are only the share of rays bound on that go on (not stopped in `b` by a hit or an
+//! occluder) and the share of the unsettled that hit in `b`. For `shade`, bounces and shadow
+//! rays start in the block each hit lies in, at the learnt rates per hit. Predicted jobs have
+//! no rays, so deeper levels use the averages alone, and a queue never seen is not predicted
+//! from a real job's.
 //!
 //! Accuracy, in the report: per finished job that had predictions, the predicted and actual
 //! rays per queue; `ray_accuracy` = Σ min(predicted, actual) / Σ max(predicted, actual) over
@@ -62,6 +64,22 @@ impl Ahead {
     }
 }
 
+/// A running average: a plain mean over the first `1/RATE` values, then the newest weighted
+/// by `RATE`.
+#[derive(Debug, Default, Clone, Copy)]
+struct Running {
+    mean: f64,
+    n: u64,
+}
+
+impl Running {
+    fn add(&mut self, x: f64) {
+        self.n += 1;
+        let w = (1.0 / self.n as f64).max(RATE);
+        self.mean = (1.0 - w) * self.mean + w * x;
+    }
+}
+
 /// A queue: a kind of ray job, and the block it reads (none for `generate` and `shade`).
 type Queue = (KindId, Option<usize>);
 
@@ -82,12 +100,10 @@ struct Model {
     everywhere: Vec<(usize, f64)>,
     rows: HashMap<Queue, Row>,
     top: TopLevel,
-    /// Per ray queue: the share of its rays bound for a next block that went there, and
-    /// the jobs it was learnt from.
-    go_on: HashMap<Queue, (f64, u64)>,
-    /// Per intersect queue: the share of its rays not settled yet that hit in its block,
-    /// and the jobs it was learnt from.
-    hit_here: HashMap<Queue, (f64, u64)>,
+    /// Per ray queue: the share of its rays bound for a next block that went there.
+    go_on: HashMap<Queue, Running>,
+    /// Per intersect queue: the share of its rays not settled yet that hit in its block.
+    hit_here: HashMap<Queue, Running>,
     /// Each real job's queue when it was predicted from: rays bound for a next block, and
     /// rays settled.
     ahead_at_prediction: HashMap<JobId, (f64, f64)>,
@@ -282,7 +298,7 @@ impl Model {
     }
 
     fn go_on(&self, q: Queue) -> f64 {
-        self.go_on.get(&q).map_or(GO_ON_PRIOR, |x| x.0)
+        self.go_on.get(&q).map_or(GO_ON_PRIOR, |x| x.mean)
     }
 
     /// What `spawned` sent to each queue, in rays.
@@ -353,7 +369,7 @@ impl Predictor for RayFlow {
                 if q.0 == k.intersect {
                     // Settled hits are shaded for sure; of the others, the learnt share.
                     let open = (rays - settled).max(0.0);
-                    f.push(((k.shade, None), settled + m.hit_here.get(&q).map_or(0.0, |x| x.0) * open));
+                    f.push(((k.shade, None), settled + m.hit_here.get(&q).map_or(0.0, |x| x.mean) * open));
                 }
                 f.extend(blocks.into_iter().map(|(b, n)| ((q.0, Some(b)), go * n)));
                 f
@@ -379,18 +395,12 @@ impl Predictor for RayFlow {
             let open = (rays - settled * growth).max(0.0);
             if q.0 == m.kinds.intersect && open > 0.0 {
                 let shaded = actual.get(&(m.kinds.shade, None)).copied().unwrap_or(0.0);
-                let e = m.hit_here.entry(q).or_insert((0.0, 0));
-                e.1 += 1;
-                let w = (1.0 / e.1 as f64).max(RATE);
-                e.0 = (1.0 - w) * e.0 + w * ((shaded - settled * growth) / open).clamp(0.0, 1.0);
+                m.hit_here.entry(q).or_default().add(((shaded - settled * growth) / open).clamp(0.0, 1.0));
             }
             let grown = ahead * growth;
             if grown > 0.0 {
                 let went: f64 = actual.iter().filter(|(c, _)| c.0 == q.0).map(|x| x.1).sum();
-                let e = m.go_on.entry(q).or_insert((0.0, 0));
-                e.1 += 1;
-                let w = (1.0 / e.1 as f64).max(RATE);
-                e.0 = (1.0 - w) * e.0 + w * (went / grown).min(1.0);
+                m.go_on.entry(q).or_default().add((went / grown).min(1.0));
             }
         }
         if !predicted.is_empty() {
