@@ -613,3 +613,53 @@ fn gmb_plans_with_the_channels_the_model_has_now() {
     let e = sched.execs.iter().find(|e| e.jobs[0] == j).expect("the job was planned");
     assert_eq!(dcg.compute(e.device).name, "gpu", "planned to end at {:?}", e.at.end);
 }
+
+/// The default scheduler's makespan on `cluster(n, devs, chords)` plus, when `spoke` is set,
+/// one more node: a memory joined both ways to `m0` with that many devices (class `spoke`).
+/// Blocks stay where the base cluster has them; planning is free (`sched_time_scale = 0`).
+fn makespan_with(n: usize, devs: &[usize], chords: &[(usize, usize)], spoke: Option<usize>, sizes: &[u64], rays: u32, seed: u64) -> f64 {
+    let max_block = *sizes.iter().max().unwrap();
+    let homes: Vec<usize> = (0..sizes.len()).map(|i| (rng::hash(&[seed, i as u64]) % n as u64) as usize).collect();
+    let home_bytes: Vec<u64> = (0..n).map(|m| sizes.iter().zip(&homes).filter(|(_, h)| **h == m).map(|(s, _)| *s).sum()).collect();
+    let cap = home_bytes.iter().max().unwrap() + 2 * max_block + rays as u64 * RAY_BYTES * 4;
+    let base = cluster(n, devs, chords, cap);
+    let dcg = match spoke {
+        None => base,
+        Some(k) => {
+            let mut b = DcgBuilder::default();
+            let m: Vec<MemId> = base.memories().iter().map(|x| b.memory(&x.name, "host", x.capacity)).collect();
+            for c in base.channels() {
+                b.channel(c.from, c.to, c.params.latency, c.params.bandwidth);
+            }
+            for d in base.computes() {
+                b.compute(&d.name, "cpu", base.class_name(d.class), d.memory);
+            }
+            let extra = b.memory("spoke", "host", Bytes(cap));
+            b.channel(m[0], extra, Seconds(1e-3), BytesPerSec(150e6));
+            b.channel(extra, m[0], Seconds(1e-3), BytesPerSec(150e6));
+            for j in 0..k {
+                b.compute(&format!("spoke.d{j}"), "cpu", "spoke", extra);
+            }
+            b.build()
+        }
+    };
+    let mut rt = Runtime::from_dcg(dcg);
+    let home_ids: Vec<MemId> = homes.iter().map(|&h| MemId(h as u32)).collect();
+    let w = ray_workload(&mut rt, sizes, &home_ids, rays, seed, &["cpu"]);
+    let opts = RunOptions { validate: true, sched_time_scale: 0.0, ..Default::default() };
+    let out = rt.run(&Registry::new(), &opts).expect("the run completes");
+    w.check().expect("every ray processed once");
+    out.report.makespan_s
+}
+
+/// Devices that a round leaves without work do not call for the next one, even when that
+/// round planned every queued job: new work then waits for a device that runs dry, and
+/// merges meanwhile, as it would without them. Before, every job spawned called for a round
+/// that the idle node declined and that planned the new job alone (4.0 -> 8.4 ms here).
+#[test]
+fn a_node_that_takes_no_work_does_not_slow_the_others() {
+    let sizes = [1_000_000, 1_000_000];
+    let alone = makespan_with(1, &[1], &[], None, &sizes, 3000, 201);
+    let beside = makespan_with(1, &[1], &[], Some(2), &sizes, 3000, 201);
+    assert!(beside <= alone * 1.05, "a node of 2 idle devices more: makespan {alone:.4} -> {beside:.4} s");
+}

@@ -69,8 +69,8 @@ pub(crate) struct Executor<'a> {
     /// Per memory, E-job reads of replicable blocks, and those that were misses.
     reads: Vec<(u64, u64)>,
     dirty: bool,
-    /// Devices the last round left without work while jobs stayed queued: they do not call
-    /// for a round (see the scheduler module's docs).
+    /// Devices the last round left without work: they do not call for a round until they
+    /// finish a job (see the scheduler module's docs).
     declined: Vec<bool>,
     /// When the planner is free for the round that something is waiting for.
     plan_wake: Option<Seconds>,
@@ -304,9 +304,8 @@ impl<'a> Executor<'a> {
         }
         self.rounds += 1;
         self.round_cost = self.round_cost * 0.7 + self.clock.planning_cost(wall) * 0.3;
-        let queued = !self.jobs.queue().is_empty();
         for i in 0..self.declined.len() {
-            self.declined[i] = queued && self.hungry(i);
+            self.declined[i] = self.hungry(i);
         }
         let ready_at = self.clock.charge(wall);
         if ready_at > now {

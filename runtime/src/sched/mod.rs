@@ -4,9 +4,11 @@
 //! 1. The executor calls [`Scheduler::plan`] at the start of a run, and again whenever
 //!    something changed and a compute device has no planned work left (or, for a scheduler
 //!    that [plans ahead](Scheduler::plans_ahead), less than a round takes) while the queue is not
-//!    empty. A device that a round left without work while jobs stayed queued (the scheduler
-//!    declined it) does not call for another round; the next round, called for by another
-//!    device, considers it again. `ctx.now` is the moment of the call.
+//!    empty. A device that a round left without work (the scheduler declined it, or gave
+//!    every queued job to others) does not call for another round until it finishes a job:
+//!    new work waits, and merges, until a device runs dry, as it would were the device not
+//!    there. The next round, called for by another device, considers it again. `ctx.now` is
+//!    the moment of the call.
 //! 2. During `plan`, the queued jobs in `ctx.queue()` are owned by the queue. A scheduler
 //!    takes jobs out only through [`PlanCtx::place`], which routes their inputs (chained
 //!    T-jobs), appends the E-job to the device's timeline and moves the jobs to `Planned`.
