@@ -74,6 +74,9 @@ pub struct Report {
     pub jobs_run: u64,
     /// Jobs absorbed into another queued job when their mergeable inputs merged.
     pub jobs_merged: u64,
+    /// Planned E-jobs a device that ran dry took from the backlog of a twin in its memory.
+    #[serde(default)]
+    pub jobs_stolen: u64,
     pub transfers: u64,
     pub bytes_moved: u64,
     /// Time spent inside the scheduler (measured on the wall clock).

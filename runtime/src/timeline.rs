@@ -117,6 +117,18 @@ impl Timeline {
         self.finished.insert(pos, false);
     }
 
+    /// Moves pending entry `i` (an index into [`pending`](Self::pending)) to `at`, no later
+    /// than it was and after the entry before it: work that finished early brings its
+    /// successors forward.
+    pub fn move_earlier(&mut self, i: usize, at: Interval) {
+        let pos = self.done + i;
+        assert!(at.start <= self.entries[pos].0.start && at.start >= self.done_end, "moving {at:?} later or before finished work");
+        if pos > self.done {
+            assert!(self.entries[pos - 1].0.end <= at.start, "timeline overlap moving to {at:?}");
+        }
+        self.entries[pos].0 = at;
+    }
+
     /// Removes a task that has not started (cancelled predictions).
     pub fn remove(&mut self, task: Task) -> bool {
         if let Some(pos) = self.entries[self.done..].iter().position(|e| e.1 == task).map(|p| p + self.done) {

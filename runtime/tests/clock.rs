@@ -124,3 +124,35 @@ fn a_round_starts_when_the_previous_ones_charge_has_ended() {
     }
     assert!(out.report.scheduler_s * SCALE <= out.report.makespan_s * (1.0 + 1e-9));
 }
+
+/// A device that runs three times slower than the model says (and the model not learning
+/// it) is planned as much work as its twin; the twin, run dry, takes the last of its
+/// backlog instead of idling until the next round.
+#[test]
+fn a_device_that_runs_dry_takes_its_slow_twins_backlog() {
+    const TWINS: &str = r#"
+        [[node]]
+        name = "n"
+        memory = [ { name = "ram", kind = "host", capacity = "1 GiB", holds = ["scene"] } ]
+        compute = [ { name = "cpu", backend = "cpu", class = "core", count = 2, memory = "ram" } ]
+        [[truth.scale]]
+        device = "n.cpu0"
+        factor = 3.0
+    "#;
+    let mut reg = Registry::new();
+    for (r, n) in [(Role::Memory, "host"), (Role::Compute, "cpu")] {
+        reg.add_known(r, n, "test");
+    }
+    let spec = ClusterSpec::parse(TWINS, "twins.toml".as_ref(), &reg).unwrap();
+    let mut rt = Runtime::new(&spec);
+    let ram = rt.dcg().find_memory("n.ram").unwrap();
+    let w = ray_workload(&mut rt, &[1_000_000; 8], &[ram; 8], 20_000, 3, &["cpu"]);
+    let opts = RunOptions { validate: true, learn: false, sched_time_scale: 0.0, ..Default::default() };
+    let report = rt.run(&reg, &opts).unwrap().report;
+    w.check().unwrap();
+    assert!(report.jobs_stolen > 0, "nothing was taken from the slow device's backlog");
+    // Without taking it, cpu1 idles two thirds of the run (0.16 of 0.24 s) while cpu0's
+    // backlog runs late; with it, the two end together (0.12 s).
+    let fast = report.devices.iter().find(|d| d.name == "n.cpu1").unwrap();
+    assert!(fast.idle_s < 0.1 * report.makespan_s, "cpu1 idled {:.4} of {:.4} s", fast.idle_s, report.makespan_s);
+}

@@ -52,8 +52,9 @@ pub struct RenderArgs {
     /// Sets a Mitsuba scene's `<default name=NAME>` parameter, e.g. `-D spp=64`.
     #[arg(short = 'D', long = "define", value_parser = parse_define)]
     pub defines: Vec<(String, String)>,
-    /// Scene blocks (median-split kd-tree) for a scene partitioned in memory [default: 8];
-    /// a block store's are fixed when it is built.
+    /// Scene blocks (median-split kd-tree) for a scene partitioned in memory [default: the
+    /// fewest that fit the cluster's memories: one for a scene that fits]; a block store's
+    /// are fixed when it is built.
     #[arg(long, value_parser = parse_blocks)]
     pub blocks: Option<usize>,
     /// Cluster spec; default: this machine (two CPU workers), with a block store read from
@@ -432,10 +433,10 @@ fn check_render_args(a: &RenderArgs) -> Result<(), String> {
 fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(), String> {
     check_render_args(a)?;
     let clock: ClockKind = a.clock.parse()?;
-    let (mut view, blocks, d) = load_scene(a)?;
+    let (mut view, source, d) = load_scene(a)?;
     let mut spec = match &a.cluster {
         Some(p) => ClusterSpec::load(p, registry).map_err(|e| e.to_string())?,
-        None if matches!(blocks, Blocks::Store { .. }) => {
+        None if matches!(source, Source::Store(_)) => {
             ClusterSpec::parse(WORKSTATION_DISK, "specs/clusters/workstation-disk.toml".as_ref(), registry).map_err(|e| e.to_string())?
         }
         None => ClusterSpec::parse(WORKSTATION, "specs/clusters/workstation.toml".as_ref(), registry).map_err(|e| e.to_string())?,
@@ -465,11 +466,10 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
         view.camera = view.camera.resized(res.0, res.1).map_err(|e| format!("camera: {e}"))?;
     }
     let done = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
-    let settings = RenderSettings {
+    let mut settings = RenderSettings {
         spp,
         max_depth,
         rr_depth: d.rr_depth.unwrap_or(5),
-        blocks: blocks.len(),
         seed: a.seed,
         progress: Some(done.clone()),
         ray_weight: a.ray_weight,
@@ -485,6 +485,22 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
             camera.map(|camera| Request { camera, spp, seed: a.seed + k as u64 }).map_err(|e| format!("camera of client {k}: {e}"))
         })
         .collect::<Result<Vec<_>, _>>()?;
+    let blocks: Blocks = match source {
+        Source::Store(b) => b,
+        Source::Scene(scene) => {
+            let n = match a.blocks {
+                Some(n) => n,
+                None => {
+                    let c = crate::render::fitting_blocks(&scene, &spec, &requests, &settings);
+                    eprintln!("{} triangles in {} block{}: {}", scene.mesh.triangles.len(), c.blocks, if c.blocks == 1 { "" } else { "s" }, c.why);
+                    c.blocks
+                }
+            };
+            let parts = crate::partition::partition(&scene.mesh, n);
+            parts.iter().enumerate().map(|(i, p)| SceneBlock::build(&scene, i, p)).collect::<Vec<_>>().into()
+        }
+    };
+    settings.blocks = blocks.len();
     let total = res.0 as u64 * res.1 as u64 * spp as u64 * clients as u64;
     // A stream's length in samples is not known in advance: it counts up.
     let bar = indicatif::ProgressBar::with_draw_target(a.stream.is_none().then_some(total), indicatif::ProgressDrawTarget::stderr());
@@ -508,6 +524,7 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
     opts.sched_time_scale = a.sched_time_scale;
     opts.sched.batch = a.batch;
     let t = std::time::Instant::now();
+    let nblocks = settings.blocks;
     let r = render_requests(view, blocks, requests, settings, &spec, registry, &opts);
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let _ = ticker.join();
@@ -531,10 +548,12 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
         return Err(failed.join("\nerror: "));
     }
     eprintln!(
-        "rendered {}x{} at {} spp with `{}` on `{}` ({} clock): makespan {:.3} s, {} jobs, {:.2} s wall",
+        "rendered {}x{} at {} spp in {} block{} with `{}` on `{}` ({} clock): makespan {:.3} s, {} jobs, {:.2} s wall",
         res.0,
         res.1,
         spp,
+        nblocks,
+        if nblocks == 1 { "" } else { "s" },
         r.report.scheduler,
         r.report.cluster,
         r.report.clock,
@@ -611,9 +630,16 @@ fn client_path(out: &std::path::Path, k: usize) -> PathBuf {
     out.with_file_name(format!("{stem}-{k}{ext}"))
 }
 
-/// The scene to render, in blocks: read from a block store, or loaded (or the default) and
-/// partitioned in memory.
-fn load_scene(a: &RenderArgs) -> Result<(SceneView, Blocks, RenderDefaults), String> {
+/// Where a render's blocks come from.
+enum Source {
+    /// A block store, its blocks fixed when it was built.
+    Store(Blocks),
+    /// A scene in memory, to partition once the cluster is known.
+    Scene(Box<crate::scene::Scene>),
+}
+
+/// The scene to render: a block store, or a scene loaded (or the default).
+fn load_scene(a: &RenderArgs) -> Result<(SceneView, Source, RenderDefaults), String> {
     if let Some(dir) = a.scene.as_deref().filter(|p| crate::store::is_store(p)) {
         if a.blocks.is_some() {
             return Err(format!("{}: a block store's blocks are fixed when it is built; drop --blocks or rebuild it", dir.display()));
@@ -621,7 +647,7 @@ fn load_scene(a: &RenderArgs) -> Result<(SceneView, Blocks, RenderDefaults), Str
         let m = crate::store::open(dir).map_err(|e| e.to_string())?;
         let view = m.view()?;
         let d = m.defaults.clone();
-        return Ok((view, Blocks::Store { dir: dir.to_owned(), manifest: std::sync::Arc::new(m) }, d));
+        return Ok((view, Source::Store(Blocks::Store { dir: dir.to_owned(), manifest: std::sync::Arc::new(m) }), d));
     }
     let scene = match &a.scene {
         Some(p) => crate::scene::load(p, &a.defines).map_err(|e| e.to_string())?,
@@ -630,11 +656,9 @@ fn load_scene(a: &RenderArgs) -> Result<(SceneView, Blocks, RenderDefaults), Str
     for w in &scene.warnings {
         eprintln!("warning: {w}");
     }
-    let n = a.blocks.unwrap_or(8);
-    let parts = crate::partition::partition(&scene.mesh, n);
-    let blocks: Vec<SceneBlock> = parts.iter().enumerate().map(|(i, p)| SceneBlock::build(&scene, i, p)).collect();
     let d = scene.defaults.clone();
-    Ok((SceneView { materials: scene.materials, lights: scene.lights, camera: scene.camera }, blocks.into(), d))
+    let view = SceneView { materials: scene.materials.clone(), lights: scene.lights.clone(), camera: scene.camera.clone() };
+    Ok((view, Source::Scene(Box::new(scene)), d))
 }
 
 fn scene_command(what: SceneCommand) -> Result<(), String> {

@@ -1,4 +1,6 @@
-//! The image does not depend on how it was computed: blocks, scheduler, workers, clock.
+//! The image does not depend on how it was computed: blocks, scheduler, workers, clock. One
+//! block traces whole paths in one job (`render::paths`); more blocks trace them as
+//! wavefronts of jobs.
 
 use kairos_pathtracer::block::SceneBlock;
 use kairos_pathtracer::partition::partition;
@@ -45,6 +47,8 @@ fn same_image_whatever_blocks_scheduler_workers_or_clock() {
     assert!(mean > 0.05, "the image is black: {mean}");
     for (blocks, cluster, sched, clock) in [
         (8, "single-core.toml", "gmb", ClockKind::Real),
+        (1, "workstation.toml", "gmb", ClockKind::Real),
+        (1, "hpg17-fig7.toml", "gmb", ClockKind::Virtual),
         (64, "workstation.toml", "gmb", ClockKind::Real),
         (8, "workstation.toml", "round-robin", ClockKind::Real),
         (8, "two-memories.toml", "gmb", ClockKind::Real),

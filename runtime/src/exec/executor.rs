@@ -72,6 +72,8 @@ pub(crate) struct Executor<'a> {
     /// Devices the last round left without work: they do not call for a round until they
     /// finish a job (see the scheduler module's docs).
     declined: Vec<bool>,
+    /// Planned E-jobs a device took from a twin's backlog (`steal_for`).
+    stolen: u64,
     /// When the planner is free for the round that something is waiting for.
     plan_wake: Option<Seconds>,
     /// What a planning round costs, a moving average of the recent rounds as charged.
@@ -143,6 +145,7 @@ impl<'a> Executor<'a> {
             reads: vec![(0, 0); dcg.memories().len()],
             dirty: true,
             declined: vec![false; dcg.computes().len()],
+            stolen: 0,
             plan_wake: None,
             round_cost: Seconds::ZERO,
         }
@@ -388,13 +391,16 @@ impl<'a> Executor<'a> {
             if self.running_dev[d].is_some() {
                 continue;
             }
+            if self.sched.devices[d].idle() {
+                self.steal_for(d, now);
+            }
             let Some(Task::Exec(e)) = self.sched.devices[d].next() else { continue };
             let ex = &self.sched.execs[e as usize];
             if ex.predicted || !self.deps_done(&ex.deps) || self.not_before.get(&Task::Exec(e)).is_some_and(|&t| t > now) {
                 continue;
             }
             let m = self.dcg.compute(DevId(d as u32)).memory;
-            if ex.reserve > Bytes::ZERO && !self.room_granted(m, (ex.at.start, Task::Exec(e)), ex.reserve) {
+            if ex.reserve > Bytes::ZERO && !self.room_beside_earlier(m, (ex.at.start, Task::Exec(e)), ex.reserve) {
                 continue;
             }
             let ex = ex.clone();
@@ -461,6 +467,104 @@ impl<'a> Executor<'a> {
         Ok(())
     }
 
+    /// Device `d` ran dry while a device of its class in its memory has planned work it has
+    /// not started: `d` takes the last of it, whose inputs are there already. Plans are only
+    /// as good as the model; where it underestimated one device's work, the twin that ran
+    /// dry would otherwise idle until the next round while the other's backlog runs late.
+    fn steal_for(&mut self, d: usize, now: Seconds) {
+        let dev = &self.dcg.computes()[d];
+        let (m, class, backend) = (dev.memory, dev.class, dev.backend.clone());
+        // Its new interval could end later than planned: nothing planned may wait on it.
+        let waited_on = |e: u32| {
+            let waits = |t: &(Interval, Task)| match t.1 {
+                Task::Exec(x) => self.sched.execs[x as usize].deps.contains(&Task::Exec(e)),
+                Task::Transfer(x) => self.sched.transfers[x as usize].deps.contains(&Task::Exec(e)),
+            };
+            self.sched.devices.iter().chain(&self.sched.channels).any(|tl| tl.pending().iter().any(waits))
+        };
+        let mut best: Option<(Seconds, usize, u32)> = None;
+        for (o, other) in self.dcg.computes().iter().enumerate() {
+            if o == d || other.memory != m || other.class != class {
+                continue;
+            }
+            let pending = self.sched.devices[o].pending();
+            // Its next task it starts itself, unless it is busy with another.
+            let skip = usize::from(self.running_dev[o].is_none());
+            let last = pending.iter().skip(skip).rev().find_map(|&(at, t)| {
+                let Task::Exec(e) = t else { return None };
+                let ex = &self.sched.execs[e as usize];
+                let movable = ex.state == TaskState::Planned
+                    && !ex.predicted
+                    && self.deps_done(&ex.deps)
+                    && !self.not_before.get(&t).is_some_and(|&w| w > now)
+                    && self.kinds[ex.kind.index()].backends.iter().any(|b| *b == backend)
+                    && !waited_on(e);
+                movable.then_some((at.end, e))
+            });
+            if let Some((end, e)) = last
+                && best.is_none_or(|b| end > b.0)
+            {
+                best = Some((end, o, e));
+            }
+        }
+        let Some((_, o, e)) = best else { return };
+        let ex = &mut self.sched.execs[e as usize];
+        let old = ex.at;
+        ex.at = Interval::new(now, now + old.len());
+        ex.planned_at = now;
+        ex.device = DevId(d as u32);
+        let (at, reserve) = (ex.at, ex.reserve);
+        self.sched.devices[o].remove(Task::Exec(e));
+        self.sched.devices[d].push(at, Task::Exec(e));
+        if reserve > Bytes::ZERO && self.claims[m.index()].remove(&(old.start, Task::Exec(e))) {
+            self.claims[m.index()].insert((at.start, Task::Exec(e)));
+        }
+        self.stolen += 1;
+    }
+
+    /// Device `d`'s work ended early at `now`: its planned E-jobs move as early as the device
+    /// and their dependencies (as known now) allow, so that rounds see when it is really
+    /// free. Nothing moves later: what depends on a moved job still finds it done in time.
+    fn bring_forward(&mut self, d: usize, now: Seconds) {
+        let m = self.dcg.computes()[d].memory;
+        let mut free = now;
+        for i in 0..self.sched.devices[d].pending().len() {
+            let (at, t) = self.sched.devices[d].pending()[i];
+            let Task::Exec(e) = t else { unreachable!("device timelines hold E-jobs") };
+            let ex = &self.sched.execs[e as usize];
+            if ex.state != TaskState::Planned {
+                free = at.end;
+                continue;
+            }
+            let deps = ex.deps.iter().map(|&dep| match self.sched.task_state(dep) {
+                TaskState::Done => match dep {
+                    Task::Exec(x) => self.sched.execs[x as usize].actual.map_or(now, |a| a.end),
+                    Task::Transfer(x) => self.sched.transfers[x as usize].actual.map_or(now, |a| a.end),
+                },
+                _ => match dep {
+                    Task::Exec(x) => self.sched.execs[x as usize].at.end,
+                    Task::Transfer(x) => self.sched.transfers[x as usize].at.end,
+                },
+            });
+            let hold = self.not_before.get(&t).copied().unwrap_or(Seconds::ZERO);
+            let start = deps.fold(free.max(hold), Seconds::max);
+            if start.0 >= at.start.0 - 1e-9 {
+                free = at.end;
+                continue;
+            }
+            let moved = Interval::new(start, start + at.len());
+            let ex = &mut self.sched.execs[e as usize];
+            ex.at = moved;
+            ex.planned_at = now;
+            let reserve = ex.reserve;
+            self.sched.devices[d].move_earlier(i, moved);
+            if reserve > Bytes::ZERO && self.claims[m.index()].remove(&(at.start, t)) {
+                self.claims[m.index()].insert((moved.start, t));
+            }
+            free = moved.end;
+        }
+    }
+
     /// Whether `claim` is the earliest pending claim on `m` and `size` more bytes fit now.
     fn room_granted(&self, m: MemId, claim: (Seconds, Task), size: Bytes) -> bool {
         self.claims[m.index()].first() == Some(&claim) && self.sched.present[m.index()] + size.0 <= self.dcg.memory(m).capacity.0
@@ -474,19 +578,24 @@ impl<'a> Executor<'a> {
         if !self.deps_done(&t.deps) || self.not_before.get(&Task::Transfer(x)).is_some_and(|&w| w > now) {
             return false;
         }
-        let to = self.dcg.channel(t.chan).to;
-        let claim = (t.at.start, Task::Transfer(x));
-        if self.room_granted(to, claim, t.size) {
+        self.room_beside_earlier(self.dcg.channel(t.chan).to, (t.at.start, Task::Transfer(x)), t.size)
+    }
+
+    /// Whether `claim` on `m` may take `size` bytes now: first in line with room for it, or
+    /// (passing earlier claims, whose tasks run late) with room beside everything the earlier
+    /// claims will need. Planned order is kept where memory is short, and only there.
+    fn room_beside_earlier(&self, m: MemId, claim: (Seconds, Task), size: Bytes) -> bool {
+        if self.room_granted(m, claim, size) {
             return true;
         }
-        let earlier: u64 = self.claims[to.index()]
+        let earlier: u64 = self.claims[m.index()]
             .range(..claim)
             .map(|(_, task)| match *task {
                 Task::Exec(e) => self.sched.execs[e as usize].reserve.0,
                 Task::Transfer(y) => self.sched.transfers[y as usize].size.0,
             })
             .sum();
-        self.claims[to.index()].contains(&claim) && self.sched.present[to.index()] + earlier + t.size.0 <= self.dcg.memory(to).capacity.0
+        self.claims[m.index()].contains(&claim) && self.sched.present[m.index()] + earlier + size.0 <= self.dcg.memory(m).capacity.0
     }
 
     fn deps_done(&self, deps: &[Task]) -> bool {
@@ -544,6 +653,9 @@ impl<'a> Executor<'a> {
         self.sched.execs[e as usize].state = TaskState::Done;
         self.sched.execs[e as usize].actual = Some(Interval::new(started, ended));
         self.sched.devices[d.index()].finish_next(Task::Exec(e), ended);
+        if ended < ex.at.end {
+            self.bring_forward(d.index(), ended);
+        }
         let dur = ended - started;
         let setup = self.model.exec_params(dev.class, ex.kind).setup;
         self.devs[d.index()].busy_s += dur.0;
@@ -971,6 +1083,7 @@ impl<'a> Executor<'a> {
             makespan_s: makespan,
             jobs_run: self.devs.iter().map(|d| d.jobs).sum(),
             jobs_merged: self.merged,
+            jobs_stolen: self.stolen,
             transfers: chans.iter().map(|c| c.transfers).sum(),
             bytes_moved: chans.iter().map(|c| c.bytes).sum(),
             scheduler_s: self.sched_s,

@@ -18,7 +18,7 @@
 //! streaming client's next frame finds every film at home.
 
 use super::queues::{Partial, PathRay, Rays, ShadowRay, Shadows, Splats, TOKENS_PER_SAMPLE};
-use super::sampling::{cosine_dir, power_heuristic, uniform};
+use super::sampling::{Draws, cosine_dir, power_heuristic};
 use super::top::TopLevel;
 use super::{Film, Frame, RenderSettings, Request};
 use crate::block::SceneBlock;
@@ -31,11 +31,13 @@ use std::sync::{Arc, OnceLock};
 /// Bytes a ray occupies in a queue (what the timing model and the predictor see): a path
 /// ray holds 86, a shadow ray 60, and a merged queue up to 10% more (`queues::append_tight`).
 pub const RAY_BYTES: u64 = 96;
+/// Whole-path jobs a frame is cut into per compute device, at most (tiles of 16 pixels at least).
+const PATH_JOBS_PER_DEVICE: u32 = 32;
 /// A splat's declared bytes, and a splat set's besides them.
 const SPLAT_BYTES: u64 = 16;
 const SPLATS_HEADER: u64 = 32;
 /// Offset of secondary ray origins along the normal, and camera rays' near clip.
-const EPS: f32 = 1e-4;
+pub(super) const EPS: f32 = 1e-4;
 
 /// A tile of one client's pixels for `generate`, in the client's frame `frame`.
 #[derive(Clone, Debug)]
@@ -84,6 +86,8 @@ pub struct Classes {
 pub struct Kinds {
     pub image_request: KindId,
     pub generate: KindId,
+    /// Whole paths in the one block of a scene that has one (`paths`).
+    pub path: KindId,
     pub intersect: KindId,
     pub shade: KindId,
     pub shadow: KindId,
@@ -112,6 +116,8 @@ pub struct Shared {
     pub tokens: Vec<u128>,
     pub request_class: DataClassId,
     pub stats: parking_lot::Mutex<StreamStats>,
+    /// Compute devices in the cluster.
+    pub devices: usize,
 }
 
 impl std::fmt::Debug for Shared {
@@ -120,14 +126,47 @@ impl std::fmt::Debug for Shared {
     }
 }
 
+/// The direction of a camera ray through pixel (x, y), jittered by the sample's numbers.
+pub(super) fn camera_dir(cam: &crate::camera::Camera, seed: u64, x: u32, y: u32, sample: u32) -> Vec3 {
+    let p = y * cam.width + x;
+    let u = Draws::new(seed, p, sample, 0);
+    cam.direction(x as f32 + u.uniform(1), y as f32 + u.uniform(2))
+}
+
+/// What shading a hit gives (`Shared::scatter`).
+pub(super) struct Scatter {
+    /// Emission seen at the hit, weighted.
+    pub emitted: Option<Vec3>,
+    /// Next-event estimation: what the light adds if nothing lies on the segment.
+    pub light: Option<LightTest>,
+    pub bounce: Option<Bounce>,
+}
+
+/// A shadow ray: `contribution` counts if nothing lies within `tmax` of `origin` along `dir`.
+pub(super) struct LightTest {
+    pub origin: Vec3,
+    pub dir: Vec3,
+    pub tmax: f32,
+    pub contribution: Vec3,
+}
+
+/// The path's next segment.
+pub(super) struct Bounce {
+    pub origin: Vec3,
+    pub dir: Vec3,
+    pub throughput: Vec3,
+    pub bsdf_pdf: f32,
+    pub depth: u32,
+}
+
 /// Splats per client, made as kernels need them.
-struct SplatSet(Vec<Splats>);
+pub(super) struct SplatSet(Vec<Splats>);
 
 impl SplatSet {
-    fn new(clients: usize) -> SplatSet {
+    pub(super) fn new(clients: usize) -> SplatSet {
         SplatSet(vec![Splats::default(); clients])
     }
-    fn of(&mut self, client: u16) -> &mut Splats {
+    pub(super) fn of(&mut self, client: u16) -> &mut Splats {
         &mut self.0[client as usize]
     }
 }
@@ -146,7 +185,7 @@ impl Shared {
     fn weight(&self) -> u64 {
         self.settings.ray_weight.max(1)
     }
-    fn max_depth(&self) -> u32 {
+    pub(super) fn max_depth(&self) -> u32 {
         if self.settings.max_depth < 0 { u32::MAX } else { self.settings.max_depth as u32 }
     }
 
@@ -213,7 +252,7 @@ impl Shared {
         Bytes(rays_each * n * self.ray_bytes() + (n * SPLAT_BYTES + SPLATS_HEADER * self.requests.len() as u64) * self.weight())
     }
 
-    fn emit_splats(&self, ctx: &mut JobCtx, splats: SplatSet) {
+    pub(super) fn emit_splats(&self, ctx: &mut JobCtx, splats: SplatSet) {
         let k = self.kinds();
         let slot = self.node_slot.get(ctx.node).copied().flatten().expect("jobs run on nodes with compute devices, which have films");
         for (c, s) in splats.0.into_iter().enumerate().filter(|(_, s)| !s.is_empty()) {
@@ -230,7 +269,7 @@ impl Shared {
     }
 
     /// The camera of a client's frame: a streaming client's turns about its target.
-    fn camera(&self, client: u16, frame: u32) -> std::borrow::Cow<'_, crate::camera::Camera> {
+    pub(super) fn camera(&self, client: u16, frame: u32) -> std::borrow::Cow<'_, crate::camera::Camera> {
         let base = &self.requests[client as usize].camera;
         match frame {
             0 => std::borrow::Cow::Borrowed(base),
@@ -243,18 +282,37 @@ impl Shared {
         let FrameRequest { client, frame } = *ctx.input::<FrameRequest>(0);
         let cam = &self.requests[client as usize].camera;
         let (total, tile) = (cam.width * cam.height, self.settings.tile.max(1));
+        let spp = self.requests[client as usize].spp as u64;
+        let whole = self.blocks().len() == 1;
+        // Whole-path jobs are the run's only big work: cut so that every device gets many
+        // (the last ones end together), each still far above its setup.
+        let tile = if whole { tile.min(total.div_ceil(PATH_JOBS_PER_DEVICE * self.devices.max(1) as u32).max(16)) } else { tile };
         let mut first = 0;
         while first < total {
             let pixels = tile.min(total - first);
-            let info = DataInfo { name: format!("tile{client}.{first}"), class: self.classes.tiles, size: Bytes(16), merge_key: 0, tag: None };
-            let t = ctx.create(info, Arc::new(Tile { client, frame, first_pixel: first, pixels }));
-            let spp = self.requests[client as usize].spp as u64;
-            ctx.spawn(SpawnReq {
-                kind: self.kinds().generate,
-                inputs: vec![t],
-                after: vec![],
-                output_estimate: self.output_bound(pixels as u64 * spp, 1),
-            });
+            let t = Tile { client, frame, first_pixel: first, pixels };
+            let name = format!("tile{client}.{first}");
+            if whole {
+                // A byte per sample: the measure of its work that the timing model sees.
+                let info = DataInfo { name, class: self.classes.tiles, size: Bytes(pixels as u64 * spp), merge_key: 0, tag: None };
+                let t = ctx.create(info, Arc::new(t));
+                let splats = Bytes((pixels as u64 * SPLAT_BYTES + SPLATS_HEADER) * self.weight());
+                ctx.spawn(SpawnReq {
+                    kind: self.kinds().path,
+                    inputs: vec![DataRef::Existing(self.blocks()[0]), t],
+                    after: vec![],
+                    output_estimate: splats,
+                });
+            } else {
+                let info = DataInfo { name, class: self.classes.tiles, size: Bytes(16), merge_key: 0, tag: None };
+                let t = ctx.create(info, Arc::new(t));
+                ctx.spawn(SpawnReq {
+                    kind: self.kinds().generate,
+                    inputs: vec![t],
+                    after: vec![],
+                    output_estimate: self.output_bound(pixels as u64 * spp, 1),
+                });
+            }
             first += pixels;
         }
         ctx.consume(0);
@@ -279,12 +337,12 @@ impl Shared {
                     s.closed += TOKENS_PER_SAMPLE as u128;
                     continue;
                 }
-                let px = x as f32 + uniform(req.seed, p, sample, 0, 1);
-                let py = y as f32 + uniform(req.seed, p, sample, 0, 2);
-                let dir = cam.direction(px, py);
+                let dir = camera_dir(&cam, req.seed, x, y, sample);
                 s.rays += 1;
                 let Some((at_entry, at_block)) = self.top.next(cam.origin, dir, f32::INFINITY, None) else {
-                    self.escape(s, p, Vec3::ONE, 1, 0.0);
+                    if let Some(e) = self.escaped(Vec3::ONE, 1, 0.0) {
+                        s.add.push((p, e));
+                    }
                     s.finished += 1;
                     s.closed += TOKENS_PER_SAMPLE as u128;
                     continue;
@@ -338,7 +396,9 @@ impl Shared {
                 hits.push(i as u32);
             } else {
                 let s = splats.of(q.client[i]);
-                self.escape(s, q.pixel[i], q.throughput[i], q.depth[i], q.bsdf_pdf[i]);
+                if let Some(e) = self.escaped(q.throughput[i], q.depth[i], q.bsdf_pdf[i]) {
+                    s.add.push((q.pixel[i], e));
+                }
                 s.finished += 1;
                 s.closed += q.tokens[i] as u128;
             }
@@ -377,6 +437,64 @@ impl Shared {
     /// Shades one hit; returns whether the path goes on (its bounce was queued, holding the
     /// path's remaining tokens; otherwise `r.tokens` is what the path returns).
     fn shade_one(&self, r: &mut PathRay, next: &mut Rays, shadows: &mut Shadows, splats: &mut Splats) -> bool {
+        let sc = self.scatter(r);
+        if let Some(e) = sc.emitted {
+            splats.add.push((r.pixel, e));
+            // The splat returns one token, so the film knows to wait for it.
+            splats.closed += 1;
+            r.tokens -= 1;
+        }
+        if let Some(l) = sc.light {
+            splats.rays += 1;
+            match self.top.next(l.origin, l.dir, l.tmax, None) {
+                None => {
+                    splats.add.push((r.pixel, l.contribution));
+                    splats.closed += 1;
+                }
+                Some((at_entry, at_block)) => shadows.push(ShadowRay {
+                    client: r.client,
+                    pixel: r.pixel,
+                    origin: l.origin,
+                    dir: l.dir,
+                    tmax: l.tmax,
+                    contribution: l.contribution,
+                    at_entry,
+                    at_block,
+                    tokens: 1,
+                }),
+            }
+            r.tokens -= 1;
+        }
+        let Some(b) = sc.bounce else { return false };
+        splats.rays += 1;
+        let Some((at_entry, at_block)) = self.top.next(b.origin, b.dir, f32::INFINITY, None) else {
+            if let Some(e) = self.escaped(b.throughput, b.depth, b.bsdf_pdf) {
+                splats.add.push((r.pixel, e));
+            }
+            return false;
+        };
+        debug_assert!(r.tokens > 2, "a path ran out of completion tokens");
+        next.push(PathRay {
+            depth: b.depth,
+            origin: b.origin,
+            dir: b.dir,
+            throughput: b.throughput,
+            bsdf_pdf: b.bsdf_pdf,
+            at_entry,
+            at_block,
+            hit_t: f32::INFINITY,
+            hit_normal: Vec3::ZERO,
+            hit_material: 0,
+            ..*r
+        });
+        true
+    }
+
+    /// What the hit of `r` (its `hit_t`, normal and material) gives: the emission it sees,
+    /// a light sample to test for occlusion, and the bounce, each drawn with the numbers of
+    /// (pixel, sample, depth) whoever traces it.
+    pub(super) fn scatter(&self, r: &PathRay) -> Scatter {
+        let mut out = Scatter { emitted: None, light: None, bounce: None };
         let (t, n, m) = (r.hit_t, r.hit_normal, r.hit_material);
         let mat = self.materials[m as usize];
         let x = r.origin + r.dir * t;
@@ -392,35 +510,30 @@ impl Shared {
                 let light_pdf = (1.0 - self.lights.environment_share()) * t * t / (lights_area * (-n.dot(r.dir)));
                 power_heuristic(r.bsdf_pdf, light_pdf)
             };
-            splats.add.push((r.pixel, r.throughput * mat.emission * w));
-            // The splat returns one token, so the film knows to wait for it.
-            splats.closed += 1;
-            r.tokens -= 1;
+            out.emitted = Some(r.throughput * mat.emission * w);
         }
         let ns = if front { n } else { -n };
         let max_depth = self.max_depth();
         // A one-sided surface (Mitsuba's bare `diffuse`) reflects nothing from its back.
         if r.depth >= max_depth || mat.albedo.max_element() <= 0.0 || !(front || mat.two_sided) {
-            return false;
+            return out;
         }
+        let u = Draws::new(seed, r.pixel, r.sample, r.depth);
         // Next-event estimation: the environment or a point on the triangles (by area).
-        let (u0, u1, u2) = (
-            uniform(seed, r.pixel, r.sample, r.depth, 10),
-            uniform(seed, r.pixel, r.sample, r.depth, 11),
-            uniform(seed, r.pixel, r.sample, r.depth, 12),
-        );
+        let (u0, u1, u2) = (u.uniform(10), u.uniform(11), u.uniform(12));
         // Shadow rays (and the bounce) leave from just off the surface.
         let origin = x + ns * EPS;
         let env_share = self.lights.environment_share();
-        let to_env = env_share >= 1.0 || (env_share > 0.0 && uniform(seed, r.pixel, r.sample, r.depth, 13) < env_share);
-        let light = if to_env {
+        let to_env = env_share >= 1.0 || (env_share > 0.0 && u.uniform(13) < env_share);
+        out.light = if to_env {
             // Cosine-weighted about the normal: the environment's density is the bounce's.
             let wi = cosine_dir(ns, u1, u2);
             let cos_x = ns.dot(wi);
             let light_pdf = env_share * cos_x / PI;
             (cos_x > 0.0).then(|| {
                 let w = power_heuristic(light_pdf, cos_x / PI);
-                (wi, f32::INFINITY, r.throughput * mat.albedo * (1.0 / PI) * self.lights.environment * (cos_x / light_pdf * w))
+                let contribution = r.throughput * mat.albedo * (1.0 / PI) * self.lights.environment * (cos_x / light_pdf * w);
+                LightTest { origin, dir: wi, tmax: f32::INFINITY, contribution }
             })
         } else {
             self.lights.sample(u0, u1, u2).and_then(|(p, nl, le)| {
@@ -432,73 +545,42 @@ impl Shared {
                     let light_pdf = (1.0 - env_share) * d2 / (lights_area * cos_l);
                     let w = power_heuristic(light_pdf, cos_x / PI);
                     let dist = (p - origin).length();
-                    ((p - origin) / dist, dist * (1.0 - 1e-4), r.throughput * mat.albedo * (1.0 / PI) * le * (cos_x / light_pdf * w))
+                    let contribution = r.throughput * mat.albedo * (1.0 / PI) * le * (cos_x / light_pdf * w);
+                    LightTest { origin, dir: (p - origin) / dist, tmax: dist * (1.0 - 1e-4), contribution }
                 })
             })
         };
-        if let Some((dir, tmax, contribution)) = light {
-            splats.rays += 1;
-            match self.top.next(origin, dir, tmax, None) {
-                None => {
-                    splats.add.push((r.pixel, contribution));
-                    splats.closed += 1;
-                    r.tokens -= 1;
-                }
-                Some((at_entry, at_block)) => {
-                    shadows.push(ShadowRay { client: r.client, pixel: r.pixel, origin, dir, tmax, contribution, at_entry, at_block, tokens: 1 });
-                    r.tokens -= 1;
-                }
-            }
-        }
         // The bounce is one more segment: its hit's emission still counts.
         if r.depth + 1 > max_depth {
-            return false;
+            return out;
         }
-        let dir = cosine_dir(ns, uniform(seed, r.pixel, r.sample, r.depth, 20), uniform(seed, r.pixel, r.sample, r.depth, 21));
+        let dir = cosine_dir(ns, u.uniform(20), u.uniform(21));
         let mut throughput = r.throughput * mat.albedo;
         let depth = r.depth + 1;
         if depth >= self.settings.rr_depth {
             let q = throughput.max_element().min(0.95);
-            if uniform(seed, r.pixel, r.sample, r.depth, 30) >= q {
-                return false;
+            if u.uniform(30) >= q {
+                return out;
             }
             throughput /= q;
         }
         if throughput.max_element() <= 0.0 {
-            return false;
+            return out;
         }
-        splats.rays += 1;
         let bsdf_pdf = ns.dot(dir).max(0.0) / PI;
-        let Some((at_entry, at_block)) = self.top.next(origin, dir, f32::INFINITY, None) else {
-            self.escape(splats, r.pixel, throughput, depth, bsdf_pdf);
-            return false;
-        };
-        debug_assert!(r.tokens > 2, "a path ran out of completion tokens");
-        next.push(PathRay {
-            depth,
-            origin,
-            dir,
-            throughput,
-            bsdf_pdf,
-            at_entry,
-            at_block,
-            hit_t: f32::INFINITY,
-            hit_normal: Vec3::ZERO,
-            hit_material: 0,
-            ..*r
-        });
-        true
+        out.bounce = Some(Bounce { origin, dir, throughput, bsdf_pdf, depth });
+        out
     }
 
     /// A path segment that leaves the scene sees the environment: in full from the camera,
     /// shared with next-event estimation (power heuristic) after a bounce sampled with
     /// density `bsdf_pdf`. The caller ends the path, returning its tokens with this splat.
-    fn escape(&self, splats: &mut Splats, pixel: u32, throughput: Vec3, depth: u32, bsdf_pdf: f32) {
+    pub(super) fn escaped(&self, throughput: Vec3, depth: u32, bsdf_pdf: f32) -> Option<Vec3> {
         if !self.lights.has_environment() {
-            return;
+            return None;
         }
         let w = if depth == 1 { 1.0 } else { power_heuristic(bsdf_pdf, self.lights.environment_share() * bsdf_pdf) };
-        splats.add.push((pixel, throughput * self.lights.environment * w));
+        Some(throughput * self.lights.environment * w)
     }
 
     /// ShadowIntersect(block): blocked rays end; the others go on, or add their

@@ -9,6 +9,7 @@
 //! seed, can be in flight in one run; each has its own film.
 
 mod kernels;
+mod paths;
 pub mod predictor;
 pub mod queues;
 mod sampling;
@@ -374,6 +375,7 @@ pub fn render_requests(
         tokens,
         request_class,
         stats: Default::default(),
+        devices: dcg.computes().len(),
     });
     let mut block_ids = Vec::new();
     let mut block_bytes = Vec::new();
@@ -402,7 +404,7 @@ pub fn render_requests(
         let s = shared.clone();
         rt.add_kind(JobKind {
             // Generating camera rays starts new paths: held back while memory is short.
-            source: name == "generate",
+            source: name == "generate" || name == "path",
             name: name.into(),
             backends: backends.clone(),
             // Films never move (anchored): flushes send what they hold.
@@ -414,6 +416,8 @@ pub fn render_requests(
     let kinds = Kinds {
         image_request: kind(&mut rt, "image-request", Shared::image_request, 1e-5, vec![0.0]),
         generate: kind(&mut rt, "generate", Shared::generate, 2e-5, vec![1e-6]),
+        // Per sample (a byte of the tile): a path of a few segments, each traced and shaded.
+        path: kind(&mut rt, "path", Shared::paths, 2e-5, vec![0.0, 3e-6]),
         intersect: kind(&mut rt, "intersect", Shared::intersect, 2e-5, vec![0.0, per_ray]),
         shade: kind(&mut rt, "shade", Shared::shade, 2e-5, vec![per_ray * 0.5]),
         shadow: kind(&mut rt, "shadow", Shared::shadow, 2e-5, vec![0.0, per_ray * 0.5]),
@@ -473,6 +477,7 @@ pub fn render_requests(
     }
     let stats = shared.stats.lock().clone();
     let mut report = out.report;
+    report.app.insert("blocks".into(), bounds.len().into());
     report.app.insert("clients".into(), requests.len().into());
     report.app.insert("samples_requested".into(), stats.samples_requested.into());
     report.app.insert("samples_accumulated".into(), stats.samples_accumulated.into());
@@ -512,8 +517,8 @@ fn check_room(
     let max_spp = requests.iter().map(|r| r.spp as u64).max().unwrap_or(1);
     let pixels = requests.iter().map(|r| r.camera.width as u64 * r.camera.height as u64).max().unwrap_or(1);
     let tile = (settings.tile.max(1) as u64).min(pixels);
-    let queue = tile * max_spp * ray_bytes;
-    let films: u64 = requests.iter().map(|r| r.camera.width as u64 * r.camera.height as u64 * 24).sum();
+    let queue = working_set(requests, settings, ray_bytes) / 4;
+    let films = films(requests);
     let mut seen = std::collections::HashSet::new();
     for c in dcg.computes() {
         if !seen.insert(c.memory) {
@@ -556,4 +561,82 @@ pub fn cap_host_memory(spec: &mut ClusterSpec, budget: Bytes) -> Result<(), Stri
             hosts.len()
         )),
     }
+}
+
+/// How many blocks a scene is cut into, and why.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BlockChoice {
+    pub blocks: usize,
+    pub why: String,
+}
+
+/// The fewest blocks `scene` needs on `spec`: one when the whole scene fits, beside ray
+/// queues for four jobs and the films, in every memory that devices run in and that fetches blocks
+/// (one that holds the scene holds all of it, however cut); otherwise blocks of at most half
+/// that room, so a block can arrive while another is in use. Block bytes are
+/// [estimated](estimated_scene_bytes); `render` checks the blocks as built.
+pub fn fitting_blocks(scene: &Scene, spec: &ClusterSpec, requests: &[Request], settings: &RenderSettings) -> BlockChoice {
+    let tris = scene.mesh.triangles.len();
+    if tris == 0 {
+        return BlockChoice { blocks: 1, why: "the scene has no triangles".into() };
+    }
+    let whole = estimated_scene_bytes(scene, settings);
+    let est = |n: usize| whole.div_ceil(n as u64);
+    let ray_bytes = RAY_BYTES * settings.ray_weight.max(1);
+    // Queues wait for other blocks beside the job that runs: room for four jobs' worth (the
+    // smallest that rendered without stalling where memory was tight, tests/blocks.rs).
+    let need = 4 * working_set(requests, settings, ray_bytes);
+    // A memory that holds the scene holds all of it however it is cut: only memories that
+    // fetch blocks bound their size.
+    let room = spec
+        .computes
+        .iter()
+        .map(|c| &spec.memories[c.memory])
+        .filter(|m| !m.holds.iter().any(|h| h == "scene"))
+        .map(|m| (m.capacity.0.saturating_sub(need + if m.kind == "host" { films(requests) } else { 0 }), &m.name))
+        .min();
+    let Some((room, name)) = room else {
+        return BlockChoice { blocks: 1, why: "every memory that devices run in holds the whole scene".into() };
+    };
+    if est(1) <= room {
+        return BlockChoice { blocks: 1, why: format!("the scene ({}) fits in `{name}` ({} free for it)", Bytes(est(1)), Bytes(room)) };
+    }
+    let mut n = (2 * est(1)).div_ceil(room.max(1)) as usize;
+    while n < tris && est(n) > room / 2 {
+        n += 1;
+    }
+    let n = n.clamp(2, tris);
+    BlockChoice {
+        blocks: n,
+        why: format!("the scene ({}) does not fit in `{name}` ({} free for it): blocks of about {}", Bytes(est(1)), Bytes(room), Bytes(est(n))),
+    }
+}
+
+/// What the whole scene as one block holds (triangles, BVH, ids and materials, times the
+/// block scale), estimated from a sample of its triangles built as a block, with a tenth more
+/// for a partition's imbalance.
+pub fn estimated_scene_bytes(scene: &Scene, settings: &RenderSettings) -> u64 {
+    let tris = scene.mesh.triangles.len();
+    if tris == 0 {
+        return 0;
+    }
+    let sample: Vec<usize> = (0..tris).step_by(tris.div_ceil(8192)).collect();
+    let corners: Vec<[Vec3; 3]> = sample.iter().map(|&t| scene.mesh.corners(t)).collect();
+    let ids: Vec<u32> = sample.iter().map(|&t| t as u32).collect();
+    let materials: Vec<u16> = sample.iter().map(|&t| scene.material_of[t]).collect();
+    let per_tri = SceneBlock::from_triangles(0, &corners, &ids, &materials).bytes() as f64 / sample.len() as f64;
+    (tris as f64 * per_tri * 1.1 * settings.block_scale.max(1e-9)) as u64
+}
+
+/// What a job needs besides its block: a generated ray queue with room for its results.
+fn working_set(requests: &[Request], settings: &RenderSettings, ray_bytes: u64) -> u64 {
+    let max_spp = requests.iter().map(|r| r.spp as u64).max().unwrap_or(1);
+    let pixels = requests.iter().map(|r| r.camera.width as u64 * r.camera.height as u64).max().unwrap_or(1);
+    let tile = (settings.tile.max(1) as u64).min(pixels);
+    4 * tile * max_spp * ray_bytes
+}
+
+/// The films of every client on one node.
+fn films(requests: &[Request]) -> u64 {
+    requests.iter().map(|r| r.camera.width as u64 * r.camera.height as u64 * 24).sum()
 }

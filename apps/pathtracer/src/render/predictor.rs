@@ -452,6 +452,7 @@ mod tests {
             accumulate: KindId(5),
             flush: KindId(6),
             compose: KindId(7),
+            path: KindId(8),
         }
     }
 

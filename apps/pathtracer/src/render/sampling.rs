@@ -3,10 +3,22 @@
 use glam::Vec3;
 use kairos_runtime::rng;
 
-/// A uniform number in [0, 1) keyed by (seed, pixel, sample, depth, purpose): the same
-/// wherever and whenever it is drawn, so the image cannot depend on scheduling.
-pub fn uniform(seed: u64, pixel: u32, sample: u32, depth: u32, purpose: u64) -> f32 {
-    rng::unit_f64(rng::hash(&[seed, pixel as u64, sample as u64, depth as u64, purpose])) as f32
+/// The random numbers of one path vertex, keyed by (seed, pixel, sample, depth): the same
+/// wherever and whenever they are drawn, so the image cannot depend on scheduling. The key
+/// is hashed once; each number is one more mix of it with its purpose.
+#[derive(Clone, Copy, Debug)]
+pub struct Draws(u64);
+
+impl Draws {
+    pub fn new(seed: u64, pixel: u32, sample: u32, depth: u32) -> Draws {
+        Draws(rng::hash(&[seed, pixel as u64, sample as u64, depth as u64]))
+    }
+
+    /// A uniform number in [0, 1) for `purpose`.
+    pub fn uniform(&self, purpose: u64) -> f32 {
+        let bits = rng::mix(self.0 ^ purpose.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        (bits >> 40) as f32 * (1.0 / (1u64 << 24) as f32)
+    }
 }
 
 /// Veach's power heuristic for a sample drawn with density `a` against one with `b`.
