@@ -133,6 +133,26 @@ pub(super) fn camera_dir(cam: &crate::camera::Camera, seed: u64, x: u32, y: u32,
     cam.direction(x as f32 + u.uniform(1), y as f32 + u.uniform(2))
 }
 
+/// A sample's camera ray, holding all its tokens, not yet at a block.
+pub(super) fn camera_ray(client: u16, pixel: u32, sample: u32, origin: Vec3, dir: Vec3) -> PathRay {
+    PathRay {
+        client,
+        pixel,
+        sample,
+        depth: 1,
+        origin,
+        dir,
+        throughput: Vec3::ONE,
+        bsdf_pdf: 0.0,
+        at_entry: 0.0,
+        at_block: 0,
+        hit_t: f32::INFINITY,
+        hit_normal: Vec3::ZERO,
+        hit_material: 0,
+        tokens: TOKENS_PER_SAMPLE,
+    }
+}
+
 /// What shading a hit gives (`Shared::scatter`).
 pub(super) struct Scatter {
     /// Emission seen at the hit, weighted.
@@ -347,22 +367,7 @@ impl Shared {
                     s.closed += TOKENS_PER_SAMPLE as u128;
                     continue;
                 };
-                rays.push(PathRay {
-                    client: tile.client,
-                    pixel: p,
-                    sample,
-                    depth: 1,
-                    origin: cam.origin,
-                    dir,
-                    throughput: Vec3::ONE,
-                    bsdf_pdf: 0.0,
-                    at_entry,
-                    at_block,
-                    hit_t: f32::INFINITY,
-                    hit_normal: Vec3::ZERO,
-                    hit_material: 0,
-                    tokens: TOKENS_PER_SAMPLE,
-                });
+                rays.push(PathRay { at_entry, at_block, ..camera_ray(tile.client, p, sample, cam.origin, dir) });
             }
         }
         ctx.consume(0);

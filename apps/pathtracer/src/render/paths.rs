@@ -5,10 +5,10 @@
 //! image is the same, and sends the film one splat per pixel.
 
 use super::Shared;
-use super::kernels::{EPS, Tile, camera_dir};
+use super::kernels::{EPS, Tile, camera_dir, camera_ray};
 use super::queues::{PathRay, Splats, TOKENS_PER_SAMPLE};
 use crate::block::SceneBlock;
-use glam::{DVec3, Vec3};
+use glam::DVec3;
 use kairos_runtime::JobCtx;
 
 impl Shared {
@@ -34,22 +34,7 @@ impl Shared {
             for sample in (0..req.spp).map(|k| first_sample.wrapping_add(k)) {
                 let dir = camera_dir(&cam, req.seed, x, y, sample);
                 s.rays += 1;
-                let mut r = PathRay {
-                    client: tile.client,
-                    pixel: p,
-                    sample,
-                    depth: 1,
-                    origin: cam.origin,
-                    dir,
-                    throughput: Vec3::ONE,
-                    bsdf_pdf: 0.0,
-                    at_entry: 0.0,
-                    at_block: 0,
-                    hit_t: f32::INFINITY,
-                    hit_normal: Vec3::ZERO,
-                    hit_material: 0,
-                    tokens: TOKENS_PER_SAMPLE,
-                };
+                let mut r = camera_ray(tile.client, p, sample, cam.origin, dir);
                 loop {
                     let Some(h) = block.kernel.closest(r.origin, r.dir, EPS, f32::INFINITY) else {
                         if let Some(e) = self.escaped(r.throughput, r.depth, r.bsdf_pdf) {
