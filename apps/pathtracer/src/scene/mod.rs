@@ -68,6 +68,8 @@ pub struct Scene {
 pub struct Lights {
     pub triangles: Vec<[Vec3; 3]>,
     pub radiance: Vec<Vec3>,
+    /// Each triangle's unit normal (from its winding), for next-event estimation.
+    normals: Vec<Vec3>,
     cdf: Vec<f32>,
     pub area: f32,
     /// The environment's radiance; zero: no environment.
@@ -92,6 +94,7 @@ impl Lights {
             l.area += 0.5 * (c[1] - c[0]).cross(c[2] - c[0]).length();
             l.cdf.push(l.area);
             l.triangles.push(c);
+            l.normals.push((c[1] - c[0]).cross(c[2] - c[0]).normalize());
             l.radiance.push(e);
         }
         l
@@ -127,7 +130,7 @@ impl Lights {
         let [a, b, c] = self.triangles[i];
         let s = u1.sqrt();
         let p = a * (1.0 - s) + b * (s * (1.0 - u2)) + c * (s * u2);
-        Some((p, (b - a).cross(c - a).normalize(), self.radiance[i]))
+        Some((p, self.normals[i], self.radiance[i]))
     }
 }
 
