@@ -387,11 +387,13 @@ impl<'a> Executor<'a> {
 
     fn start_ready(&mut self) -> Result<(), RunError> {
         let now = self.clock.now();
+        // Work to take only exists where a device has planned work behind what it runs next.
+        let backlog = (0..self.dcg.computes().len()).any(|o| self.sched.devices[o].pending().len() > usize::from(self.running_dev[o].is_none()));
         for d in 0..self.dcg.computes().len() {
             if self.running_dev[d].is_some() {
                 continue;
             }
-            if self.sched.devices[d].idle() {
+            if backlog && self.sched.devices[d].idle() {
                 self.steal_for(d, now);
             }
             let Some(Task::Exec(e)) = self.sched.devices[d].next() else { continue };
