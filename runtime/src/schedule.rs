@@ -350,7 +350,7 @@ impl Schedule {
     }
 
     /// Effective end of a dependency as seen by a task planned at `planned_at`.
-    fn dep_end(&self, dep: Task, planned_at: Seconds) -> Seconds {
+    pub(crate) fn dep_end(&self, dep: Task, planned_at: Seconds) -> Seconds {
         let (at, actual) = match dep {
             Task::Exec(i) => (self.execs[i as usize].at, self.execs[i as usize].actual),
             Task::Transfer(i) => (self.transfers[i as usize].at, self.transfers[i as usize].actual),

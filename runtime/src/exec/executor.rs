@@ -484,31 +484,35 @@ impl<'a> Executor<'a> {
             };
             self.sched.devices.iter().chain(&self.sched.channels).any(|tl| tl.pending().iter().any(waits))
         };
-        let mut best: Option<(Seconds, usize, u32)> = None;
-        for (o, other) in self.dcg.computes().iter().enumerate() {
-            if o == d || other.memory != m || other.class != class {
-                continue;
+        let best = {
+            let kernels_ok = self.kernels_ok();
+            let mut best: Option<(Seconds, usize, u32)> = None;
+            for (o, other) in self.dcg.computes().iter().enumerate() {
+                if o == d || other.memory != m || other.class != class {
+                    continue;
+                }
+                let pending = self.sched.devices[o].pending();
+                // Its next task it starts itself, unless it is busy with another.
+                let skip = usize::from(self.running_dev[o].is_none());
+                let last = pending.iter().skip(skip).rev().find_map(|&(at, t)| {
+                    let Task::Exec(e) = t else { return None };
+                    let ex = &self.sched.execs[e as usize];
+                    let movable = ex.state == TaskState::Planned
+                        && !ex.predicted
+                        && self.deps_done(&ex.deps)
+                        && !self.not_before.get(&t).is_some_and(|&w| w > now)
+                        && kernels_ok(ex.kind, &backend)
+                        && !waited_on(e);
+                    movable.then_some((at.end, e))
+                });
+                if let Some((end, e)) = last
+                    && best.is_none_or(|b| end > b.0)
+                {
+                    best = Some((end, o, e));
+                }
             }
-            let pending = self.sched.devices[o].pending();
-            // Its next task it starts itself, unless it is busy with another.
-            let skip = usize::from(self.running_dev[o].is_none());
-            let last = pending.iter().skip(skip).rev().find_map(|&(at, t)| {
-                let Task::Exec(e) = t else { return None };
-                let ex = &self.sched.execs[e as usize];
-                let movable = ex.state == TaskState::Planned
-                    && !ex.predicted
-                    && self.deps_done(&ex.deps)
-                    && !self.not_before.get(&t).is_some_and(|&w| w > now)
-                    && self.kinds[ex.kind.index()].backends.iter().any(|b| *b == backend)
-                    && !waited_on(e);
-                movable.then_some((at.end, e))
-            });
-            if let Some((end, e)) = last
-                && best.is_none_or(|b| end > b.0)
-            {
-                best = Some((end, o, e));
-            }
-        }
+            best
+        };
         let Some((_, o, e)) = best else { return };
         let ex = &mut self.sched.execs[e as usize];
         let old = ex.at;
@@ -538,16 +542,7 @@ impl<'a> Executor<'a> {
                 free = at.end;
                 continue;
             }
-            let deps = ex.deps.iter().map(|&dep| match self.sched.task_state(dep) {
-                TaskState::Done => match dep {
-                    Task::Exec(x) => self.sched.execs[x as usize].actual.map_or(now, |a| a.end),
-                    Task::Transfer(x) => self.sched.transfers[x as usize].actual.map_or(now, |a| a.end),
-                },
-                _ => match dep {
-                    Task::Exec(x) => self.sched.execs[x as usize].at.end,
-                    Task::Transfer(x) => self.sched.transfers[x as usize].at.end,
-                },
-            });
+            let deps = ex.deps.iter().map(|&dep| self.sched.dep_end(dep, now));
             let hold = self.not_before.get(&t).copied().unwrap_or(Seconds::ZERO);
             let start = deps.fold(free.max(hold), Seconds::max);
             if start.0 >= at.start.0 - 1e-9 {
