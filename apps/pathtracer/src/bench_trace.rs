@@ -19,6 +19,7 @@ pub struct TraceBench {
     pub closest_rays_per_s: f64,
     pub any_rays_per_s: f64,
     pub hit_fraction: f64,
+    pub kernel: crate::kernel::Tracer,
 }
 
 /// Rays for the benchmark: incoherent (origins uniform in the bounds, directions uniform on
@@ -72,6 +73,7 @@ pub fn run(mesh: &Mesh, n: usize, coherent: bool, threads: usize) -> TraceBench 
         closest_rays_per_s: rays.len() as f64 / tc,
         any_rays_per_s: rays.len() as f64 / ta,
         hit_fraction: hits as f64 / rays.len() as f64,
+        kernel: block.tracer(),
     }
 }
 

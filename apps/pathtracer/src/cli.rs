@@ -33,6 +33,10 @@ const WORKSTATION_DISK: &str = include_str!("../../../specs/clusters/workstation
 pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,
+    /// The ray kernel: obvhs (pure Rust, the default) or embree (a build with
+    /// `--features embree`, which needs libembree-dev).
+    #[arg(long, global = true, value_enum, default_value_t = crate::kernel::Tracer::Obvhs)]
+    pub kernel: crate::kernel::Tracer,
 }
 
 #[derive(clap::Args, Debug, Clone)]
@@ -246,6 +250,10 @@ pub enum SpecCommand {
 }
 
 pub fn main(cli: Cli) -> ExitCode {
+    if let Err(e) = crate::kernel::select(cli.kernel) {
+        eprintln!("error: --kernel: {e}");
+        return ExitCode::FAILURE;
+    }
     let registry = crate::registry();
     let default = RenderArgs::parse_from_default();
     match cli.command.unwrap_or(Command::Render(default)) {
@@ -292,11 +300,12 @@ pub fn main(cli: Cli) -> ExitCode {
                     say!("{}", serde_json::to_string(&r).expect("serialisable"));
                 } else {
                     say!(
-                        "{} triangles, {} {} rays, {} thread(s): build {:.3} s; closest hit {:.2} M rays/s ({:.1}% hit), any hit {:.2} M rays/s",
+                        "{} triangles, {} {} rays, {} thread(s), kernel {:?}: build {:.3} s; closest hit {:.2} M rays/s ({:.1}% hit), any hit {:.2} M rays/s",
                         r.triangles,
                         r.rays,
                         if r.coherent { "coherent" } else { "incoherent" },
                         r.threads,
+                        r.kernel,
                         r.build_s,
                         r.closest_rays_per_s / 1e6,
                         100.0 * r.hit_fraction,

@@ -1,5 +1,6 @@
 //! CPU ray kernels over one block: closest hit and any hit, on a compressed-wide BVH
-//! (obvhs CWBVH) of the block's own triangles.
+//! (obvhs CWBVH) of the block's own triangles; or, in a build with the `embree` feature and
+//! with [`Tracer::Embree`] selected, through Embree 3 over the same triangles.
 
 use crate::mesh::Mesh;
 use crate::partition::Part;
@@ -8,7 +9,61 @@ use obvhs::cwbvh::CwBvh;
 use obvhs::ray::{Ray, RayHit};
 use obvhs::triangle::Triangle;
 use std::io::Read;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
+
+#[cfg(feature = "embree")]
+mod embree;
+
+/// The kernel that traces blocks built from now on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Tracer {
+    /// obvhs's CWBVH, pure Rust (the default).
+    Obvhs,
+    /// Embree 3, in a build with the `embree` cargo feature (`libembree-dev`).
+    Embree,
+}
+
+static EMBREE: AtomicBool = AtomicBool::new(false);
+
+/// Selects the kernel for blocks built or read after this call. Embree in a build without
+/// it, or where it cannot start, is an error that says how to get it.
+pub fn select(t: Tracer) -> Result<(), String> {
+    match t {
+        Tracer::Obvhs => EMBREE.store(false, Ordering::Relaxed),
+        #[cfg(feature = "embree")]
+        Tracer::Embree => {
+            embree::Scene::available()?;
+            EMBREE.store(true, Ordering::Relaxed);
+        }
+        #[cfg(not(feature = "embree"))]
+        Tracer::Embree => {
+            return Err("this build has no Embree kernel: install libembree-dev and build with `cargo build --release --features embree`".into());
+        }
+    }
+    Ok(())
+}
+
+pub fn selected() -> Tracer {
+    if EMBREE.load(Ordering::Relaxed) { Tracer::Embree } else { Tracer::Obvhs }
+}
+
+/// The Embree scene of these triangles (BVH order) when Embree is selected. A build that
+/// fails (Embree out of memory) leaves the block to the pure-Rust kernel, with a warning.
+#[cfg(feature = "embree")]
+fn fast_kernel(tris: &[Triangle]) -> Option<std::sync::Arc<embree::Scene>> {
+    if selected() != Tracer::Embree {
+        return None;
+    }
+    match embree::Scene::build(tris.iter().map(|t| [t.v0.into(), t.v1.into(), t.v2.into()])) {
+        Ok(s) => Some(std::sync::Arc::new(s)),
+        Err(e) => {
+            tracing::warn!("{e}; this block is traced by the pure-Rust kernel");
+            None
+        }
+    }
+}
 
 /// A scene block ready to trace: its triangles in BVH order and the mesh ids they came from.
 #[derive(Clone)]
@@ -18,6 +73,9 @@ pub struct Block {
     bvh: CwBvh,
     pub lo: Vec3,
     pub hi: Vec3,
+    /// The same triangles in Embree, when it was selected as the block was made.
+    #[cfg(feature = "embree")]
+    fast: Option<std::sync::Arc<embree::Scene>>,
 }
 
 impl std::fmt::Debug for Block {
@@ -37,6 +95,29 @@ pub struct Hit {
 }
 
 impl Block {
+    fn new(tris: Vec<Triangle>, ids: Vec<u32>, bvh: CwBvh, lo: Vec3, hi: Vec3) -> Block {
+        #[cfg(feature = "embree")]
+        let fast = fast_kernel(&tris);
+        Block {
+            tris,
+            ids,
+            bvh,
+            lo,
+            hi,
+            #[cfg(feature = "embree")]
+            fast,
+        }
+    }
+
+    /// The kernel that traces it.
+    pub fn tracer(&self) -> Tracer {
+        #[cfg(feature = "embree")]
+        if self.fast.is_some() {
+            return Tracer::Embree;
+        }
+        Tracer::Obvhs
+    }
+
     pub fn build(mesh: &Mesh, part: &Part) -> Block {
         let corners: Vec<[Vec3; 3]> = part.triangles.iter().map(|&t| mesh.corners(t as usize)).collect();
         let (mut b, _) = Block::from_triangles(&corners, &part.triangles);
@@ -57,7 +138,7 @@ impl Block {
             lo = lo.min(*p);
             hi = hi.max(*p);
         }
-        (Block { tris, ids, bvh, lo, hi }, order)
+        (Block::new(tris, ids, bvh, lo, hi), order)
     }
 
     /// Mesh ids of the block's triangles, in BVH order.
@@ -81,6 +162,17 @@ impl Block {
             + self.ids.len() * 4
             + self.bvh.nodes.len() * std::mem::size_of::<obvhs::cwbvh::node::CwBvhNode>()
             + self.bvh.primitive_indices.len() * 4) as u64
+            + self.fast_bytes()
+    }
+
+    #[cfg(feature = "embree")]
+    fn fast_bytes(&self) -> u64 {
+        self.fast.as_ref().map_or(0, |s| s.heap_bytes())
+    }
+
+    #[cfg(not(feature = "embree"))]
+    fn fast_bytes(&self) -> u64 {
+        0
     }
 
     pub fn is_empty(&self) -> bool {
@@ -89,6 +181,10 @@ impl Block {
 
     /// The nearest hit with `tmin < t < tmax`.
     pub fn closest(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<Hit> {
+        #[cfg(feature = "embree")]
+        if let Some(s) = &self.fast {
+            return s.closest(origin, dir, tmin, tmax).map(|(t, local)| Hit { t, triangle: self.ids[local as usize], local });
+        }
         let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
         let mut hit = RayHit::none();
         let tris = &self.tris;
@@ -101,6 +197,10 @@ impl Block {
 
     /// Whether anything lies with `tmin < t < tmax` (shadow rays).
     pub fn occluded(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> bool {
+        #[cfg(feature = "embree")]
+        if let Some(s) = &self.fast {
+            return s.occluded(origin, dir, tmin, tmax);
+        }
         let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
         let tris = &self.tris;
         !self.bvh.ray_traverse_miss(ray, |r, i| {
@@ -182,7 +282,7 @@ impl Block {
         }
         let total_aabb: Vec<obvhs::aabb::Aabb> = pods(r, 1, "BVH bounds")?;
         let bvh = CwBvh { nodes, primitive_indices, total_aabb: total_aabb[0], exact_node_aabbs: None, uses_spatial_splits: false };
-        Ok(Block { tris, ids, bvh, lo, hi })
+        Ok(Block::new(tris, ids, bvh, lo, hi))
     }
 
     /// Where the ray enters and leaves the block's bounds (`None` if it misses them).
@@ -297,5 +397,55 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Embree over a block's triangles against the pure-Rust kernel on the same block:
+    /// (rays, rays whose closest hit names the same triangle at the same t, rays whose
+    /// occlusion agrees at the hit's distance and at infinity).
+    #[cfg(feature = "embree")]
+    fn embree_agreement(mesh: &Mesh, rays: &[(Vec3, Vec3)]) -> (usize, usize, usize) {
+        let block = Block::build(mesh, &partition(mesh, 1).remove(0));
+        let fast = embree::Scene::build((0..block.len()).map(|t| block.corners(t))).unwrap();
+        let (mut same_hit, mut same_occl) = (0, 0);
+        for &(o, d) in rays {
+            let ours = block.closest(o, d, 0.0, f32::INFINITY);
+            let theirs = fast.closest(o, d, 0.0, f32::INFINITY);
+            let agree = match (ours, theirs) {
+                (None, None) => true,
+                (Some(h), Some((t, local))) => h.local == local && (h.t - t).abs() <= 1e-4 * t.max(1.0),
+                _ => false,
+            };
+            same_hit += agree as usize;
+            let far = block.occluded(o, d, 0.0, f32::INFINITY) == fast.occluded(o, d, 0.0, f32::INFINITY);
+            // Short of the hit both must see nothing (the shadow ray's use).
+            let short = ours.is_none_or(|h| !block.occluded(o, d, 0.0, h.t * 0.999) && !fast.occluded(o, d, 0.0, h.t * 0.999));
+            same_occl += (far && short) as usize;
+        }
+        (rays.len(), same_hit, same_occl)
+    }
+
+    #[cfg(feature = "embree")]
+    #[test]
+    fn embree_finds_the_pure_rust_kernels_hits_on_the_bunny() {
+        let mesh = bunny();
+        let rays = crate::bench_trace::rays(&mesh, 20_000, false);
+        let (n, hit, occl) = embree_agreement(&mesh, &rays);
+        assert!(hit as f64 >= 0.999 * n as f64, "closest hits agree on {hit} of {n} rays");
+        assert!(occl as f64 >= 0.999 * n as f64, "occlusion agrees on {occl} of {n} rays");
+    }
+
+    /// The full dragon (871 K triangles, `scripts/fetch-meshes.sh`), a million incoherent
+    /// rays, as `kairos bench trace` traces them.
+    #[cfg(feature = "embree")]
+    #[test]
+    #[ignore = "needs data/meshes/dragon_vrip.ply.gz (scripts/fetch-meshes.sh); run with --include-ignored"]
+    fn embree_finds_the_pure_rust_kernels_hits_on_the_dragon() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/meshes/dragon_vrip.ply.gz");
+        let (mesh, _) = crate::mesh::load(&path).unwrap_or_else(|e| panic!("{e}: run scripts/fetch-meshes.sh"));
+        let rays = crate::bench_trace::rays(&mesh, 1_000_000, false);
+        let (n, hit, occl) = embree_agreement(&mesh, &rays);
+        eprintln!("dragon: closest hits agree on {hit} of {n} rays, occlusion on {occl}");
+        assert!(hit as f64 >= 0.999 * n as f64, "closest hits agree on {hit} of {n} rays");
+        assert!(occl as f64 >= 0.999 * n as f64, "occlusion agrees on {occl} of {n} rays");
     }
 }

@@ -191,3 +191,29 @@ fn render_writes_the_trace_it_is_asked_for() {
     assert!(events.iter().any(|e| e["ph"] == "X"), "the trace has no timed event: {} events", events.len());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The Embree kernel renders the pure-Rust kernel's image: random numbers are drawn per
+/// pixel, sample and depth, so paths take the same turns, and hit points differ by float
+/// error (t to 1e-4 relative) except where a ray grazes an edge the kernels split differently.
+#[cfg(feature = "embree")]
+#[test]
+fn the_embree_kernel_renders_the_pure_rust_kernels_image() {
+    let dir = std::env::temp_dir().join(format!("kairos-embree-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut images = Vec::new();
+    for k in ["obvhs", "embree"] {
+        let (out, report) = (dir.join(format!("{k}.pfm")), dir.join(format!("{k}.json")));
+        let args = ["render", "--kernel", k, "--res", "64x64", "--spp", "8", "--out", out.to_str().unwrap(), "--report", report.to_str().unwrap()];
+        let (code, _, err) = kairos(&args);
+        assert_eq!(code, 0, "{err}");
+        let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+        assert_eq!(r["kernel"], k, "the report names the kernel that traced");
+        images.push(kairos_pathtracer::image_io::read(&out).unwrap());
+    }
+    let close = |a: &[f32; 3], b: &[f32; 3]| (0..3).all(|k| (a[k] - b[k]).abs() <= 1e-3 * a[k].abs().max(1e-2));
+    let same = images[0].rgb.iter().zip(&images[1].rgb).filter(|(a, b)| close(a, b)).count();
+    let n = images[0].rgb.len();
+    let c = kairos_pathtracer::image_io::compare(&images[0], &images[1]).unwrap();
+    assert!(same as f64 >= 0.99 * n as f64, "{same} of {n} pixels agree to 0.1%; relMSE {:e}", c.rel_mse);
+    assert!(c.rel_mse < 1e-4, "relMSE {:e} between the kernels' images", c.rel_mse);
+}

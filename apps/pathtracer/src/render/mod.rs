@@ -478,6 +478,7 @@ pub fn render_requests(
     let stats = shared.stats.lock().clone();
     let mut report = out.report;
     report.app.insert("blocks".into(), bounds.len().into());
+    report.app.insert("kernel".into(), serde_json::to_value(crate::kernel::selected()).expect("serialisable"));
     report.app.insert("clients".into(), requests.len().into());
     report.app.insert("samples_requested".into(), stats.samples_requested.into());
     report.app.insert("samples_accumulated".into(), stats.samples_accumulated.into());
