@@ -168,6 +168,10 @@ pub enum Command {
         file: PathBuf,
         #[arg(long)]
         out: PathBuf,
+        /// Draw the charts again from DIR/results.json, rendering nothing (efficiency
+        /// experiments).
+        #[arg(long)]
+        replot: bool,
     },
     /// Scenes and block stores.
     Scene {
@@ -319,12 +323,43 @@ pub fn main(cli: Cli) -> ExitCode {
                 ExitCode::FAILURE
             }
         },
-        Command::Experiment { file, out } => {
+        Command::Experiment { file, out, replot } => {
             if let Err(e) = crate::outputs::check_dir_or_creatable(&out, "--out") {
                 eprintln!("error: {e}");
                 return ExitCode::FAILURE;
             }
             let t = std::time::Instant::now();
+            let efficiency = crate::experiment::efficiency::is_efficiency(&file);
+            if replot && !efficiency {
+                eprintln!("error: {}: --replot draws efficiency experiments only", file.display());
+                return ExitCode::FAILURE;
+            }
+            if efficiency {
+                let r = if replot {
+                    crate::experiment::efficiency::replot(&file, &out)
+                } else {
+                    crate::experiment::efficiency::run(&file, &out, &|r| {
+                        eprintln!(
+                            "{} {} at {} spp #{}: {:.2} s, relMSE {:.3e}, efficiency {:.3e}",
+                            r.scene, r.renderer, r.spp, r.repeat, r.wall_s, r.rel_mse, r.efficiency
+                        )
+                    })
+                };
+                return match r {
+                    Ok(res) => {
+                        for q in &res.ratios {
+                            eprintln!("{} at {} spp: {} / Mitsuba {:.3}", q.scene, q.spp, q.renderer, q.over_mitsuba);
+                        }
+                        eprintln!("{} runs in {:.1} s", res.runs.len(), t.elapsed().as_secs_f64());
+                        say!("{}", out.join("results.json").display());
+                        ExitCode::SUCCESS
+                    }
+                    Err(e) => {
+                        eprintln!("error: {e}");
+                        ExitCode::FAILURE
+                    }
+                };
+            }
             let r = crate::experiment::run(&file, &out, &registry, &|r| {
                 let what = if r.condition.is_empty() { format!("{}={}", r.param, r.value) } else { r.condition.clone() };
                 match &r.error {

@@ -16,7 +16,7 @@ use std::time::Duration;
 mod embree;
 
 /// The kernel that traces blocks built from now on.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Tracer {
     /// obvhs's CWBVH, pure Rust (the default).
@@ -129,7 +129,10 @@ impl Block {
     /// them in: slot `s` of the block holds input triangle `order[s]`.
     pub fn from_triangles(corners: &[[Vec3; 3]], ids: &[u32]) -> (Block, Vec<usize>) {
         let tris: Vec<Triangle> = corners.iter().map(|[a, b, c]| Triangle { v0: (*a).into(), v1: (*b).into(), v2: (*c).into() }).collect();
-        let bvh = obvhs::cwbvh::builder::build_cwbvh_from_tris(&tris, obvhs::BvhBuildParams::medium_build(), &mut Duration::default());
+        // With Embree tracing, the CWBVH only orders the triangles and goes into stores: the
+        // fastest build does.
+        let params = if selected() == Tracer::Embree { obvhs::BvhBuildParams::fastest_build() } else { obvhs::BvhBuildParams::medium_build() };
+        let bvh = obvhs::cwbvh::builder::build_cwbvh_from_tris(&tris, params, &mut Duration::default());
         let order: Vec<usize> = bvh.primitive_indices.iter().map(|&i| i as usize).collect();
         let ids = order.iter().map(|&i| ids[i]).collect();
         let tris = order.iter().map(|&i| tris[i]).collect();

@@ -334,9 +334,51 @@ fn every_shipped_experiment_file_reads() {
     for e in std::fs::read_dir(&dir).unwrap() {
         let p = e.unwrap().path();
         if p.extension().is_some_and(|x| x == "toml") {
-            kairos_pathtracer::experiment::load(&p).unwrap_or_else(|e| panic!("{e}"));
+            if kairos_pathtracer::experiment::efficiency::is_efficiency(&p) {
+                kairos_pathtracer::experiment::efficiency::load(&p).unwrap_or_else(|e| panic!("{e}"));
+            } else {
+                kairos_pathtracer::experiment::load(&p).unwrap_or_else(|e| panic!("{e}"));
+            }
             n += 1;
         }
     }
-    assert!(n >= 9, "{n} experiment files in {}", dir.display());
+    assert!(n >= 10, "{n} experiment files in {}", dir.display());
+}
+
+/// The efficiency experiment beside Mitsuba 3, small: the classic Cornell box at 32×32.
+/// Both renderers' errors fall with spp, every run is timed, and the ratio and chart exist.
+#[test]
+#[ignore = "needs Mitsuba 3 (pip install mitsuba==3.9.1); .ci/run runs it"]
+fn the_efficiency_experiment_charts_kairos_beside_mitsuba() {
+    let dir = std::env::temp_dir().join(format!("kairos-eff-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene = root().join("scenes/cbox/cbox.xml");
+    let file = dir.join("eff.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "kind = \"efficiency\"\nname = \"eff\"\ntitle = \"t\"\nscenes = [{:?}]\nspp = [2, 32]\nreference_spp = 1024\nrepeats = 1\ndefines = {{ res = \"32\" }}\n",
+            scene.to_str().unwrap()
+        ),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let (code, _, err) = kairos(&["experiment", file.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let runs = r["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 4, "two renderers at two spp: {runs:?}");
+    for who in ["mitsuba", "kairos obvhs"] {
+        let at = |spp: u64| runs.iter().find(|x| x["renderer"] == who && x["spp"] == spp).unwrap_or_else(|| panic!("{who} at {spp}"));
+        let (lo, hi) = (at(2), at(32));
+        assert!(lo["wall_s"].as_f64().unwrap() > 0.0);
+        assert!(hi["rel_mse"].as_f64().unwrap() < 0.5 * lo["rel_mse"].as_f64().unwrap(), "{who}: relMSE falls with spp: {lo} {hi}");
+    }
+    // At equal spp both estimate the same image: their errors are within 2× of each other.
+    let at32: Vec<f64> = runs.iter().filter(|x| x["spp"] == 32).map(|x| x["rel_mse"].as_f64().unwrap()).collect();
+    assert!(at32[0] < 2.0 * at32[1] && at32[1] < 2.0 * at32[0], "relMSE at 32 spp: {at32:?}");
+    assert_eq!(r["ratios"].as_array().unwrap().len(), 2);
+    let svg = std::fs::read_to_string(out.join("chart-cbox.svg")).unwrap();
+    assert!(svg.contains("Mitsuba 3") && svg.contains("kairos obvhs"), "both series are drawn");
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -73,8 +73,8 @@ impl Chart {
                     let i = v.round();
                     if (v - i).abs() < 1e-6 && i >= 0.0 { t.get(i as usize).cloned().unwrap_or_default() } else { String::new() }
                 }
-                None if log_x => format!("{:.3}", 10f64.powf(*v)),
-                None => format!("{v:.3}"),
+                None if log_x => plain(10f64.powf(*v)),
+                None => plain(*v),
             };
             let n_ticks = self.x_ticks.as_ref().map_or(10, |t| t.len() * 4 + 4);
             c.configure_mesh()
@@ -82,7 +82,7 @@ impl Chart {
                 .y_desc(&self.y_label)
                 .x_labels(n_ticks)
                 .x_label_formatter(&x_fmt)
-                .y_label_formatter(&|v| if log_y { format!("{:.1e}", 10f64.powf(*v)) } else { format!("{v:.3e}") })
+                .y_label_formatter(&|v| if log_y { plain(10f64.powf(*v)) } else { plain(*v) })
                 .draw()
                 .map_err(|x| e(&x))?;
             for (i, s) in self.series.iter().enumerate() {
@@ -101,6 +101,21 @@ impl Chart {
     }
 }
 
+/// A tick label: three significant digits as a plain number (`2.51`, `0.0063`, `12400`),
+/// with an exponent only below 10⁻⁴ or from 10⁶ up.
+pub fn plain(v: f64) -> String {
+    let a = v.abs();
+    if a == 0.0 || !a.is_finite() {
+        return format!("{v}");
+    }
+    if !(1e-4..1e6).contains(&a) {
+        return format!("{v:.2e}");
+    }
+    let digits = (2 - a.log10().floor() as i32).max(0) as usize;
+    let s = format!("{v:.digits$}");
+    if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s }
+}
+
 /// Rasterises an SVG document to PNG bytes.
 pub fn png(svg: &str) -> Result<Vec<u8>, String> {
     let mut opt = resvg::usvg::Options::default();
@@ -116,4 +131,19 @@ pub fn png(svg: &str) -> Result<Vec<u8>, String> {
     let mut pixmap = resvg::tiny_skia::Pixmap::new(size.width(), size.height()).ok_or("an empty chart")?;
     resvg::render(&tree, resvg::tiny_skia::Transform::default(), &mut pixmap.as_mut());
     pixmap.encode_png().map_err(|e| e.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn tick_labels_are_plain_numbers() {
+        use super::plain;
+        assert_eq!(plain(2.5118864), "2.51");
+        assert_eq!(plain(0.0063095), "0.00631");
+        assert_eq!(plain(12400.0), "12400");
+        assert_eq!(plain(5.0), "5");
+        assert_eq!(plain(0.25), "0.25");
+        assert_eq!(plain(3.2e7), "3.20e7");
+        assert_eq!(plain(-1.5), "-1.5");
+    }
 }

@@ -36,6 +36,7 @@
 
 pub mod chart;
 pub mod conditions;
+pub mod efficiency;
 pub mod measure;
 
 use crate::block::SceneBlock;
