@@ -801,19 +801,22 @@ impl<'a> Executor<'a> {
         let key: MergeKey = (req.kind, others?, pos, info.class.0, info.merge_key, m);
         let target = *self.merge_index.get(&key)?;
         let tj = self.jobs.get(target);
-        // A job planned on a device of this memory, not started, whose block is still on its
-        // way takes new work too: rays that arrive while a block is fetched join the fetch's
-        // batch. (Once the block is there, new work makes a new job that another device of
-        // the memory may take.)
+        // A job planned on a device of this memory, not started, takes new work too while its
+        // block is still on its way (rays that arrive during a fetch join the fetch's batch),
+        // and, where the scheduler asks for it, when merging pays (`merge_pays`). Otherwise
+        // the new work makes a new job, which a device that falls idle sooner may take.
         let now = self.clock.now();
         let planned = match tj.state {
             JobState::Queued => None,
             JobState::Planned => self.jobs.exec_of(target).filter(|&e| {
                 let ex = &self.sched.execs[e as usize];
+                if ex.state != TaskState::Planned || ex.predicted || ex.jobs.len() != 1 || self.dcg.compute(ex.device).memory != m {
+                    return false;
+                }
                 let fetching = ex.inputs.iter().any(|&x| {
                     self.data.semantics(x) == Semantics::Replicable && self.sched.residency[m.index()].get(x).is_some_and(|c| c.ready > now)
                 });
-                ex.state == TaskState::Planned && !ex.predicted && ex.jobs.len() == 1 && self.dcg.compute(ex.device).memory == m && fetching
+                fetching || (self.scheduler.merges_into_planned() && self.merge_pays(e, tj.inputs[pos], info.size, now))
             }),
             _ => None,
         };
@@ -866,6 +869,49 @@ impl<'a> Executor<'a> {
         self.data.set_size(into, new_size);
         payloads[ci] = None;
         Some(target)
+    }
+
+    /// Whether `add` more bytes of planned, unstarted E-job `e`'s input `into` should join it
+    /// (merging into planned jobs, for schedulers that ask for it). All of:
+    /// - a round comes before it starts (some device's planned work ends sooner): left
+    ///   queued, the new bytes would be placed by that round as a job of their own, apart
+    ///   from what arrives for the block after it;
+    /// - no device that could take them at once runs them faster (by a tenth): devices of its
+    ///   memory, or of a memory one channel away that holds its blocks;
+    /// - they finish sooner in it than as a job of their own on any such device, each
+    ///   starting when its planned work ends (the new bytes sent there first), by the
+    ///   planning model.
+    fn merge_pays(&self, e: u32, into: DataId, add: Bytes, now: Seconds) -> bool {
+        let ex = &self.sched.execs[e as usize];
+        if !self.dcg.dev_ids().any(|d| self.sched.device_free(d, now) < ex.at.start) {
+            return false;
+        }
+        let Some(k) = ex.inputs.iter().position(|&x| x == into) else { return false };
+        let m = self.dcg.compute(ex.device).memory;
+        let factor = self.model.data_factor(ex.kind, self.data.block_of(&ex.inputs));
+        let time = |d: DevId, sizes: &[Bytes]| self.model.exec_params(self.dcg.compute(d).class, ex.kind).time(sizes) * factor;
+        let mut grown = ex.sizes.clone();
+        grown[k] += add;
+        let merged_end = ex.at.end.max(now) + (time(ex.device, &grown) - time(ex.device, &ex.sizes));
+        let mut own = ex.sizes.clone();
+        own[k] = add;
+        let mine = time(ex.device, &own);
+        let ok = self.kernels_ok();
+        let better = |md: MemId, arrive: Seconds| {
+            self.dcg.devices_at(md).iter().any(|&d| {
+                let t = time(d, &own);
+                ok(ex.kind, &self.dcg.compute(d).backend) && (t.0 < 0.9 * mine.0 || self.sched.device_free(d, now).max(arrive) + t < merged_end)
+            })
+        };
+        if better(m, now) {
+            return false;
+        }
+        let r = &self.sched.residency;
+        !self.dcg.out_channels(m).any(|c| {
+            let to = self.dcg.channel(c).to;
+            let holds = ex.inputs.iter().all(|&x| x == into || self.data.semantics(x) != Semantics::Replicable || r[to.index()].contains(x));
+            holds && better(to, now + self.model.transfer_time(c, add))
+        })
     }
 
     fn index_for_merge(&mut self, j: JobId) {

@@ -31,11 +31,23 @@ pub struct GmbConfig {
     /// planning takes, so its next work is planned while it still runs. Off (the default,
     /// README.md "Variants"): when a device runs dry, as Sec. 4.2 does.
     pub plan_ahead: bool,
+    /// New work for a block joins a planned, unstarted job for it where no device of that
+    /// memory could start the work sooner ([`Scheduler::merges_into_planned`]; on by default,
+    /// README.md "Variants"). Off (`gmb-paper`): only while the job's block is fetched.
+    pub merge_planned: bool,
 }
 
 impl Default for GmbConfig {
     fn default() -> Self {
-        GmbConfig { horizon: Seconds(2.0), aging: None, route: RoutePolicy::Sdc, batch: 1.0, finish_guard: true, plan_ahead: false }
+        GmbConfig {
+            horizon: Seconds(2.0),
+            aging: None,
+            route: RoutePolicy::Sdc,
+            batch: 1.0,
+            finish_guard: true,
+            plan_ahead: false,
+            merge_planned: true,
+        }
     }
 }
 
@@ -570,6 +582,10 @@ impl Scheduler for Gmb {
 
     fn plans_ahead(&self) -> bool {
         self.cfg.plan_ahead
+    }
+
+    fn merges_into_planned(&self) -> bool {
+        self.cfg.merge_planned
     }
 
     fn plan(&mut self, ctx: &mut PlanCtx<'_>) -> Result<(), PlaceError> {

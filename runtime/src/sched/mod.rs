@@ -63,6 +63,15 @@ pub trait Scheduler: Send {
     fn plans_ahead(&self) -> bool {
         false
     }
+    /// Where new work for a block arrives while a job for that block is planned on a device
+    /// of the same memory, not started, and every device there that runs the kind has work
+    /// planned past that job's start: whether the executor merges the work into that job
+    /// (`true`) or queues it as a new job for the next round (`false`, the default). The
+    /// executor always merges while the job's block is still being fetched. A planner that
+    /// plans far ahead of its devices would have merged work swell the jobs it placed first.
+    fn merges_into_planned(&self) -> bool {
+        false
+    }
 }
 
 /// Options every scheduler factory receives.
@@ -95,7 +104,14 @@ pub fn register(r: &mut crate::backend::Registry) {
         Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: 0.0, ..GmbConfig::default() }))
     });
     r.add_scheduler("gmb-paper", "GMB as Sec. 4.2-4.3 write it: the first free device takes the job that starts first, no batch rule", |o| {
-        Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: 0.0, finish_guard: false, plan_ahead: false, ..GmbConfig::default() }))
+        Box::new(Gmb::new(GmbConfig {
+            horizon: o.horizon,
+            batch: 0.0,
+            finish_guard: false,
+            plan_ahead: false,
+            merge_planned: false,
+            ..GmbConfig::default()
+        }))
     });
     r.add_scheduler("budge", "image-space decomposition over nodes, queue priority by fill and residency (Budge et al., CGF 2009)", |o| {
         Box::new(Budge::new(o.horizon))
