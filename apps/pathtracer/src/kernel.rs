@@ -84,13 +84,12 @@ impl std::fmt::Debug for Block {
     }
 }
 
-/// The closest hit: distance along the ray and the mesh triangle.
+/// The closest hit: distance along the ray and the triangle. (Its id in the mesh is
+/// `ids()[local]`, not read per hit: that load missed the cache on every hit of a big block.)
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Hit {
     pub t: f32,
-    /// The triangle's id in the mesh.
-    pub triangle: u32,
-    /// Its index within the block (BVH order), for per-block shading data.
+    /// The triangle's index within the block (BVH order), for per-block shading data.
     pub local: u32,
 }
 
@@ -186,7 +185,7 @@ impl Block {
     pub fn closest(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<Hit> {
         #[cfg(feature = "embree")]
         if let Some(s) = &self.fast {
-            return s.closest(origin, dir, tmin, tmax).map(|(t, local)| Hit { t, triangle: self.ids[local as usize], local });
+            return s.closest(origin, dir, tmin, tmax).map(|(t, local)| Hit { t, local });
         }
         let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
         let mut hit = RayHit::none();
@@ -195,7 +194,7 @@ impl Block {
             let t = tris[i].intersect(r);
             if t > tmin { t } else { f32::INFINITY }
         });
-        found.then(|| Hit { t: hit.t, triangle: self.ids[hit.primitive_id as usize], local: hit.primitive_id })
+        found.then(|| Hit { t: hit.t, local: hit.primitive_id })
     }
 
     /// Whether anything lies with `tmin < t < tmax` (shadow rays).
