@@ -253,6 +253,39 @@ pub enum SpecCommand {
     Backends,
 }
 
+/// Runs (or, with `replot`, draws again) an efficiency experiment; the number of runs.
+fn efficiency_experiment(file: &std::path::Path, out: &std::path::Path, replot: bool) -> Result<usize, String> {
+    let res = if replot {
+        crate::experiment::efficiency::replot(file, out)?
+    } else {
+        crate::experiment::efficiency::run(file, out, &|r| {
+            eprintln!(
+                "{} {} at {} spp #{}: {:.2} s, relMSE {:.3e}, efficiency {:.3e}",
+                r.scene, r.renderer, r.spp, r.repeat, r.wall_s, r.rel_mse, r.efficiency
+            )
+        })?
+    };
+    for q in &res.ratios {
+        eprintln!("{} at {} spp: {} / Mitsuba {:.3}", q.scene, q.spp, q.renderer, q.over_mitsuba);
+    }
+    Ok(res.runs.len())
+}
+
+/// Runs a sweep experiment; the number of runs.
+fn sweep_experiment(file: &std::path::Path, out: &std::path::Path, registry: &kairos_runtime::Registry) -> Result<usize, String> {
+    let res = crate::experiment::run(file, out, registry, &|r| {
+        let what = if r.condition.is_empty() { format!("{}={}", r.param, r.value) } else { r.condition.clone() };
+        match &r.error {
+            Some(e) => eprintln!("{} {what} #{} clients {}: did not finish: {e} ({:.1} s wall)", r.scheduler, r.repeat, r.clients, r.wall_s),
+            None => eprintln!(
+                "{} {what} #{} clients {}: makespan {:.3} s, {:.3e} weighted rays/s, {} jobs, lost {} ({:.1} s wall)",
+                r.scheduler, r.repeat, r.clients, r.makespan_s, r.weighted_rays_per_s, r.jobs_run, r.samples_lost, r.wall_s
+            ),
+        }
+    })?;
+    Ok(res.runs.len())
+}
+
 pub fn main(cli: Cli) -> ExitCode {
     if let Err(e) = crate::kernel::select(cli.kernel) {
         eprintln!("error: --kernel: {e}");
@@ -334,45 +367,10 @@ pub fn main(cli: Cli) -> ExitCode {
                 eprintln!("error: {}: --replot draws efficiency experiments only", file.display());
                 return ExitCode::FAILURE;
             }
-            if efficiency {
-                let r = if replot {
-                    crate::experiment::efficiency::replot(&file, &out)
-                } else {
-                    crate::experiment::efficiency::run(&file, &out, &|r| {
-                        eprintln!(
-                            "{} {} at {} spp #{}: {:.2} s, relMSE {:.3e}, efficiency {:.3e}",
-                            r.scene, r.renderer, r.spp, r.repeat, r.wall_s, r.rel_mse, r.efficiency
-                        )
-                    })
-                };
-                return match r {
-                    Ok(res) => {
-                        for q in &res.ratios {
-                            eprintln!("{} at {} spp: {} / Mitsuba {:.3}", q.scene, q.spp, q.renderer, q.over_mitsuba);
-                        }
-                        eprintln!("{} runs in {:.1} s", res.runs.len(), t.elapsed().as_secs_f64());
-                        say!("{}", out.join("results.json").display());
-                        ExitCode::SUCCESS
-                    }
-                    Err(e) => {
-                        eprintln!("error: {e}");
-                        ExitCode::FAILURE
-                    }
-                };
-            }
-            let r = crate::experiment::run(&file, &out, &registry, &|r| {
-                let what = if r.condition.is_empty() { format!("{}={}", r.param, r.value) } else { r.condition.clone() };
-                match &r.error {
-                    Some(e) => eprintln!("{} {what} #{} clients {}: did not finish: {e} ({:.1} s wall)", r.scheduler, r.repeat, r.clients, r.wall_s),
-                    None => eprintln!(
-                        "{} {what} #{} clients {}: makespan {:.3} s, {:.3e} weighted rays/s, {} jobs, lost {} ({:.1} s wall)",
-                        r.scheduler, r.repeat, r.clients, r.makespan_s, r.weighted_rays_per_s, r.jobs_run, r.samples_lost, r.wall_s
-                    ),
-                }
-            });
-            match r {
-                Ok(res) => {
-                    eprintln!("{} runs in {:.1} s", res.runs.len(), t.elapsed().as_secs_f64());
+            let runs = if efficiency { efficiency_experiment(&file, &out, replot) } else { sweep_experiment(&file, &out, &registry) };
+            match runs {
+                Ok(n) => {
+                    eprintln!("{n} runs in {:.1} s", t.elapsed().as_secs_f64());
                     say!("{}", out.join("results.json").display());
                     ExitCode::SUCCESS
                 }
