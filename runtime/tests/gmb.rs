@@ -679,12 +679,11 @@ fn a_node_that_takes_no_work_does_not_slow_the_others() {
     assert!(beside <= alone * 1.05, "a node of 2 idle devices more: makespan {alone:.4} -> {beside:.4} s");
 }
 
-/// New rays for a block join a planned, unstarted job for it when every device of its
-/// memory has work planned past that job's start (`GmbConfig::merge_planned`): no device
-/// there could start them sooner, and a job of their own would pay its setup again. On
-/// random clusters and ray streams, against the same scheduler without the rule: fewer jobs
-/// run, and the makespans add up to less. (Measured over 40 such cases while building it:
-/// 2.63 against 3.98 s in all.)
+/// New rays for a block join a planned, unstarted job for it where merging pays
+/// (`GmbConfig::merge_planned`, the executor's `merge_pays`): a job of their own would pay
+/// its setup again. On random clusters and ray streams, against the same scheduler without
+/// the rule: fewer jobs run, and the makespans add up to less (the figures are printed:
+/// `cargo test --release -p kairos-runtime --test gmb new_work -- --nocapture`).
 #[test]
 fn new_work_joins_a_planned_job_that_no_device_could_start_sooner() {
     let mut reg = Registry::new();
@@ -704,6 +703,7 @@ fn new_work_joins_a_planned_job_that_no_device_could_start_sooner() {
         (with, without) = (with + a.makespan_s, without + b.makespan_s);
         (jobs_with, jobs_without) = (jobs_with + a.jobs_run, jobs_without + b.jobs_run);
     }
+    eprintln!("12 cases: {jobs_with} jobs and {with:.4} s of makespan with the rule, {jobs_without} and {without:.4} s without");
     assert!(jobs_with < jobs_without, "jobs run: {jobs_with} with the rule, {jobs_without} without");
     assert!(with < without * 0.95, "makespans in all: {with:.4} s with the rule, {without:.4} s without");
 }

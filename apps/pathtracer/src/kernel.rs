@@ -25,6 +25,16 @@ pub enum Tracer {
     Embree,
 }
 
+impl Tracer {
+    /// Its name on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Tracer::Obvhs => "obvhs",
+            Tracer::Embree => "embree",
+        }
+    }
+}
+
 static EMBREE: AtomicBool = AtomicBool::new(false);
 
 /// Selects the kernel for blocks built or read after this call. Embree in a build without
@@ -167,13 +177,12 @@ impl Block {
             + self.fast_bytes()
     }
 
-    #[cfg(feature = "embree")]
+    /// What Embree keeps for the block, if it traces it.
     fn fast_bytes(&self) -> u64 {
-        self.fast.as_ref().map_or(0, |s| s.heap_bytes())
-    }
-
-    #[cfg(not(feature = "embree"))]
-    fn fast_bytes(&self) -> u64 {
+        #[cfg(feature = "embree")]
+        if let Some(s) = &self.fast {
+            return s.heap_bytes();
+        }
         0
     }
 

@@ -31,9 +31,9 @@ pub struct GmbConfig {
     /// planning takes, so its next work is planned while it still runs. Off (the default,
     /// README.md "Variants"): when a device runs dry, as Sec. 4.2 does.
     pub plan_ahead: bool,
-    /// New work for a block joins a planned, unstarted job for it where no device of that
-    /// memory could start the work sooner ([`Scheduler::merges_into_planned`]; on by default,
-    /// README.md "Variants"). Off (`gmb-paper`): only while the job's block is fetched.
+    /// New work for a block joins a planned, unstarted job for it where merging pays
+    /// ([`Scheduler::merges_into_planned`]; on by default, README.md "Variants"). Off
+    /// (`gmb-paper`): only while the job's block is fetched.
     pub merge_planned: bool,
 }
 

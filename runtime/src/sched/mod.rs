@@ -64,11 +64,11 @@ pub trait Scheduler: Send {
         false
     }
     /// Where new work for a block arrives while a job for that block is planned on a device
-    /// of the same memory, not started, and every device there that runs the kind has work
-    /// planned past that job's start: whether the executor merges the work into that job
-    /// (`true`) or queues it as a new job for the next round (`false`, the default). The
-    /// executor always merges while the job's block is still being fetched. A planner that
-    /// plans far ahead of its devices would have merged work swell the jobs it placed first.
+    /// of the same memory and not started: whether the executor merges the work into that
+    /// job where merging pays (`true`; the executor's `merge_pays`) or queues it as a new job
+    /// for the next round (`false`, the default). The executor always merges while the
+    /// job's block is still being fetched. A planner that plans far ahead of its devices
+    /// would have merged work swell the jobs it placed first.
     fn merges_into_planned(&self) -> bool {
         false
     }

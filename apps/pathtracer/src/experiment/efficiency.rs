@@ -170,12 +170,8 @@ fn mitsuba(spec: &EfficiencySpec, scene: &Path, out: &Path, spp: u32, seed: u32)
 
 fn kairos(spec: &EfficiencySpec, kernel: Tracer, scene: &Path, out: &Path, spp: u32, seed: u32) -> Result<f64, String> {
     let exe = std::env::current_exe().map_err(|e| format!("cannot find the kairos binary: {e}"))?;
-    let k = serde_json::to_value(kernel).expect("serialisable");
     let mut c = Command::new(exe);
-    c.args(["--kernel", k.as_str().unwrap_or("obvhs"), "render"])
-        .arg(scene)
-        .args(["--spp", &spp.to_string(), "--seed", &seed.to_string(), "--out"])
-        .arg(out);
+    c.args(["--kernel", kernel.name(), "render"]).arg(scene).args(["--spp", &spp.to_string(), "--seed", &seed.to_string(), "--out"]).arg(out);
     for (k, v) in &spec.defines {
         c.arg("-D").arg(format!("{k}={v}"));
     }
@@ -236,7 +232,7 @@ pub fn run(path: &Path, out: &Path, progress: &dyn Fn(&EfficiencyRun)) -> Result
                 results.mitsuba_variant = variant;
                 let mut runs = vec![(String::from("mitsuba"), wall_s, img)];
                 for &k in &spec.kernels {
-                    let label = format!("kairos {}", serde_json::to_value(k).expect("serialisable").as_str().unwrap_or("?"));
+                    let label = format!("kairos {}", k.name());
                     let img = work.join(format!("{name}-{}-{spp}-{repeat}.exr", label.replace(' ', "-")));
                     runs.push((label, kairos(&spec, k, &file, &img, spp, seed)?, img));
                 }
@@ -265,7 +261,6 @@ fn ratios(runs: &[EfficiencyRun]) -> Vec<Ratio> {
     let mut out = Vec::new();
     let mut keys: Vec<(String, u32, String)> =
         runs.iter().filter(|r| r.renderer != "mitsuba").map(|r| (r.scene.clone(), r.spp, r.renderer.clone())).collect();
-    keys.dedup();
     keys.sort();
     keys.dedup();
     for (scene, spp, renderer) in keys {
@@ -297,7 +292,6 @@ fn write(spec: &EfficiencySpec, results: &EfficiencyResults, out: &Path) -> Resu
 fn charts(spec: &EfficiencySpec, results: &EfficiencyResults, out: &Path) -> Result<(), String> {
     for scene in spec.scenes.iter().map(|s| stem(s)) {
         let mut names: Vec<String> = results.runs.iter().filter(|r| r.scene == scene).map(|r| r.renderer.clone()).collect();
-        names.dedup();
         names.sort();
         names.dedup();
         let series = names

@@ -478,7 +478,7 @@ pub fn render_requests(
     let stats = shared.stats.lock().clone();
     let mut report = out.report;
     report.app.insert("blocks".into(), bounds.len().into());
-    report.app.insert("kernel".into(), serde_json::to_value(crate::kernel::selected()).expect("serialisable"));
+    report.app.insert("kernel".into(), crate::kernel::selected().name().into());
     report.app.insert("clients".into(), requests.len().into());
     report.app.insert("samples_requested".into(), stats.samples_requested.into());
     report.app.insert("samples_accumulated".into(), stats.samples_accumulated.into());
@@ -515,10 +515,7 @@ fn check_room(
     ray_bytes: u64,
 ) -> Result<(), RunError> {
     let (largest, block) = block_bytes.iter().enumerate().map(|(i, b)| (b.0, i)).max().unwrap_or((0, 0));
-    let max_spp = requests.iter().map(|r| r.spp as u64).max().unwrap_or(1);
-    let pixels = requests.iter().map(|r| r.camera.width as u64 * r.camera.height as u64).max().unwrap_or(1);
-    let tile = (settings.tile.max(1) as u64).min(pixels);
-    let queue = working_set(requests, settings, ray_bytes) / 4;
+    let job = working_set(requests, settings, ray_bytes);
     let films = films(requests);
     let mut seen = std::collections::HashSet::new();
     for c in dcg.computes() {
@@ -527,8 +524,7 @@ fn check_room(
         }
         let m = dcg.memory(c.memory);
         let film = if film_homes.contains(&c.memory) { films } else { 0 };
-        // The queue, its working copy, and the hits and rays tracing it creates.
-        let need = largest + 4 * queue + film;
+        let need = largest + job + film;
         if m.capacity.0 < need {
             return Err(RunError::Setup(format!(
                 "memory `{}` ({}) cannot hold one job's inputs: scene block {block} ({}), a ray queue of {} rays with room for its \
@@ -536,8 +532,8 @@ fn check_room(
                 m.name,
                 m.capacity,
                 Bytes(largest),
-                tile * max_spp,
-                Bytes(4 * queue),
+                queue_rays(requests, settings),
+                Bytes(job),
                 Bytes(film),
                 Bytes(need),
                 need.div_ceil(1 << 20)
@@ -629,12 +625,17 @@ pub fn estimated_scene_bytes(scene: &Scene, settings: &RenderSettings) -> u64 {
     (tris as f64 * per_tri * 1.1 * settings.block_scale.max(1e-9)) as u64
 }
 
-/// What a job needs besides its block: a generated ray queue with room for its results.
-fn working_set(requests: &[Request], settings: &RenderSettings, ray_bytes: u64) -> u64 {
+/// Rays in the largest queue a tile generates.
+fn queue_rays(requests: &[Request], settings: &RenderSettings) -> u64 {
     let max_spp = requests.iter().map(|r| r.spp as u64).max().unwrap_or(1);
     let pixels = requests.iter().map(|r| r.camera.width as u64 * r.camera.height as u64).max().unwrap_or(1);
-    let tile = (settings.tile.max(1) as u64).min(pixels);
-    4 * tile * max_spp * ray_bytes
+    (settings.tile.max(1) as u64).min(pixels) * max_spp
+}
+
+/// What a job needs besides its block: the largest ray queue, its working copy, and the
+/// hits and rays tracing it creates (four times the queue).
+fn working_set(requests: &[Request], settings: &RenderSettings, ray_bytes: u64) -> u64 {
+    4 * queue_rays(requests, settings) * ray_bytes
 }
 
 /// The films of every client on one node.
