@@ -131,12 +131,18 @@ impl<'a> PlanCtx<'a> {
     /// jobs are held back: always for other kinds; for a source, while its needs and two
     /// of the largest replicable blocks fit beside the live data (or nothing is live).
     pub fn admits(&self, j: JobId, m: MemId) -> bool {
-        let job = self.jobs.get(j);
-        if !self.kinds[job.kind.index()].source {
+        let kind = self.jobs.get(j).kind;
+        !self.kinds[kind.index()].source || self.admits_need(kind, self.memory_need(j), m)
+    }
+
+    /// [`admits`](Self::admits) for a job of `kind` that needs `need` (as `memory_need`
+    /// gives it), for callers that keep the need.
+    pub fn admits_need(&self, kind: KindId, need: Bytes, m: MemId) -> bool {
+        if !self.kinds[kind.index()].source {
             return true;
         }
         let live = self.sched.residency[m.index()].live();
-        live == Bytes::ZERO || live + self.memory_need(j) + self.sched.headroom <= self.dcg.memory(m).capacity
+        live == Bytes::ZERO || live + need + self.sched.headroom <= self.dcg.memory(m).capacity
     }
 
     /// Whether every anchored input of job `j` is in memory `m`, or `j`'s kind gathers them.

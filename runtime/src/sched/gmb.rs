@@ -98,11 +98,13 @@ pub struct Gmb {
     /// same (computing them is cubic in memories), the places while the devices are.
     bounds: Option<(u64, Bounds)>,
     places: Option<Places>,
+    /// The last round's groups, kept for their allocations only.
+    groups: Groups,
 }
 
 impl Gmb {
     pub fn new(cfg: GmbConfig) -> Gmb {
-        Gmb { cfg, bounds: None, places: None }
+        Gmb { cfg, bounds: None, places: None, groups: Groups::new() }
     }
 }
 
@@ -164,6 +166,7 @@ struct Group {
 
 type GroupKey = (KindId, Vec<(DataId, u32)>);
 
+#[derive(Debug)]
 struct Groups {
     list: Vec<Group>,
     by_key: HashMap<GroupKey, usize>,
@@ -177,9 +180,42 @@ struct Groups {
     by_chan: HashMap<ChanId, Vec<(u64, MemId)>>,
     by_link: HashMap<LinkId, Vec<(u64, MemId)>>,
     by_data: HashMap<DataId, Vec<usize>>,
+    /// Groups of earlier rounds, emptied, whose allocations the next ones reuse.
+    spare: Vec<Group>,
 }
 
 impl Groups {
+    fn new() -> Groups {
+        Groups {
+            list: Vec::new(),
+            by_key: HashMap::default(),
+            arrival: HashMap::default(),
+            stale: HashMap::default(),
+            by_chan: HashMap::default(),
+            by_link: HashMap::default(),
+            by_data: HashMap::default(),
+            spare: Vec::new(),
+        }
+    }
+
+    /// Empties everything for a new round, keeping the allocations.
+    fn reset(&mut self) {
+        for mut g in self.list.drain(..) {
+            g.members.clear();
+            g.bound.clear();
+            g.allow.clear();
+            g.worth.clear();
+            g.exec.clear();
+            self.spare.push(g);
+        }
+        self.by_key.clear();
+        self.arrival.clear();
+        self.stale.clear();
+        self.by_chan.clear();
+        self.by_link.clear();
+        self.by_data.clear();
+    }
+
     fn key(ctx: &PlanCtx<'_>, j: JobId) -> GroupKey {
         let job = ctx.jobs.get(j);
         let parts = job
@@ -203,10 +239,10 @@ impl Groups {
         let key = Self::key(ctx, j);
         let job = ctx.jobs.get(j);
         let gi = *self.by_key.entry(key).or_insert_with(|| {
-            self.list.push(Group {
-                kind: job.kind,
+            let fresh = |kind, oldest| Group {
+                kind,
                 members: Vec::new(),
-                oldest: job.enqueued,
+                oldest,
                 sig: None,
                 bound: Dense::default(),
                 allow: Dense::default(),
@@ -214,7 +250,12 @@ impl Groups {
                 exec: Dense::default(),
                 after: Seconds::ZERO,
                 need: crate::units::Bytes::ZERO,
-            });
+            };
+            let g = match self.spare.pop() {
+                Some(g) => Group { kind: job.kind, oldest: job.enqueued, sig: None, after: Seconds::ZERO, need: crate::units::Bytes::ZERO, ..g },
+                None => fresh(job.kind, job.enqueued),
+            };
+            self.list.push(g);
             self.list.len() - 1
         });
         let g = &mut self.list[gi];
@@ -507,7 +548,7 @@ impl Gmb {
                 || !ctx.can_run(kind, o)
                 || need > ctx.dcg.memory(*m).capacity
                 || !anchors_allow(ctx, groups, gi, *m)
-                || !ctx.admits(rep, *m)
+                || !ctx.admits_need(kind, need, *m)
             {
                 continue;
             }
@@ -609,15 +650,8 @@ impl Gmb {
         let limit = ctx.now + self.cfg.horizon;
         let aging = self.cfg.aging.unwrap_or(self.cfg.horizon * 2.0);
         let ndev = ctx.dcg.computes().len();
-        let mut groups = Groups {
-            list: Vec::new(),
-            by_key: HashMap::default(),
-            arrival: HashMap::default(),
-            stale: HashMap::default(),
-            by_chan: HashMap::default(),
-            by_link: HashMap::default(),
-            by_data: HashMap::default(),
-        };
+        let mut groups = std::mem::replace(&mut self.groups, Groups::new());
+        groups.reset();
         for j in ctx.queue() {
             groups.add(ctx, j);
         }
@@ -667,7 +701,7 @@ impl Gmb {
                 if g.members.is_empty() || !ctx.can_run(g.kind, d) || g.need > mem_capacity {
                     continue;
                 }
-                if !anchors_allow(ctx, &mut groups, gi, m) || !ctx.admits(groups.list[gi].members[0], m) {
+                if !anchors_allow(ctx, &mut groups, gi, m) || !ctx.admits_need(groups.list[gi].kind, groups.list[gi].need, m) {
                     continue;
                 }
                 let aged = ctx.now - groups.list[gi].oldest > aging;
@@ -883,6 +917,7 @@ impl Gmb {
                 }
             }
         }
+        self.groups = groups;
         Ok(())
     }
 }
