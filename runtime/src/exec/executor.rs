@@ -876,12 +876,11 @@ impl<'a> Executor<'a> {
     /// - a round comes before it starts (some device's planned work ends sooner): left
     ///   queued, the new bytes would be placed by that round as a job of their own, apart
     ///   from what arrives for the block after it;
-    /// - no device of its memory or of a memory one channel away runs them faster (by a
-    ///   tenth): such a device could take them as a job of their own, its blocks sent
-    ///   after them if it lacks them;
-    /// - they finish sooner in it than as a job of their own on a device of its memory, or
-    ///   of a memory one channel away that holds its blocks, each starting when its planned
-    ///   work ends (the new bytes sent there first), by the planning model.
+    /// - no device that could take them at once runs them faster (by a tenth): devices of its
+    ///   memory, or of a memory one channel away that holds its blocks;
+    /// - they finish sooner in it than as a job of their own on any such device, each
+    ///   starting when its planned work ends (the new bytes sent there first), by the
+    ///   planning model.
     fn merge_pays(&self, e: u32, into: DataId, add: Bytes, now: Seconds) -> bool {
         let ex = &self.sched.execs[e as usize];
         if !self.dcg.dev_ids().any(|d| self.sched.device_free(d, now) < ex.at.start) {
@@ -898,21 +897,20 @@ impl<'a> Executor<'a> {
         own[k] = add;
         let mine = time(ex.device, &own);
         let ok = self.kernels_ok();
-        let better = |md: MemId, arrive: Option<Seconds>| {
+        let better = |md: MemId, arrive: Seconds| {
             self.dcg.devices_at(md).iter().any(|&d| {
                 let t = time(d, &own);
-                ok(ex.kind, &self.dcg.compute(d).backend)
-                    && (t.0 < 0.9 * mine.0 || arrive.is_some_and(|a| self.sched.device_free(d, now).max(a) + t < merged_end))
+                ok(ex.kind, &self.dcg.compute(d).backend) && (t.0 < 0.9 * mine.0 || self.sched.device_free(d, now).max(arrive) + t < merged_end)
             })
         };
-        if better(m, Some(now)) {
+        if better(m, now) {
             return false;
         }
         let r = &self.sched.residency;
         !self.dcg.out_channels(m).any(|c| {
             let to = self.dcg.channel(c).to;
             let holds = ex.inputs.iter().all(|&x| x == into || self.data.semantics(x) != Semantics::Replicable || r[to.index()].contains(x));
-            better(to, holds.then(|| now + self.model.transfer_time(c, add)))
+            holds && better(to, now + self.model.transfer_time(c, add))
         })
     }
 
