@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
 # Embree against kairos's CPU kernel, one thread, the same mesh and the same rays, in one run:
-#   scripts/embree-bench.sh MESH [--coherent] [--rays N]
+#   [REPEAT=3] scripts/embree-bench.sh MESH [--coherent] [--rays N]
 # Needs Debian's libembree-dev (installed here if missing). Builds kairos with its optional
 # Embree kernel (`--features embree`) and reports both of kairos's kernels beside Embree's C API.
+# The three run in turn REPEAT times (the machine is noisy): each round's ratios are printed,
+# and their medians.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-mesh=${1:?usage: scripts/embree-bench.sh MESH [--coherent] [--rays N]}
+mesh=${1:?usage: [REPEAT=3] scripts/embree-bench.sh MESH [--coherent] [--rays N]}
+repeat=${REPEAT:-3}
 shift
 if [ ! -e /usr/include/embree3/rtcore.h ]; then
     apt-get install -y --no-install-recommends libembree-dev >/dev/null
@@ -14,16 +17,27 @@ mkdir -p target/embree-bench
 gcc -O3 -march=native -o target/embree-bench/embree-bench scripts/embree-bench.c -lembree3 -lm
 cargo build --release -q --features embree
 dump=target/embree-bench/rays.bin
-ours=$(target/release/kairos bench trace "$mesh" "$@" --dump "$dump" --json)
-fast=$(target/release/kairos --kernel embree bench trace "$mesh" "$@" --json)
-theirs=$(target/embree-bench/embree-bench "$dump")
-python3 - "$ours" "$fast" "$theirs" <<'PY'
-import json, sys
-k, f, e = (json.loads(a) for a in sys.argv[1:4])
-print(f"{k['triangles']} triangles, {k['rays']} {'coherent' if k['coherent'] else 'incoherent'} rays, one thread")
-print(f"{'':20}{'build s':>10}{'closest Mrays/s':>18}{'any Mrays/s':>14}{'hit %':>8}")
-for name, r in (("kairos obvhs", k), ("kairos --kernel embree", f), (f"Embree {e['embree']} (C)", e)):
-    print(f"{name:20}{r['build_s']:>10.3f}{r['closest_rays_per_s'] / 1e6:>18.2f}{r['any_rays_per_s'] / 1e6:>14.2f}{100 * r['hit_fraction']:>8.2f}")
-for name, r in (("obvhs", k), ("--kernel embree", f)):
-    print(f"kairos {name} / Embree: closest hit {r['closest_rays_per_s'] / e['closest_rays_per_s']:.2f}, any hit {r['any_rays_per_s'] / e['any_rays_per_s']:.2f}")
+runs=()
+for ((i = 0; i < repeat; i++)); do
+    dump_arg=()
+    [ "$i" = 0 ] && dump_arg=(--dump "$dump")
+    runs+=("$(target/release/kairos bench trace "$mesh" "$@" "${dump_arg[@]}" --json)")
+    runs+=("$(target/release/kairos --kernel embree bench trace "$mesh" "$@" --json)")
+    runs+=("$(target/embree-bench/embree-bench "$dump")")
+done
+python3 - "${runs[@]}" <<'PY'
+import json, statistics, sys
+runs = [json.loads(a) for a in sys.argv[1:]]
+rounds = [runs[i:i + 3] for i in range(0, len(runs), 3)]
+k = rounds[0][0]
+print(f"{k['triangles']} triangles, {k['rays']} {'coherent' if k['coherent'] else 'incoherent'} rays, one thread, {len(rounds)} rounds")
+print(f"{'':24}{'build s':>10}{'closest Mrays/s':>18}{'any Mrays/s':>14}{'hit %':>8}")
+for n, (k, f, e) in enumerate(rounds):
+    for name, r in (("kairos obvhs", k), ("kairos --kernel embree", f), (f"Embree {e['embree']} (C)", e)):
+        print(f"{n + 1}: {name:21}{r['build_s']:>10.3f}{r['closest_rays_per_s'] / 1e6:>18.2f}{r['any_rays_per_s'] / 1e6:>14.2f}{100 * r['hit_fraction']:>8.2f}")
+for j, name in ((0, "obvhs"), (1, "--kernel embree")):
+    c = [r[j]["closest_rays_per_s"] / r[2]["closest_rays_per_s"] for r in rounds]
+    a = [r[j]["any_rays_per_s"] / r[2]["any_rays_per_s"] for r in rounds]
+    fmt = lambda xs: ", ".join(f"{x:.2f}" for x in xs)
+    print(f"kairos {name} / Embree: closest hit {fmt(c)} (median {statistics.median(c):.2f}), any hit {fmt(a)} (median {statistics.median(a):.2f})")
 PY
