@@ -2,7 +2,7 @@
 //! processed exactly once, kernels respected, starvation resolved by aging, oversized jobs
 //! refused.
 
-use kairos_runtime::sched::{Gmb, GmbConfig, PlanCtx, Scheduler};
+use kairos_runtime::sched::{Gmb, GmbConfig, Heft, PlanCtx, Scheduler};
 use kairos_runtime::testing::*;
 use kairos_runtime::*;
 use proptest::prelude::*;
@@ -457,6 +457,13 @@ fn anchored_blocks_stay_and_only_gathering_jobs_move_them() {
 /// GMB chooses for the CPU runs on the GPU, which finishes it first; GMB as the paper writes
 /// it (`finish_guard` off) gives it to the first free device.
 fn plan_cpu_and_gpu(finish_guard: bool, gpu_busy: f64) -> (String, Seconds) {
+    let gmb = Gmb::new(GmbConfig { horizon: Seconds(10.0), batch: 0.0, finish_guard, ..GmbConfig::default() });
+    plan_cpu_and_gpu_with(Box::new(gmb), gpu_busy).expect("the job was planned")
+}
+
+/// As [`plan_cpu_and_gpu`], planned by `scheduler`: where the job went and when it ends, or
+/// `None` if this round left it queued.
+fn plan_cpu_and_gpu_with(mut scheduler: Box<dyn Scheduler>, gpu_busy: f64) -> Option<(String, Seconds)> {
     let mut b = DcgBuilder::default();
     let ram = b.memory("ram", "host", Bytes(1 << 34));
     let vram = b.memory("vram", "gpu", Bytes(1 << 34));
@@ -494,9 +501,9 @@ fn plan_cpu_and_gpu(finish_guard: bool, gpu_busy: f64) -> (String, Seconds) {
     }
     let j = jobs.submit(JobSpec { kind: KindId(0), inputs: vec![q], ..Default::default() }, None, false, Seconds::ZERO);
     let mut ctx = PlanCtx::new(Seconds::ZERO, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
-    Gmb::new(GmbConfig { horizon: Seconds(10.0), batch: 0.0, finish_guard, ..GmbConfig::default() }).plan(&mut ctx).unwrap();
-    let e = sched.execs.iter().find(|e| e.jobs[0] == j).expect("the job was planned");
-    (dcg.compute(e.device).name.clone(), e.at.end)
+    scheduler.plan(&mut ctx).unwrap();
+    let e = sched.execs.iter().find(|e| e.jobs[0] == j)?;
+    Some((dcg.compute(e.device).name.clone(), e.at.end))
 }
 
 #[test]
@@ -507,6 +514,17 @@ fn gmb_places_the_chosen_job_where_it_finishes_first() {
     assert_eq!(plan_cpu_and_gpu(false, 0.1).0, "cpu", "the paper's GMB: the first free device takes it");
     // Busy for 5 s, the GPU would finish later than the CPU: the CPU keeps it.
     assert_eq!(plan_cpu_and_gpu(true, 5.0).0, "cpu");
+}
+
+#[test]
+fn heft_waits_for_the_device_that_finishes_first_when_it_is_past_the_horizon() {
+    // The GPU is planned 0.1 s ahead, past HEFT's 0.05 s window, and still finishes the job
+    // by about 0.12 s where the free CPU needs 1 s: the job waits for a later round.
+    assert_eq!(plan_cpu_and_gpu_with(Box::new(Heft::new(Seconds(0.05))), 0.1), None);
+    // Inside the window the GPU takes it.
+    assert_eq!(plan_cpu_and_gpu_with(Box::new(Heft::new(Seconds(0.5))), 0.1).map(|p| p.0).as_deref(), Some("gpu"));
+    // Busy for 5 s, the GPU would finish later than the CPU: the CPU takes it now.
+    assert_eq!(plan_cpu_and_gpu_with(Box::new(Heft::new(Seconds(0.05))), 5.0).map(|p| p.0).as_deref(), Some("cpu"));
 }
 
 /// Node `a`: a CPU thread free now beside a GPU planned busy for 1 s; node `b`: a CPU thread

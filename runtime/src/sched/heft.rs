@@ -5,9 +5,12 @@
 //! successors (c̄_ij + rank_u(j))`, over the part of the job graph that exists (queued jobs
 //! and the `after` edges between them; a path tracer's jobs learn their successors only when
 //! they run, so most ranks are `w̄`), and places them in decreasing rank, each on the device
-//! where it finishes earliest: `max(device free, inputs arrived, dependencies done) + exec`,
-//! with exec times from the same timing model GMB uses and inputs fetched by a single direct
-//! transfer each, as HEFT's communication model has it (no routing around busy channels).
+//! where it finishes earliest: `max(device free, inputs arrived, dependencies done) + exec`
+//! over every device that can run it, with exec times from the same timing model GMB uses
+//! and inputs fetched by a single direct transfer each, as HEFT's communication model has it
+//! (no routing around busy channels). A job whose earliest finish is on a device already
+//! planned past the horizon waits for a later round: taking the best device that is still
+//! open instead would commit it to a far worse finish (a remote node, behind a slow link).
 //!
 //! Choices the paper leaves open, taken the stronger way: `w̄` is the mean over the device
 //! classes that can run the job (not over all devices); `c̄` is the output estimate over the
@@ -101,13 +104,15 @@ impl Scheduler for Heft {
         // Decreasing rank; the older job first among equals.
         order.sort_by(|a, b| rank[b].total_cmp(&rank[a]));
         for j in order {
-            let open: Vec<DevId> = ctx.dcg.dev_ids().filter(|&d| ctx.device_free(d) < limit).collect();
-            if open.is_empty() {
+            if !ctx.dcg.dev_ids().any(|d| ctx.device_free(d) < limit) {
                 break;
             }
             let kind = ctx.jobs.get(j).kind;
             let mut best: Option<(Seconds, DevId)> = None;
-            let candidates: Vec<DevId> = open.into_iter().filter(|&d| ctx.can_run(kind, d) && ctx.fits(j, d)).collect();
+            // Every device competes, busy ones included (HEFT's earliest finish is over all
+            // processors): a job whose earliest finish is on a device already planned past
+            // the window stays queued for a later round rather than taking a worse open one.
+            let candidates: Vec<DevId> = ctx.dcg.dev_ids().filter(|&d| ctx.can_run(kind, d) && ctx.fits(j, d)).collect();
             for d in candidates {
                 let m = ctx.dcg.compute(d).memory;
                 let Some((arrival, _, _)) = ctx.inputs_arrival(j, m, RoutePolicy::Direct) else { continue };
@@ -124,6 +129,9 @@ impl Scheduler for Heft {
                 }
                 continue;
             };
+            if ctx.device_free(d) >= limit {
+                continue;
+            }
             match ctx.place(j, d, RoutePolicy::Direct) {
                 Ok(_) | Err(PlaceError::Unreachable { .. }) => {}
                 Err(e) => return Err(e),
