@@ -167,7 +167,7 @@ fn virtual_spec(body: &str) -> String {
 }
 
 #[test]
-fn peak_load_search_stops_when_throughput_stops_rising_and_marks_one_peak() {
+fn peak_load_search_stops_when_throughput_stops_rising_twice_and_marks_one_peak() {
     let r = run_experiment(
         "peak",
         &virtual_spec(
@@ -181,9 +181,14 @@ fn peak_load_search_stops_when_throughput_stops_rising_and_marks_one_peak() {
         let clients: Vec<u64> = runs.iter().map(|x| x["clients"].as_u64().unwrap()).collect();
         assert_eq!(clients, [1, 2, 4, 8][..clients.len()].to_vec(), "{sched}: clients rise in order");
         let y: Vec<f64> = runs.iter().map(|x| x["weighted_rays_per_s"].as_f64().unwrap()).collect();
-        // Every try but the last rose at least 5% over the best before it.
+        // A try is flat when it is less than 5% above the best before it; the search stops
+        // at the second flat try in a row, and only there or at the end of the list.
+        let flat: Vec<bool> = (0..y.len()).map(|i| i > 0 && y[i] < 1.05 * y[..i].iter().cloned().fold(0.0, f64::max)).collect();
         for i in 1..y.len() - 1 {
-            assert!(y[i] >= 1.05 * y[..i].iter().cloned().fold(0.0, f64::max), "{sched}: {y:?}");
+            assert!(!(flat[i] && flat[i - 1]), "{sched}: went on after two flat tries: {y:?}");
+        }
+        if y.len() < 4 {
+            assert!(flat[y.len() - 1] && flat[y.len() - 2], "{sched}: stopped while rising: {y:?}");
         }
         let peaks: Vec<f64> = runs.iter().filter(|x| x["peak"] == true).map(|x| x["weighted_rays_per_s"].as_f64().unwrap()).collect();
         assert_eq!(peaks.len(), 1, "{sched}");

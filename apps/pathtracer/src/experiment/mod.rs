@@ -19,6 +19,7 @@
 //! stand_in = ["wgpu"]                    # simulated devices running the host kernels
 //! clients = 1                            # image requests per run
 //! peak_clients = [1, 2, 4]               # or: raise clients until throughput stops rising
+//!                                        #   (under 5% above the best, twice in a row)
 //! series_bin = 1.0                       # record throughput over time in bins of this many s
 //! master = "D"                           # the node whose disk holds the scene (fig9)
 //! window_s = 10                          # slave-to-slave share over transfers begun this early
@@ -184,8 +185,9 @@ pub struct RunResult {
     /// With `stream`: traced rays per second after the warm-up, and frames composed.
     pub steady_rays_per_s: f64,
     pub frames_completed: u64,
-    /// Whether the peak search saw throughput stop rising (less than 5% more) before it ran
-    /// out of client counts to try; meaningful on a point's peak run.
+    /// Whether the peak search saw throughput stop rising (less than 5% above the best, at two
+    /// client counts in a row) before it ran out of client counts to try; meaningful on a
+    /// point's peak run.
     pub peak_reached: bool,
     pub samples_requested: u64,
     pub samples_accumulated: u64,
@@ -410,6 +412,7 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
                 let tries: Vec<u32> = if spec.peak_clients.is_empty() { vec![spec.clients] } else { spec.peak_clients.clone() };
                 let mut best: Option<(usize, f64)> = None;
                 let mut reached = false;
+                let mut flat = 0;
                 for clients in tries {
                     let base = point.cluster.as_ref().unwrap_or(&cluster);
                     let mut opts = RunOptions { clock, scheduler: sched.clone(), stand_in: spec.stand_in.clone(), ..RunOptions::default() };
@@ -479,17 +482,24 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
                     progress(&run);
                     let y = run.weighted_rays_per_s;
                     results.runs.push(run);
+                    // Throughput stopped rising: less than 5% above the best so far, at two
+                    // client counts in a row (one seed's noise, ±10% here, would otherwise end
+                    // the search below the peak). The best run so far is the peak.
                     match best {
-                        // Throughput stopped rising (less than 5% above the best so far): the
-                        // best so far is the peak.
                         Some((_, b)) if y < b * 1.05 => {
                             if y > b {
                                 best = Some((results.runs.len() - 1, y));
                             }
-                            reached = true;
-                            break;
+                            flat += 1;
+                            if flat == 2 {
+                                reached = true;
+                                break;
+                            }
                         }
-                        _ => best = Some((results.runs.len() - 1, y)),
+                        _ => {
+                            best = Some((results.runs.len() - 1, y));
+                            flat = 0;
+                        }
                     }
                 }
                 if let Some((i, _)) = best {
