@@ -113,5 +113,5 @@ pub use runtime::{ClockKind, Fault, RunError, RunOptions, RunOutcome, Runtime};
 pub use schedule::{Schedule, Violation};
 pub use spec::{ClusterSpec, SpecError};
 pub use timeline::{Interval, Timeline};
-pub use timing::{CHANNEL_BOUND, ChannelParams, ExecParams, TimingModel};
+pub use timing::{CHANNEL_BOUND, ChannelParams, EXEC_BOUND, ExecParams, TimingModel};
 pub use units::{Bytes, BytesPerSec, Seconds};

@@ -517,6 +517,17 @@ fn gmb_places_the_chosen_job_where_it_finishes_first() {
 }
 
 #[test]
+fn gmb_leaves_a_job_queued_for_a_busy_device_that_finishes_it_first() {
+    let gmb = |horizon: f64| Box::new(Gmb::new(GmbConfig { horizon: Seconds(horizon), batch: 0.0, ..GmbConfig::default() }));
+    // The GPU is planned 0.1 s ahead, past the 0.05 s window, and still finishes the job by
+    // about 0.12 s where the free CPU needs 1 s: the CPU stays idle and the job waits.
+    assert_eq!(plan_cpu_and_gpu_with(gmb(0.05), 0.1), None);
+    assert_eq!(plan_cpu_and_gpu_with(gmb(0.5), 0.1).map(|p| p.0).as_deref(), Some("gpu"));
+    // Busy for 5 s, the GPU would finish later than the CPU: the CPU takes it now.
+    assert_eq!(plan_cpu_and_gpu_with(gmb(0.05), 5.0).map(|p| p.0).as_deref(), Some("cpu"));
+}
+
+#[test]
 fn heft_waits_for_the_device_that_finishes_first_when_it_is_past_the_horizon() {
     // The GPU is planned 0.1 s ahead, past HEFT's 0.05 s window, and still finishes the job
     // by about 0.12 s where the free CPU needs 1 s: the job waits for a later round.

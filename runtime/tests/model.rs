@@ -44,6 +44,42 @@ fn a_spike_barely_moves_the_fit_and_the_error_reports_it() {
 }
 
 #[test]
+fn small_setup_bound_jobs_leave_the_per_byte_cost_at_its_prior() {
+    // The first jobs are all small: their times are the setup and noise, here slightly
+    // falling with size. A free fit makes the per-byte cost nothing, and a job a million
+    // times larger would be planned at the setup alone.
+    let (dcg, kinds) = two_classes();
+    let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
+    let a = dcg.class_id("class-a").unwrap();
+    for i in 0..40u64 {
+        let size = 1_000 + 1_000 * (i % 8);
+        model.observe_exec(a, KindId(0), &[Bytes(size)], Seconds(1.2e-3 - 1e-6 * (i % 8) as f64));
+    }
+    let big = Bytes(400_000_000);
+    let p = model.exec_time(a, KindId(0), &[big]);
+    let prior = kinds[0].cost.time(&[big]);
+    assert!(p.0 > 0.5 * prior.0, "planned {p:?} for 400 MB, the prior says {prior:?}");
+    // The setup, which the samples do show, is learned.
+    let small = model.exec_time(a, KindId(0), &[Bytes(1_000)]);
+    assert!((small.0 / 1.2e-3 - 1.0).abs() < 0.05, "{small:?}");
+}
+
+#[test]
+fn refits_stay_within_the_exec_bound_of_the_prior() {
+    let (dcg, kinds) = two_classes();
+    let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
+    let a = dcg.class_id("class-a").unwrap();
+    // Measured 1000x slower than the prior, sizes spread enough to fit both terms.
+    for i in 0..40u64 {
+        let size = Bytes(100_000 + 100_000 * (i % 8));
+        model.observe_exec(a, KindId(0), &[size], kinds[0].cost.time(&[size]) * 1000.0);
+    }
+    let size = Bytes(500_000);
+    let ratio = model.exec_time(a, KindId(0), &[size]).0 / kinds[0].cost.time(&[size]).0;
+    assert!((ratio / EXEC_BOUND - 1.0).abs() < 1e-6, "{ratio}");
+}
+
+#[test]
 fn after_a_spike_gmb_still_balances_two_equal_devices() {
     let (dcg, kinds) = two_classes();
     let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());

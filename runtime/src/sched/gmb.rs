@@ -501,9 +501,12 @@ fn group_bound(ctx: &PlanCtx<'_>, groups: &mut Groups, bounds: &Bounds, gi: usiz
 impl Gmb {
     /// The device that finishes group `gi` first (finish-time placement), `d` unless another
     /// one, on any node, is sooner by more than float noise: judged first by each place's
-    /// earliest-free device in the window, the inputs' load-blind arrival in its memory
+    /// earliest-free device, the inputs' load-blind arrival in its memory
     /// (exact where they are there already) and its exec time there; they are then routed
-    /// exactly, best bound first, and must still beat `d`'s exact finish, `d_finish`. Places
+    /// exactly, best bound first, and must still beat `d`'s exact finish, `d_finish`. A device
+    /// planned past the window competes too: if it wins, the result is `None` and the job
+    /// waits for a later round (a device must not take work a busy one would finish first;
+    /// HEFT's rule, BASELINES.md). Places
     /// whose memory cannot hold or admit the job, or that an anchored input keeps it out of,
     /// do not count. A source job also waits for its node's planned work (see below).
     #[allow(clippy::too_many_arguments)]
@@ -517,8 +520,8 @@ impl Gmb {
         d: DevId,
         d_finish: Seconds,
         limit: Seconds,
-        exhausted: &[bool],
-    ) -> DevId {
+        failed: &[bool],
+    ) -> Option<DevId> {
         let (kind, rep, after, need) = {
             let g = &groups.list[gi];
             (g.kind, g.members[0], g.after, g.need)
@@ -542,9 +545,8 @@ impl Gmb {
         // repeat that failure for as long as `d` stays first.
         let mut cands: Vec<(Seconds, DevId, MemId, Seconds, Seconds)> = Vec::new();
         for (p, (m, class, devs)) in places.list.iter().enumerate() {
-            let Some((free, o)) = devs.iter().filter(|&&o| o != d && !exhausted[o.index()]).map(|&o| (ctx.device_free(o), o)).min() else { continue };
-            if free >= limit
-                || free.max(after) >= d_finish
+            let Some((free, o)) = devs.iter().filter(|&&o| o != d && !failed[o.index()]).map(|&o| (ctx.device_free(o), o)).min() else { continue };
+            if free.max(after) >= d_finish
                 || !ctx.can_run(kind, o)
                 || need > ctx.dcg.memory(*m).capacity
                 || !anchors_allow(ctx, groups, gi, *m)
@@ -576,7 +578,10 @@ impl Gmb {
                 }
             }
         }
-        best.1
+        // The device that finishes it first is planned past the window: the job waits for a
+        // later round rather than taking a worse finish now (the issue's "a device that
+        // cannot finish a job sooner than an already-busy one stays idle").
+        (best.1 == d || ctx.device_free(best.1) < limit).then_some(best.1)
     }
 
     /// Scores group `gi` on device `d` with its inputs there at `arrival`, keeping the better
@@ -672,8 +677,15 @@ impl Gmb {
                 return Err(PlaceError::Unplaceable { job: j, kind, why });
             }
         }
+        // `exhausted`: no work this round can start on the device within the window (it is
+        // not offered work again until something changes); `failed`: a placement on it failed
+        // this round, so the finish guard does not offer it either.
         let mut exhausted = vec![false; ndev];
-        let mut deferred: Vec<(DevId, JobId)> = Vec::new();
+        let mut failed = vec![false; ndev];
+        // Whether a job was left queued for a busy device that finishes it first: a round is
+        // then not empty for want of work, and nothing is forced onto worse devices.
+        let mut waited = false;
+        let mut deferred: Vec<(DevId, usize, JobId, Seconds)> = Vec::new();
         let mut small: Vec<Small> = Vec::new();
         // Per device visit, kept to save allocations: the groups to route and the batch
         // rule's worth.
@@ -825,7 +837,7 @@ impl Gmb {
             // nothing else planned, and a later round may find it a better job or place.
             // If a round would place nothing at all, each device's such job is placed at its end.
             if let Some(b) = best.filter(|b| !b.aged && b.start >= limit) {
-                deferred.push((d, groups.list[b.group].members[0]));
+                deferred.push((d, b.group, groups.list[b.group].members[0], b.start));
             }
             let best = best.filter(|b| b.aged || b.start < limit).map(|b| (b.aged, b.start, b.ratio, b.group));
             let Some((aged_pick, start, _, gi)) = best else {
@@ -854,7 +866,17 @@ impl Gmb {
                 } else {
                     (start, limit)
                 };
-                self.finishes_first(ctx, &mut groups, bounds, places, gi, d, start + exec, window, &exhausted)
+                match self.finishes_first(ctx, &mut groups, bounds, places, gi, d, start + exec, window, &failed) {
+                    Some(t) => t,
+                    None => {
+                        waited = true;
+                        // It stays queued for a later round; the group's next member, which
+                        // may be small enough for this device, is considered in its place.
+                        groups.list[gi].members.remove(0);
+                        groups.new_first(ctx, gi);
+                        continue;
+                    }
+                }
             } else {
                 d
             };
@@ -864,6 +886,7 @@ impl Gmb {
                 Err(PlaceError::Unreachable { .. }) => {
                     // Room or path vanished since the estimate: try this device again later.
                     exhausted[target.index()] = true;
+                    failed[target.index()] = true;
                     continue;
                 }
                 Err(e) => return Err(e),
@@ -891,12 +914,20 @@ impl Gmb {
                 exhausted.iter_mut().for_each(|e| *e = false);
             }
         }
-        if ctx.placed.is_empty() {
-            for (d, j) in deferred {
-                if ctx.jobs.get(j).state != crate::job::JobState::Queued {
+        if ctx.placed.is_empty() && !waited {
+            for (d, gi, j, start) in deferred {
+                if ctx.jobs.get(j).state != crate::job::JobState::Queued || groups.list[gi].members.first() != Some(&j) {
                     continue;
                 }
-                match ctx.place(j, d, self.cfg.route) {
+                // On the device that finishes it first, past the window as it must be.
+                let target = if self.cfg.finish_guard {
+                    let class = ctx.dcg.compute(d).class;
+                    let exec = groups.list[gi].exec.get_or(class.0 as usize, || ctx.exec_time(j, class)).0;
+                    self.finishes_first(ctx, &mut groups, bounds, places, gi, d, start + exec, Seconds(f64::INFINITY), &failed).unwrap_or(d)
+                } else {
+                    d
+                };
+                match ctx.place(j, target, self.cfg.route) {
                     Ok(_) | Err(PlaceError::Unreachable { .. }) => {}
                     Err(e) => return Err(e),
                 }

@@ -194,6 +194,12 @@ impl BlockCost {
 /// How far online refits may move a channel's latency or bandwidth from the spec's.
 pub const CHANNEL_BOUND: f64 = 4.0;
 
+/// How far online refits may move an exec constant from its prior (the spec's, or
+/// calibration's): wider than [`CHANNEL_BOUND`], since a class's real speed is known less
+/// well than a link's rate, and how one device differs from its class is kept apart (its
+/// device factor).
+pub const EXEC_BOUND: f64 = 16.0;
+
 const KEEP_SAMPLES: usize = 128;
 const REFIT_EVERY: usize = 4;
 const KEEP_ERRORS: usize = 4096;
@@ -232,20 +238,57 @@ impl<P: Clone> Learned<P> {
 
 /// Refits `coef` from samples; where they cannot determine every constant, the prior is
 /// scaled by the median ratio measured/predicted instead.
-fn refit(samples: &VecDeque<Sample>, prior: &[f64]) -> Vec<f64> {
-    let v: Vec<Sample> = samples.iter().cloned().collect();
-    if let Some(c) = fit::robust_fit(&v, prior.len() - 1)
+fn refit(v: &[Sample], prior: &[f64]) -> Vec<f64> {
+    if let Some(c) = fit::robust_fit(v, prior.len() - 1)
         && c.iter().all(|x| x.is_finite())
         && fit::predict(&c, &v[0].x.iter().map(|_| 0.0).collect::<Vec<_>>()) >= 0.0
     {
         // A fit that explains the data worse than the scaled prior is not taken.
-        let scaled = scale_prior(&v, prior);
-        if median_rel_err(&v, &c) <= median_rel_err(&v, &scaled) * 1.05 {
+        let scaled = scale_prior(v, prior);
+        if median_rel_err(v, &c) <= median_rel_err(v, &scaled) * 1.05 {
             return c;
         }
         return scaled;
     }
-    scale_prior(&v, prior)
+    scale_prior(v, prior)
+}
+
+/// Refits an exec model's coefficients (over [`Terms::features`]) within what the samples
+/// support. A term the prior lacks stays out. A term whose feature does not vary by 2× over
+/// the samples, or whose share of the time is lost in the setup (under a quarter of it at
+/// the largest sample, by the prior), keeps its prior value: it cannot be told apart from
+/// the setup there, and a fit would trade one for the other. (Before, the first CPU
+/// intersect jobs, all small, fitted a per-ray cost of nearly zero, and a 403 MB queue was
+/// planned at 0.6 ms on a CPU thread that then took 8.4 s over it.) Every constant stays
+/// within [`EXEC_BOUND`] of its prior either way.
+fn refit_exec(samples: &VecDeque<Sample>, prior: &[f64]) -> Vec<f64> {
+    let v: Vec<Sample> = samples.iter().cloned().collect();
+    let n = prior.len() - 1;
+    let free: Vec<usize> = (0..n)
+        .filter(|&i| {
+            let (lo, hi) = v.iter().map(|s| s.x[i]).fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
+            prior[i + 1] > 0.0 && hi >= 2.0 * lo && hi * prior[i + 1] >= 0.25 * prior[0]
+        })
+        .collect();
+    let fixed = |s: &Sample| (0..n).filter(|i| !free.contains(i)).map(|i| prior[i + 1] * s.x[i]).sum::<f64>();
+    let reduced: Vec<Sample> = v.iter().map(|s| Sample { x: free.iter().map(|&i| s.x[i]).collect(), y: s.y - fixed(s) }).collect();
+    let mut c = prior.to_vec();
+    if free.is_empty() {
+        c = scale_prior(&v, prior);
+    } else {
+        let reduced_prior: Vec<f64> = std::iter::once(prior[0]).chain(free.iter().map(|&i| prior[i + 1])).collect();
+        let k = refit(&reduced, &reduced_prior);
+        c[0] = k[0];
+        for (j, &i) in free.iter().enumerate() {
+            c[i + 1] = k[j + 1];
+        }
+    }
+    for (ci, &p) in c.iter_mut().zip(prior) {
+        if p > 0.0 {
+            *ci = ci.clamp(p / EXEC_BOUND, p * EXEC_BOUND);
+        }
+    }
+    c
 }
 
 fn scale_prior(v: &[Sample], prior: &[f64]) -> Vec<f64> {
@@ -426,7 +469,7 @@ impl TimingModel {
         // The refit keeps the terms its prior has: the spec (or calibration) chose them.
         let terms = Terms::of(&l.prior);
         if l.push(Sample { x: terms.features(&x), y: actual.0 }) {
-            let c = refit(&l.samples, &l.prior.coef(dims, terms));
+            let c = refit_exec(&l.samples, &l.prior.coef(dims, terms));
             l.current = ExecParams::from_coef(&c, dims);
         }
     }
@@ -452,7 +495,7 @@ impl TimingModel {
             let (lo, hi) = sizes.fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
             let identifiable = hi >= 2.0 * lo && hi / bw0 >= 0.25 * lat0;
             let v: Vec<Sample> = l.samples.iter().cloned().collect();
-            let k = if identifiable { refit(&l.samples, &prior) } else { scale_prior(&v, &prior) };
+            let k = if identifiable { refit(&v, &prior) } else { scale_prior(&v, &prior) };
             let bw = if k[1] > 0.0 { 1.0 / k[1] } else { bw0 };
             let fitted = ChannelParams {
                 latency: Seconds(k[0].clamp(lat0 / CHANNEL_BOUND, lat0 * CHANNEL_BOUND)),
