@@ -2,7 +2,8 @@
 //! processed exactly once, kernels respected, starvation resolved by aging, oversized jobs
 //! refused.
 
-use kairos_runtime::sched::{Gmb, GmbConfig, Heft, PlanCtx, Scheduler};
+use kairos_runtime::route::RoutePolicy;
+use kairos_runtime::sched::{Gmb, GmbConfig, Heft, PlaceError, PlanCtx, Scheduler};
 use kairos_runtime::testing::*;
 use kairos_runtime::*;
 use proptest::prelude::*;
@@ -463,7 +464,13 @@ fn plan_cpu_and_gpu(finish_guard: bool, gpu_busy: f64) -> (String, Seconds) {
 
 /// As [`plan_cpu_and_gpu`], planned by `scheduler`: where the job went and when it ends, or
 /// `None` if this round left it queued.
-fn plan_cpu_and_gpu_with(mut scheduler: Box<dyn Scheduler>, gpu_busy: f64) -> Option<(String, Seconds)> {
+fn plan_cpu_and_gpu_with(scheduler: Box<dyn Scheduler>, gpu_busy: f64) -> Option<(String, Seconds)> {
+    plan_cpu_and_gpu_n(scheduler, gpu_busy, 1).into_iter().next().map(|(_, on, end)| (on, end))
+}
+
+/// As [`plan_cpu_and_gpu_with`], with `n` such jobs queued, each with its own 10 MB queue, in
+/// the order of their priority: the planned ones as (index, device, end).
+fn plan_cpu_and_gpu_n(mut scheduler: Box<dyn Scheduler>, gpu_busy: f64, n: usize) -> Vec<(usize, String, Seconds)> {
     let mut b = DcgBuilder::default();
     let ram = b.memory("ram", "host", Bytes(1 << 34));
     let vram = b.memory("vram", "gpu", Bytes(1 << 34));
@@ -473,7 +480,8 @@ fn plan_cpu_and_gpu_with(mut scheduler: Box<dyn Scheduler>, gpu_busy: f64) -> Op
     let dcg = b.build();
     let mut data = DataTable::default();
     let class = data.add_class(DataClass { name: "q".into(), semantics: Semantics::Movable, merge: None });
-    let q = data.add(DataInfo { name: "q".into(), class, size: Bytes(10_000_000), merge_key: 0, tag: None });
+    let qs: Vec<DataId> =
+        (0..n).map(|i| data.add(DataInfo { name: format!("q{i}"), class, size: Bytes(10_000_000), merge_key: i as u64, tag: None })).collect();
     // The GPU's earlier work takes `gpu_busy` seconds there (the titan's model below).
     let busy_bytes = ((gpu_busy - 1e-4) / 2e-9) as u64;
     let busy = data.add(DataInfo { name: "busy".into(), class, size: Bytes(busy_bytes), merge_key: 0, tag: None });
@@ -490,7 +498,9 @@ fn plan_cpu_and_gpu_with(mut scheduler: Box<dyn Scheduler>, gpu_busy: f64) -> Op
     model.set_exec(core, KindId(0), ExecParams::linear(Seconds(1e-4), vec![1e-7]));
     model.set_exec(titan, KindId(0), ExecParams::linear(Seconds(1e-4), vec![2e-9]));
     let mut sched = Schedule::new(&dcg);
-    sched.place_initial(ram, q, data.size(q), false, Seconds::ZERO).unwrap();
+    for &q in &qs {
+        sched.place_initial(ram, q, data.size(q), false, Seconds::ZERO).unwrap();
+    }
     sched.place_initial(vram, busy, data.size(busy), false, Seconds::ZERO).unwrap();
     let mut jobs = kairos_runtime::job::JobTable::default();
     let warm = jobs.submit(JobSpec { kind: KindId(0), inputs: vec![busy], ..Default::default() }, None, false, Seconds::ZERO);
@@ -499,11 +509,14 @@ fn plan_cpu_and_gpu_with(mut scheduler: Box<dyn Scheduler>, gpu_busy: f64) -> Op
         let mut ctx = PlanCtx::new(Seconds::ZERO, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
         ctx.place(warm, DevId(1), kairos_runtime::route::RoutePolicy::Sdc).unwrap();
     }
-    let j = jobs.submit(JobSpec { kind: KindId(0), inputs: vec![q], ..Default::default() }, None, false, Seconds::ZERO);
+    let js: Vec<JobId> =
+        qs.iter().map(|&q| jobs.submit(JobSpec { kind: KindId(0), inputs: vec![q], ..Default::default() }, None, false, Seconds::ZERO)).collect();
     let mut ctx = PlanCtx::new(Seconds::ZERO, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
     scheduler.plan(&mut ctx).unwrap();
-    let e = sched.execs.iter().find(|e| e.jobs[0] == j)?;
-    Some((dcg.compute(e.device).name.clone(), e.at.end))
+    js.iter()
+        .enumerate()
+        .filter_map(|(i, &j)| sched.execs.iter().find(|e| e.jobs[0] == j).map(|e| (i, dcg.compute(e.device).name.clone(), e.at.end)))
+        .collect()
 }
 
 #[test]
@@ -525,6 +538,20 @@ fn gmb_leaves_a_job_queued_for_a_busy_device_that_finishes_it_first() {
     assert_eq!(plan_cpu_and_gpu_with(gmb(0.5), 0.1).map(|p| p.0).as_deref(), Some("gpu"));
     // Busy for 5 s, the GPU would finish later than the CPU: the CPU takes it now.
     assert_eq!(plan_cpu_and_gpu_with(gmb(0.05), 5.0).map(|p| p.0).as_deref(), Some("cpu"));
+}
+
+#[test]
+fn gmb_gives_a_free_cpu_the_job_that_would_wait_longer_for_the_gpu() {
+    // The GPU is planned 0.1 s ahead, past the 0.05 s window; each job takes it 0.02 s, and
+    // the free CPU 1 s. Each job left queued for the GPU is owed its time there, so once the
+    // GPU would finish the next only after the CPU could, the CPU takes that one.
+    let gmb = Box::new(Gmb::new(GmbConfig { horizon: Seconds(0.05), batch: 0.0, ..GmbConfig::default() }));
+    let placed = plan_cpu_and_gpu_n(gmb, 0.1, 60);
+    assert_eq!(placed.len(), 1, "one job for the CPU, the rest wait for the GPU: {placed:?}");
+    let (i, on, _) = &placed[0];
+    assert_eq!(on, "cpu");
+    // 0.1 s + 0.02 s for each job ahead of it (give or take its fetch) passes 1 s after ~45.
+    assert!((40..50).contains(i), "the CPU took job {i}, the first whose GPU finish is past its own");
 }
 
 #[test]
@@ -735,4 +762,44 @@ fn new_work_joins_a_planned_job_that_no_device_could_start_sooner() {
     eprintln!("12 cases: {jobs_with} jobs and {with:.4} s of makespan with the rule, {jobs_without} and {without:.4} s without");
     assert!(jobs_with < jobs_without, "jobs run: {jobs_with} with the rule, {jobs_without} without");
     assert!(with < without * 0.95, "makespans in all: {with:.4} s with the rule, {without:.4} s without");
+}
+
+/// Found by HEFT at 128 streaming clients: a route cached before the job's resident input was
+/// pinned planned to make room by evicting that input.
+#[test]
+fn a_cached_route_does_not_evict_the_input_the_job_pins() {
+    let mut b = DcgBuilder::default();
+    let (a_size, c_size, q_size) = (1_000_000u64, 100u64, 1_000_000u64);
+    // Room for `q` only by evicting `a`: `c` stays.
+    let near = b.memory("near", "host", Bytes(a_size + q_size + c_size / 2));
+    let far = b.memory("far", "host", Bytes(1 << 32));
+    b.channel(far, near, Seconds(1e-3), BytesPerSec(100e6));
+    let d = b.compute("d", "cpu", "core", near);
+    let dcg = b.build();
+    let mut data = DataTable::default();
+    let class = data.add_class(DataClass { name: "b".into(), semantics: Semantics::Replicable, merge: None });
+    let add = |data: &mut DataTable, name: &str, size| data.add(DataInfo { name: name.into(), class, size: Bytes(size), merge_key: 0, tag: None });
+    let (a, c, q) = (add(&mut data, "a", a_size), add(&mut data, "c", c_size), add(&mut data, "q", q_size));
+    let kinds = vec![JobKind {
+        source: false,
+        name: "k".into(),
+        backends: vec!["cpu".into()],
+        gathers: false,
+        host: Arc::new(|_| Ok(())),
+        cost: ExecParams::linear(Seconds(1e-3), vec![1e-9, 1e-9]),
+    }];
+    let model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
+    let mut sched = Schedule::new(&dcg);
+    for (m, x, evictable) in [(near, a, true), (near, c, false), (far, q, true)] {
+        sched.place_initial(m, x, data.size(x), evictable, Seconds::ZERO).unwrap();
+    }
+    let mut jobs = kairos_runtime::job::JobTable::default();
+    let j = jobs.submit(JobSpec { kind: KindId(0), inputs: vec![a, q], ..Default::default() }, None, false, Seconds::ZERO);
+    let runnable = vec![vec![true]];
+    let mut ctx = PlanCtx::new(Seconds::ZERO, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
+    // What a scheduler asks before it places: this caches `q`'s route into `near`.
+    assert!(ctx.inputs_arrival(j, near, RoutePolicy::Direct).is_some());
+    let placed = ctx.place(j, d, RoutePolicy::Direct);
+    assert!(matches!(placed, Err(PlaceError::Unreachable { .. })), "no room for `q` beside the pinned `a`: {placed:?}");
+    sched.validate(&dcg, &|_, _| true).unwrap();
 }

@@ -37,6 +37,9 @@ fn streaming_clients_render_frame_after_frame_and_lose_no_sample() {
     assert_eq!(r.report.app["samples_requested"].as_u64().unwrap(), frames * one_frame / 2, "every frame's samples were requested");
     assert_eq!(r.report.app["samples_accumulated"], r.report.app["samples_requested"], "and every one arrived");
     assert!(r.report.makespan_s >= stream.duration, "frames were requested until the stream's end");
+    for r in [&single, &r] {
+        assert_eq!(r.report.app["rays_traced"], r.report.app["rays"], "every ray shot is traced to its end once");
+    }
     let steady = r.report.app["steady_rays_per_s"].as_f64().unwrap();
     let whole = r.report.app["rays_per_s"].as_f64().unwrap();
     assert!(steady > 0.5 * whole && steady < 2.0 * whole, "steady {steady} against the whole run's {whole}");

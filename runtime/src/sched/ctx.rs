@@ -333,8 +333,12 @@ impl<'a> PlanCtx<'a> {
         let far = Seconds(f64::MAX);
         let mut failure = None;
         self.changed = Change::default();
+        // Whether an input already here was pinned since routes into `m` were cached: they
+        // may make room by evicting it, so they are routed again.
+        let mut pinned_here = false;
         for &x in &distinct {
             if let Some(t) = self.sched.ready_in(x, m) {
+                pinned_here = true;
                 if let Some(task) = self.sched.arrival_task(x, m) {
                     deps.push(task);
                 }
@@ -343,6 +347,9 @@ impl<'a> PlanCtx<'a> {
                 }
                 ready = ready.max(t);
             } else {
+                if std::mem::take(&mut pinned_here) {
+                    self.invalidate(&[], &[], &[m], &[]);
+                }
                 let Some(route) = self.route_cached(x, m, policy) else {
                     failure = Some(PlaceError::Unreachable { job: j, data: x, memory: self.dcg.memory(m).name.clone() });
                     break;

@@ -521,6 +521,7 @@ impl Gmb {
         d_finish: Seconds,
         limit: Seconds,
         failed: &[bool],
+        owed: &mut [Seconds],
     ) -> Option<DevId> {
         let (kind, rep, after, need) = {
             let g = &groups.list[gi];
@@ -541,11 +542,15 @@ impl Gmb {
         // Candidates by their load-blind finish, a lower bound on the exact one; they are
         // routed exactly in that order until a bound cannot beat the best exact finish (the
         // bound ignores channel load, so the best by bound are often the busy routes). A
-        // device on which a placement failed this round is none: offering it again would
-        // repeat that failure for as long as `d` stays first.
+        // device on which a placement failed this round is not placed on again (that would
+        // repeat the failure for as long as `d` stays first), but while it has work planned,
+        // whose end frees room, it still finishes the job first: the job waits for it.
         let mut cands: Vec<(Seconds, DevId, MemId, Seconds, Seconds)> = Vec::new();
         for (p, (m, class, devs)) in places.list.iter().enumerate() {
-            let Some((free, o)) = devs.iter().filter(|&&o| o != d && !failed[o.index()]).map(|&o| (ctx.device_free(o), o)).min() else { continue };
+            let open = |o: DevId| !failed[o.index()] || ctx.device_free(o) > ctx.now;
+            let Some((free, o)) = devs.iter().filter(|&&o| o != d && open(o)).map(|&o| (ctx.device_free(o) + owed[o.index()], o)).min() else {
+                continue;
+            };
             if free.max(after) >= d_finish
                 || !ctx.can_run(kind, o)
                 || need > ctx.dcg.memory(*m).capacity
@@ -566,22 +571,27 @@ impl Gmb {
             }
         }
         cands.sort_by_key(|c| c.0);
-        let mut best = (d_finish - Seconds(1e-9), d);
+        let mut best = (d_finish - Seconds(1e-9), d, Seconds::ZERO);
         for &(f, o, m, exec, wait) in &cands {
             if f >= best.0 {
                 break;
             }
             if let Some((t, _, _)) = ctx.inputs_arrival(rep, m, self.cfg.route) {
-                let exact = ctx.device_free(o).max(after).max(t).max(wait) + exec;
+                let exact = (ctx.device_free(o) + owed[o.index()]).max(after).max(t).max(wait) + exec;
                 if exact < best.0 {
-                    best = (exact, o);
+                    best = (exact, o, exec);
                 }
             }
         }
-        // The device that finishes it first is planned past the window: the job waits for a
-        // later round rather than taking a worse finish now (the issue's "a device that
-        // cannot finish a job sooner than an already-busy one stays idle").
-        (best.1 == d || ctx.device_free(best.1) < limit).then_some(best.1)
+        // The device that finishes it first is planned past the window, or has no room left
+        // this round: the job waits for a later round rather than taking a worse finish now
+        // (the issue's "a device that cannot finish a job sooner than an already-busy one
+        // stays idle"), and is owed that device's time.
+        if best.1 == d || (ctx.device_free(best.1) < limit && !failed[best.1.index()]) {
+            return Some(best.1);
+        }
+        owed[best.1.index()] += best.2;
+        None
     }
 
     /// Scores group `gi` on device `d` with its inputs there at `arrival`, keeping the better
@@ -682,6 +692,10 @@ impl Gmb {
         // this round, so the finish guard does not offer it either.
         let mut exhausted = vec![false; ndev];
         let mut failed = vec![false; ndev];
+        // Work left queued this round for each busy device that finishes it first: the
+        // finish guard counts it ahead of later jobs, so when more waits for a GPU than it
+        // can run before a free CPU thread would finish a job, the thread takes that job.
+        let mut owed = vec![Seconds::ZERO; ndev];
         // Whether a job was left queued for a busy device that finishes it first: a round is
         // then not empty for want of work, and nothing is forced onto worse devices.
         let mut waited = false;
@@ -866,7 +880,7 @@ impl Gmb {
                 } else {
                     (start, limit)
                 };
-                match self.finishes_first(ctx, &mut groups, bounds, places, gi, d, start + exec, window, &failed) {
+                match self.finishes_first(ctx, &mut groups, bounds, places, gi, d, start + exec, window, &failed, &mut owed) {
                     Some(t) => t,
                     None => {
                         waited = true;
@@ -923,7 +937,8 @@ impl Gmb {
                 let target = if self.cfg.finish_guard {
                     let class = ctx.dcg.compute(d).class;
                     let exec = groups.list[gi].exec.get_or(class.0 as usize, || ctx.exec_time(j, class)).0;
-                    self.finishes_first(ctx, &mut groups, bounds, places, gi, d, start + exec, Seconds(f64::INFINITY), &failed).unwrap_or(d)
+                    self.finishes_first(ctx, &mut groups, bounds, places, gi, d, start + exec, Seconds(f64::INFINITY), &failed, &mut owed)
+                        .unwrap_or(d)
                 } else {
                     d
                 };

@@ -66,9 +66,11 @@ pub struct StreamStats {
     /// Samples requested and accumulated over every composed frame.
     pub samples_requested: u64,
     pub samples_accumulated: u64,
-    /// Rays shot (as films receive them) by every frame, and by jobs that started inside
-    /// the measurement window.
+    /// Rays shot by every frame (as films receive them); rays whose tracing ended, in every
+    /// job (each ray once: equal to `rays` once the run is over) and in jobs that started
+    /// inside the measurement window.
     pub rays: u64,
+    pub traced: u64,
     pub window_rays: u64,
 }
 
@@ -272,6 +274,21 @@ impl Shared {
         Bytes(rays_each * n * self.ray_bytes() + (n * SPLAT_BYTES + SPLATS_HEADER * self.requests.len() as u64) * self.weight())
     }
 
+    /// Counts `n` rays whose tracing ended in this job (a final hit, an escape, a blocked or
+    /// a clear shadow ray) toward the measurement window. Counted where tracing ends, not
+    /// where rays are shot (a growing backlog would count as throughput) nor where films
+    /// receive them (accumulations are merged and run in bursts).
+    pub(super) fn traced(&self, ctx: &JobCtx, n: usize) {
+        if n == 0 {
+            return;
+        }
+        let mut stats = self.stats.lock();
+        stats.traced += n as u64;
+        if self.settings.stream.is_some_and(|st| st.in_window(ctx.started.0)) {
+            stats.window_rays += n as u64;
+        }
+    }
+
     pub(super) fn emit_splats(&self, ctx: &mut JobCtx, splats: SplatSet) {
         let k = self.kinds();
         let slot = self.node_slot.get(ctx.node).copied().flatten().expect("jobs run on nodes with compute devices, which have films");
@@ -371,6 +388,7 @@ impl Shared {
             }
         }
         ctx.consume(0);
+        self.traced(ctx, splats.0.iter().map(|s| s.rays as usize).sum::<usize>() - rays.len());
         let lists = self.by_block(&rays.at_block, |_| true);
         self.emit_rays(ctx, &rays, lists);
         self.emit_splats(ctx, splats);
@@ -409,6 +427,7 @@ impl Shared {
             }
         }
         ctx.consume(1);
+        self.traced(ctx, going.iter().filter(|g| !**g).count());
         let lists = self.by_block(&q.at_block, |i| going[i]);
         self.emit_rays(ctx, &q, lists);
         self.emit_hits(ctx, q.gather(&hits));
@@ -431,6 +450,7 @@ impl Shared {
             }
         }
         ctx.consume(0);
+        self.traced(ctx, splats.0.iter().map(|s| s.rays as usize).sum::<usize>() - next.len() - shadows.len());
         let lists = self.by_block(&next.at_block, |_| true);
         self.emit_rays(ctx, &next, lists);
         let lists = self.by_block(&shadows.at_block, |_| true);
@@ -614,6 +634,7 @@ impl Shared {
             }
         }
         ctx.consume(1);
+        self.traced(ctx, going.iter().filter(|g| !**g).count());
         let lists = self.by_block(&q.at_block, |i| going[i]);
         self.emit_shadows(ctx, &q, lists);
         self.emit_splats(ctx, splats);
@@ -634,11 +655,6 @@ impl Shared {
         }
         film.finished += splats.finished;
         film.rays += splats.rays;
-        if let Some(st) = &self.settings.stream
-            && st.in_window(ctx.started.0)
-        {
-            self.stats.lock().window_rays += splats.rays;
-        }
         if let Some(p) = &self.settings.progress {
             p.fetch_add(splats.finished, std::sync::atomic::Ordering::Relaxed);
         }

@@ -483,6 +483,7 @@ pub fn render_requests(
     report.app.insert("samples_requested".into(), stats.samples_requested.into());
     report.app.insert("samples_accumulated".into(), stats.samples_accumulated.into());
     report.app.insert("rays".into(), stats.rays.into());
+    report.app.insert("rays_traced".into(), stats.traced.into());
     let per_s = |n: f64, s: f64| if s > 0.0 { n / s } else { 0.0 };
     report.app.insert("rays_per_s".into(), per_s(stats.rays as f64, report.makespan_s).into());
     report.app.insert("frames_completed".into(), stats.frames_completed.into());

@@ -73,6 +73,7 @@ impl Shared {
             }
         }
         ctx.consume(1);
+        self.traced(ctx, s.rays as usize);
         let mut set = super::kernels::SplatSet::new(self.requests.len());
         *set.of(tile.client) = s;
         self.emit_splats(ctx, set);
