@@ -803,3 +803,47 @@ fn a_cached_route_does_not_evict_the_input_the_job_pins() {
     assert!(matches!(placed, Err(PlaceError::Unreachable { .. })), "no room for `q` beside the pinned `a`: {placed:?}");
     sched.validate(&dcg, &|_, _| true).unwrap();
 }
+
+/// Found by HEFT at 2 nodes and 128 clients ("the run stalled"): where the device that
+/// finishes a job first has no room for it now, the next earliest finish takes it.
+#[test]
+fn heft_places_a_job_on_the_next_device_where_the_first_has_no_room() {
+    let mut b = DcgBuilder::default();
+    let ram = b.memory("ram", "host", Bytes(1 << 34));
+    // Room for the queue beside data that cannot be evicted, but not for its output too.
+    let vram = b.memory("vram", "gpu", Bytes(25_000_000));
+    b.channel(ram, vram, Seconds(1e-5), BytesPerSec(10e9));
+    b.compute("cpu", "cpu", "core", ram);
+    b.compute("gpu", "cpu", "titan", vram);
+    let dcg = b.build();
+    let mut data = DataTable::default();
+    let class = data.add_class(DataClass { name: "q".into(), semantics: Semantics::Movable, merge: None });
+    let q = data.add(DataInfo { name: "q".into(), class, size: Bytes(10_000_000), merge_key: 0, tag: None });
+    let held = data.add(DataInfo { name: "held".into(), class, size: Bytes(10_000_000), merge_key: 1, tag: None });
+    let kinds = vec![JobKind {
+        source: false,
+        name: "k".into(),
+        backends: vec!["cpu".into()],
+        gathers: false,
+        host: Arc::new(|_| Ok(())),
+        cost: ExecParams::linear(Seconds(1e-4), vec![1e-7]),
+    }];
+    let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
+    model.set_exec(dcg.class_id("titan").unwrap(), KindId(0), ExecParams::linear(Seconds(1e-4), vec![2e-9]));
+    let mut sched = Schedule::new(&dcg);
+    sched.place_initial(ram, q, data.size(q), false, Seconds::ZERO).unwrap();
+    sched.place_initial(vram, held, data.size(held), false, Seconds::ZERO).unwrap();
+    let mut jobs = kairos_runtime::job::JobTable::default();
+    let j = jobs.submit(
+        JobSpec { kind: KindId(0), inputs: vec![q], output_estimate: Bytes(10_000_000), ..Default::default() },
+        None,
+        false,
+        Seconds::ZERO,
+    );
+    let runnable = vec![vec![true, true]];
+    let mut ctx = PlanCtx::new(Seconds::ZERO, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
+    Heft::new(Seconds(10.0)).plan(&mut ctx).unwrap();
+    let e = sched.execs.iter().find(|e| e.jobs[0] == j).expect("the job was planned");
+    assert_eq!(dcg.compute(e.device).name, "cpu");
+    sched.validate(&dcg, &|_, _| true).unwrap();
+}

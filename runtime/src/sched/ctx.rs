@@ -321,10 +321,13 @@ impl<'a> PlanCtx<'a> {
                 distinct.push(x);
             }
         }
-        // Everything missing must fit at once, next to what is already there.
+        // Everything missing must fit at once, next to what is already there, and so must
+        // the output's room: a failure found only after the routes are committed would leave
+        // their transfers planned.
         let missing: Bytes = distinct.iter().filter(|&&x| !self.sched.residency[m.index()].contains(x)).map(|&x| self.data.size(x)).sum();
         let probe = self.sched.view(self.dcg, self.model, self.now, None);
-        if missing > Bytes::ZERO && crate::route::ChannelState::space_from(&probe, m, missing).is_none() {
+        let wanted = missing + job.output_estimate;
+        if wanted > Bytes::ZERO && crate::route::ChannelState::space_from(&probe, m, wanted).is_none() {
             return Err(PlaceError::Unreachable { job: j, data: distinct[0], memory: self.dcg.memory(m).name.clone() });
         }
         let mut deps: Vec<Task> = Vec::new();

@@ -545,18 +545,20 @@ impl Gmb {
         // device on which a placement failed this round is not placed on again (that would
         // repeat the failure for as long as `d` stays first), but while it has work planned,
         // whose end frees room, it still finishes the job first: the job waits for it.
-        let mut cands: Vec<(Seconds, DevId, MemId, Seconds, Seconds)> = Vec::new();
+        // A busy device whose memory cannot admit the job now, or take its inputs in, will
+        // when its planned work ends: it competes by its bound (it cannot be routed to yet),
+        // and if it finishes first the job waits for it ("held").
+        let mut cands: Vec<(Seconds, DevId, MemId, Seconds, Seconds, bool)> = Vec::new();
         for (p, (m, class, devs)) in places.list.iter().enumerate() {
             let open = |o: DevId| !failed[o.index()] || ctx.device_free(o) > ctx.now;
             let Some((free, o)) = devs.iter().filter(|&&o| o != d && open(o)).map(|&o| (ctx.device_free(o) + owed[o.index()], o)).min() else {
                 continue;
             };
-            if free.max(after) >= d_finish
-                || !ctx.can_run(kind, o)
-                || need > ctx.dcg.memory(*m).capacity
-                || !anchors_allow(ctx, groups, gi, *m)
-                || !ctx.admits_need(kind, need, *m)
-            {
+            if free.max(after) >= d_finish || !ctx.can_run(kind, o) || need > ctx.dcg.memory(*m).capacity || !anchors_allow(ctx, groups, gi, *m) {
+                continue;
+            }
+            let held = !ctx.admits_need(kind, need, *m);
+            if held && ctx.device_free(o) <= ctx.now {
                 continue;
             }
             let exec = groups.list[gi].exec.get_or(class.0 as usize, || ctx.exec_time(rep, *class)).0;
@@ -567,27 +569,36 @@ impl Gmb {
             let wait = waits(p);
             let f = free.max(after).max(arrival).max(wait) + exec;
             if f < d_finish {
-                cands.push((f, o, *m, exec, wait));
+                cands.push((f, o, *m, exec, wait, held));
             }
         }
         cands.sort_by_key(|c| c.0);
-        let mut best = (d_finish - Seconds(1e-9), d, Seconds::ZERO);
-        for &(f, o, m, exec, wait) in &cands {
+        let mut best = (d_finish - Seconds(1e-9), d, Seconds::ZERO, false);
+        for &(f, o, m, exec, wait, held) in &cands {
             if f >= best.0 {
                 break;
             }
-            if let Some((t, _, _)) = ctx.inputs_arrival(rep, m, self.cfg.route) {
-                let exact = (ctx.device_free(o) + owed[o.index()]).max(after).max(t).max(wait) + exec;
-                if exact < best.0 {
-                    best = (exact, o, exec);
+            if held {
+                best = (f, o, exec, true);
+                continue;
+            }
+            match ctx.inputs_arrival(rep, m, self.cfg.route) {
+                Some((t, _, _)) => {
+                    let exact = (ctx.device_free(o) + owed[o.index()]).max(after).max(t).max(wait) + exec;
+                    if exact < best.0 {
+                        best = (exact, o, exec, false);
+                    }
                 }
+                // No route in for now: no room there before its planned work ends.
+                None if ctx.device_free(o) > ctx.now => best = (f, o, exec, true),
+                None => {}
             }
         }
         // The device that finishes it first is planned past the window, or has no room left
-        // this round: the job waits for a later round rather than taking a worse finish now
+        // now: the job waits for a later round rather than taking a worse finish now
         // (the issue's "a device that cannot finish a job sooner than an already-busy one
         // stays idle"), and is owed that device's time.
-        if best.1 == d || (ctx.device_free(best.1) < limit && !failed[best.1.index()]) {
+        if best.1 == d || (ctx.device_free(best.1) < limit && !failed[best.1.index()] && !best.3) {
             return Some(best.1);
         }
         owed[best.1.index()] += best.2;
@@ -933,12 +944,15 @@ impl Gmb {
                 if ctx.jobs.get(j).state != crate::job::JobState::Queued || groups.list[gi].members.first() != Some(&j) {
                     continue;
                 }
-                // On the device that finishes it first, past the window as it must be.
+                // On the device that finishes it first, past the window as it must be; where
+                // that is a busy device with no room for it yet, it waits for it.
                 let target = if self.cfg.finish_guard {
                     let class = ctx.dcg.compute(d).class;
                     let exec = groups.list[gi].exec.get_or(class.0 as usize, || ctx.exec_time(j, class)).0;
-                    self.finishes_first(ctx, &mut groups, bounds, places, gi, d, start + exec, Seconds(f64::INFINITY), &failed, &mut owed)
-                        .unwrap_or(d)
+                    let first =
+                        self.finishes_first(ctx, &mut groups, bounds, places, gi, d, start + exec, Seconds(f64::INFINITY), &failed, &mut owed);
+                    let Some(t) = first else { continue };
+                    t
                 } else {
                     d
                 };

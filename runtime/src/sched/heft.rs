@@ -108,33 +108,34 @@ impl Scheduler for Heft {
                 break;
             }
             let kind = ctx.jobs.get(j).kind;
-            let mut best: Option<(Seconds, DevId)> = None;
             // Every device competes, busy ones included (HEFT's earliest finish is over all
             // processors): a job whose earliest finish is on a device already planned past
             // the window stays queued for a later round rather than taking a worse open one.
-            let candidates: Vec<DevId> = ctx.dcg.dev_ids().filter(|&d| ctx.can_run(kind, d) && ctx.fits(j, d)).collect();
-            for d in candidates {
+            // Where a placement fails (no room there now), the next earliest finish is tried.
+            let mut finishes: Vec<(Seconds, DevId)> = Vec::new();
+            for d in ctx.dcg.dev_ids().filter(|&d| ctx.can_run(kind, d) && ctx.fits(j, d)).collect::<Vec<_>>() {
                 let m = ctx.dcg.compute(d).memory;
                 let Some((arrival, _, _)) = ctx.inputs_arrival(j, m, RoutePolicy::Direct) else { continue };
                 let start = ctx.device_free(d).max(arrival).max(ctx.after_ready(j));
-                let finish = start + ctx.exec_time(j, ctx.dcg.compute(d).class).0;
-                if best.is_none_or(|b| finish < b.0) {
-                    best = Some((finish, d));
-                }
+                finishes.push((start + ctx.exec_time(j, ctx.dcg.compute(d).class).0, d));
             }
-            let Some((_, d)) = best else {
+            if finishes.is_empty() {
                 if !ctx.dcg.dev_ids().any(|d| ctx.can_run(kind, d) && ctx.fits(j, d)) {
                     let name = ctx.kinds[kind.index()].name.clone();
                     return Err(PlaceError::Unplaceable { job: j, kind: name, why: "no device has a kernel for it and room for its inputs".into() });
                 }
                 continue;
-            };
-            if ctx.device_free(d) >= limit {
-                continue;
             }
-            match ctx.place(j, d, RoutePolicy::Direct) {
-                Ok(_) | Err(PlaceError::Unreachable { .. }) => {}
-                Err(e) => return Err(e),
+            finishes.sort_by_key(|f| (f.0, f.1));
+            for (_, d) in finishes {
+                if ctx.device_free(d) >= limit {
+                    break;
+                }
+                match ctx.place(j, d, RoutePolicy::Direct) {
+                    Ok(_) => break,
+                    Err(PlaceError::Unreachable { .. }) => continue,
+                    Err(e) => return Err(e),
+                }
             }
         }
         Ok(())
