@@ -847,3 +847,49 @@ fn heft_places_a_job_on_the_next_device_where_the_first_has_no_room() {
     assert_eq!(dcg.compute(e.device).name, "cpu");
     sched.validate(&dcg, &|_, _| true).unwrap();
 }
+
+/// A GPU planned 0.1 s ahead whose memory is full of its queued work (data that cannot be
+/// evicted, only consumed), and a free CPU thread 50× slower: the job GMB chose for the CPU
+/// waits for the GPU, which finishes it first once its work is done, rather than taking the
+/// CPU for 2 s (found at 128 clients: camera-ray queues of 0.3–1.2 GB on CPU threads).
+#[test]
+fn gmb_waits_for_a_busy_gpu_that_has_no_room_for_the_job_yet() {
+    let mut b = DcgBuilder::default();
+    let ram = b.memory("ram", "host", Bytes(1 << 34));
+    let vram = b.memory("vram", "gpu", Bytes(25_000_000));
+    b.channel(ram, vram, Seconds(1e-5), BytesPerSec(10e9));
+    b.compute("cpu", "cpu", "core", ram);
+    b.compute("gpu", "cpu", "titan", vram);
+    let dcg = b.build();
+    let mut data = DataTable::default();
+    let class = data.add_class(DataClass { name: "q".into(), semantics: Semantics::Movable, merge: None });
+    let q = data.add(DataInfo { name: "q".into(), class, size: Bytes(20_000_000), merge_key: 0, tag: None });
+    let busy = data.add(DataInfo { name: "busy".into(), class, size: Bytes(10_000_000), merge_key: 1, tag: None });
+    let kinds = vec![JobKind {
+        source: false,
+        name: "k".into(),
+        backends: vec!["cpu".into()],
+        gathers: false,
+        host: Arc::new(|_| Ok(())),
+        cost: ExecParams::linear(Seconds(1e-4), vec![1e-7]),
+    }];
+    let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
+    // 10 MB of earlier work keeps the GPU 0.1 s.
+    model.set_exec(dcg.class_id("titan").unwrap(), KindId(0), ExecParams::linear(Seconds(0.0), vec![1e-8]));
+    let mut sched = Schedule::new(&dcg);
+    sched.place_initial(ram, q, data.size(q), false, Seconds::ZERO).unwrap();
+    sched.place_initial(vram, busy, data.size(busy), false, Seconds::ZERO).unwrap();
+    let mut jobs = kairos_runtime::job::JobTable::default();
+    let warm = jobs.submit(JobSpec { kind: KindId(0), inputs: vec![busy], ..Default::default() }, None, false, Seconds::ZERO);
+    let runnable = vec![vec![true, true]];
+    {
+        let mut ctx = PlanCtx::new(Seconds::ZERO, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
+        ctx.place(warm, DevId(1), kairos_runtime::route::RoutePolicy::Sdc).unwrap();
+    }
+    let j = jobs.submit(JobSpec { kind: KindId(0), inputs: vec![q], ..Default::default() }, None, false, Seconds::ZERO);
+    let mut ctx = PlanCtx::new(Seconds::ZERO, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
+    Gmb::new(GmbConfig { horizon: Seconds(0.5), batch: 0.0, ..GmbConfig::default() }).plan(&mut ctx).unwrap();
+    let on = sched.execs.iter().find(|e| e.jobs[0] == j).map(|e| dcg.compute(e.device).name.clone());
+    assert_eq!(on, None, "the job waits for the GPU");
+    sched.validate(&dcg, &|_, _| true).unwrap();
+}
