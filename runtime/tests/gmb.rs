@@ -454,6 +454,32 @@ fn anchored_blocks_stay_and_only_gathering_jobs_move_them() {
     }
 }
 
+/// A CPU thread on `ram` beside a GPU on `vram` (`vram` bytes) behind PCIe, one kind of
+/// job over one input at 0.1 ms + 100 ns a byte on the CPU and `gpu` on the GPU, and a data
+/// class of movable queues.
+fn cpu_beside_gpu(vram: u64, gpu: ExecParams) -> (Dcg, DataTable, DataClassId, Vec<JobKind>, TimingModel) {
+    let mut b = DcgBuilder::default();
+    let ram = b.memory("ram", "host", Bytes(1 << 34));
+    let vram = b.memory("vram", "gpu", Bytes(vram));
+    b.channel(ram, vram, Seconds(1e-5), BytesPerSec(10e9));
+    b.compute("cpu", "cpu", "core", ram);
+    b.compute("gpu", "cpu", "titan", vram);
+    let dcg = b.build();
+    let mut data = DataTable::default();
+    let class = data.add_class(DataClass { name: "q".into(), semantics: Semantics::Movable, merge: None });
+    let kinds = vec![JobKind {
+        source: false,
+        name: "k".into(),
+        backends: vec!["cpu".into()],
+        gathers: false,
+        host: Arc::new(|_| Ok(())),
+        cost: ExecParams::linear(Seconds(1e-4), vec![1e-7]),
+    }];
+    let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
+    model.set_exec(dcg.class_id("titan").unwrap(), KindId(0), gpu);
+    (dcg, data, class, kinds, model)
+}
+
 /// A slow CPU thread free now and a GPU (50× faster, behind PCIe) busy for a while: the job
 /// GMB chooses for the CPU runs on the GPU, which finishes it first; GMB as the paper writes
 /// it (`finish_guard` off) gives it to the first free device.
@@ -471,32 +497,13 @@ fn plan_cpu_and_gpu_with(scheduler: Box<dyn Scheduler>, gpu_busy: f64) -> Option
 /// As [`plan_cpu_and_gpu_with`], with `n` such jobs queued, each with its own 10 MB queue, in
 /// the order of their priority: the planned ones as (index, device, end).
 fn plan_cpu_and_gpu_n(mut scheduler: Box<dyn Scheduler>, gpu_busy: f64, n: usize) -> Vec<(usize, String, Seconds)> {
-    let mut b = DcgBuilder::default();
-    let ram = b.memory("ram", "host", Bytes(1 << 34));
-    let vram = b.memory("vram", "gpu", Bytes(1 << 34));
-    b.channel(ram, vram, Seconds(1e-5), BytesPerSec(10e9));
-    b.compute("cpu", "cpu", "core", ram);
-    b.compute("gpu", "cpu", "titan", vram);
-    let dcg = b.build();
-    let mut data = DataTable::default();
-    let class = data.add_class(DataClass { name: "q".into(), semantics: Semantics::Movable, merge: None });
+    let (dcg, mut data, class, kinds, model) = cpu_beside_gpu(1 << 34, ExecParams::linear(Seconds(1e-4), vec![2e-9]));
+    let (ram, vram) = (MemId(0), MemId(1));
     let qs: Vec<DataId> =
         (0..n).map(|i| data.add(DataInfo { name: format!("q{i}"), class, size: Bytes(10_000_000), merge_key: i as u64, tag: None })).collect();
-    // The GPU's earlier work takes `gpu_busy` seconds there (the titan's model below).
+    // The GPU's earlier work takes `gpu_busy` seconds there (the titan's model above).
     let busy_bytes = ((gpu_busy - 1e-4) / 2e-9) as u64;
     let busy = data.add(DataInfo { name: "busy".into(), class, size: Bytes(busy_bytes), merge_key: 0, tag: None });
-    let kinds = vec![JobKind {
-        source: false,
-        name: "k".into(),
-        backends: vec!["cpu".into()],
-        gathers: false,
-        host: Arc::new(|_| Ok(())),
-        cost: ExecParams::linear(Seconds(1e-4), vec![1e-7]),
-    }];
-    let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
-    let (core, titan) = (dcg.class_id("core").unwrap(), dcg.class_id("titan").unwrap());
-    model.set_exec(core, KindId(0), ExecParams::linear(Seconds(1e-4), vec![1e-7]));
-    model.set_exec(titan, KindId(0), ExecParams::linear(Seconds(1e-4), vec![2e-9]));
     let mut sched = Schedule::new(&dcg);
     for &q in &qs {
         sched.place_initial(ram, q, data.size(q), false, Seconds::ZERO).unwrap();
@@ -808,28 +815,11 @@ fn a_cached_route_does_not_evict_the_input_the_job_pins() {
 /// finishes a job first has no room for it now, the next earliest finish takes it.
 #[test]
 fn heft_places_a_job_on_the_next_device_where_the_first_has_no_room() {
-    let mut b = DcgBuilder::default();
-    let ram = b.memory("ram", "host", Bytes(1 << 34));
     // Room for the queue beside data that cannot be evicted, but not for its output too.
-    let vram = b.memory("vram", "gpu", Bytes(25_000_000));
-    b.channel(ram, vram, Seconds(1e-5), BytesPerSec(10e9));
-    b.compute("cpu", "cpu", "core", ram);
-    b.compute("gpu", "cpu", "titan", vram);
-    let dcg = b.build();
-    let mut data = DataTable::default();
-    let class = data.add_class(DataClass { name: "q".into(), semantics: Semantics::Movable, merge: None });
+    let (dcg, mut data, class, kinds, model) = cpu_beside_gpu(25_000_000, ExecParams::linear(Seconds(1e-4), vec![2e-9]));
+    let (ram, vram) = (MemId(0), MemId(1));
     let q = data.add(DataInfo { name: "q".into(), class, size: Bytes(10_000_000), merge_key: 0, tag: None });
     let held = data.add(DataInfo { name: "held".into(), class, size: Bytes(10_000_000), merge_key: 1, tag: None });
-    let kinds = vec![JobKind {
-        source: false,
-        name: "k".into(),
-        backends: vec!["cpu".into()],
-        gathers: false,
-        host: Arc::new(|_| Ok(())),
-        cost: ExecParams::linear(Seconds(1e-4), vec![1e-7]),
-    }];
-    let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
-    model.set_exec(dcg.class_id("titan").unwrap(), KindId(0), ExecParams::linear(Seconds(1e-4), vec![2e-9]));
     let mut sched = Schedule::new(&dcg);
     sched.place_initial(ram, q, data.size(q), false, Seconds::ZERO).unwrap();
     sched.place_initial(vram, held, data.size(held), false, Seconds::ZERO).unwrap();
@@ -854,28 +844,11 @@ fn heft_places_a_job_on_the_next_device_where_the_first_has_no_room() {
 /// CPU for 2 s (found at 128 clients: camera-ray queues of 0.3–1.2 GB on CPU threads).
 #[test]
 fn gmb_waits_for_a_busy_gpu_that_has_no_room_for_the_job_yet() {
-    let mut b = DcgBuilder::default();
-    let ram = b.memory("ram", "host", Bytes(1 << 34));
-    let vram = b.memory("vram", "gpu", Bytes(25_000_000));
-    b.channel(ram, vram, Seconds(1e-5), BytesPerSec(10e9));
-    b.compute("cpu", "cpu", "core", ram);
-    b.compute("gpu", "cpu", "titan", vram);
-    let dcg = b.build();
-    let mut data = DataTable::default();
-    let class = data.add_class(DataClass { name: "q".into(), semantics: Semantics::Movable, merge: None });
+    // 10 MB of earlier work keeps the GPU 0.1 s.
+    let (dcg, mut data, class, kinds, model) = cpu_beside_gpu(25_000_000, ExecParams::linear(Seconds(0.0), vec![1e-8]));
+    let (ram, vram) = (MemId(0), MemId(1));
     let q = data.add(DataInfo { name: "q".into(), class, size: Bytes(20_000_000), merge_key: 0, tag: None });
     let busy = data.add(DataInfo { name: "busy".into(), class, size: Bytes(10_000_000), merge_key: 1, tag: None });
-    let kinds = vec![JobKind {
-        source: false,
-        name: "k".into(),
-        backends: vec!["cpu".into()],
-        gathers: false,
-        host: Arc::new(|_| Ok(())),
-        cost: ExecParams::linear(Seconds(1e-4), vec![1e-7]),
-    }];
-    let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
-    // 10 MB of earlier work keeps the GPU 0.1 s.
-    model.set_exec(dcg.class_id("titan").unwrap(), KindId(0), ExecParams::linear(Seconds(0.0), vec![1e-8]));
     let mut sched = Schedule::new(&dcg);
     sched.place_initial(ram, q, data.size(q), false, Seconds::ZERO).unwrap();
     sched.place_initial(vram, busy, data.size(busy), false, Seconds::ZERO).unwrap();
