@@ -113,16 +113,19 @@ pub struct RenderArgs {
     /// kernels as stand-ins, so a simulated cluster's GPUs take work before their kernels exist.
     #[arg(long, value_delimiter = ',')]
     pub stand_in: Vec<String>,
-    /// Closed-loop clients for this many seconds of the run's clock: each client asks for its
-    /// next frame (its camera turned 1° on) when the last is composed. The report's
-    /// `steady_rays_per_s` is measured after `--warmup`; images are each client's first frame.
+    /// Closed-loop clients: each client asks for its next frame (its camera turned 1° on) when
+    /// the last is composed. The report's `steady_rays_per_s` is measured over a window of
+    /// this many seconds less `--warmup`, opened at `--warmup` or, later, once as many frames as
+    /// clients have been composed (`window_start_s`); clients stream until it closes. Images
+    /// are each client's first frame.
     #[arg(long)]
     pub stream: Option<f64>,
     /// On the virtual clock, planning's measured wall time is charged times this (0: planning
     /// is free, to see a schedule's quality apart from its cost; 1: as measured here).
     #[arg(long, default_value_t = 1.0)]
     pub sched_time_scale: f64,
-    /// With `--stream`: seconds at the start left out of `steady_rays_per_s`.
+    /// With `--stream`: seconds at the start left out of `steady_rays_per_s` (at least; see
+    /// `--stream`).
     #[arg(long, requires = "stream", default_value_t = 0.0)]
     pub warmup: f64,
 }
@@ -278,8 +281,16 @@ fn sweep_experiment(file: &std::path::Path, out: &std::path::Path, registry: &ka
         match &r.error {
             Some(e) => eprintln!("{} {what} #{} clients {}: did not finish: {e} ({:.1} s wall)", r.scheduler, r.repeat, r.clients, r.wall_s),
             None => eprintln!(
-                "{} {what} #{} clients {}: makespan {:.3} s, {:.3e} weighted rays/s, {} jobs, lost {} ({:.1} s wall)",
-                r.scheduler, r.repeat, r.clients, r.makespan_s, r.weighted_rays_per_s, r.jobs_run, r.samples_lost, r.wall_s
+                "{} {what} #{} clients {}: makespan {:.3} s, {:.3e} weighted rays/s{}, {} jobs, lost {} ({:.1} s wall)",
+                r.scheduler,
+                r.repeat,
+                r.clients,
+                r.makespan_s,
+                r.weighted_rays_per_s,
+                if r.window_unsteady { " (not steady: the stream ended before a frame per client)" } else { "" },
+                r.jobs_run,
+                r.samples_lost,
+                r.wall_s
             ),
         }
     })?;
@@ -608,10 +619,11 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
     }
     if let Some(steady) = r.report.app.get("steady_rays_per_s").and_then(|v| v.as_f64()) {
         eprintln!(
-            "stream: {} frames composed; {:.3} M rays/s after the {} s warm-up ({:.3} M over the whole run)",
+            "stream: {} frames composed; {:.3} M rays/s in the window from {:.3} s{} ({:.3} M over the whole run)",
             r.report.app["frames_completed"],
             steady / 1e6,
-            a.warmup,
+            r.report.app["window_start_s"].as_f64().unwrap_or(a.warmup),
+            if r.report.app["window_steady"] == false { ", opened before a frame per client was composed: not steady" } else { "" },
             r.report.app["rays_per_s"].as_f64().unwrap_or(0.0) / 1e6
         );
     }

@@ -202,6 +202,24 @@ fn peak_load_search_stops_when_throughput_stops_rising_twice_and_marks_one_peak(
 }
 
 #[test]
+fn a_stream_too_short_for_its_clients_ends_the_peak_search_unreached() {
+    // Over before a single frame is composed: not a steady window at any client count.
+    let r = run_experiment(
+        "unsteady",
+        &virtual_spec(
+            "schedulers = [\"gmb\"]\npeak_clients = [1, 2, 4]\nstream = 0.0001\nwarmup = 0.00005\n\
+             sweep = { param = \"nodes\", node_sets = [[\"A1\"]] }\nchart = { y = \"weighted_rays_per_s\" }\n",
+        ),
+    );
+    let runs = r["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 1, "the search went on past an unsteady window: {runs:?}");
+    assert_eq!(runs[0]["window_unsteady"], true);
+    assert_eq!(runs[0]["peak"], true, "with no steady run, the unsteady one stands for the point, marked");
+    assert_eq!(runs[0]["peak_reached"], false);
+    assert_eq!(runs[0]["samples_lost"], 0);
+}
+
+#[test]
 fn stability_conditions_each_run_and_relate_to_gmb() {
     let r = run_experiment(
         "stability",

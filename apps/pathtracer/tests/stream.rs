@@ -47,3 +47,22 @@ fn streaming_clients_render_frame_after_frame_and_lose_no_sample() {
         assert_eq!(a.rgb, b.rgb, "a client's image is its first frame, the one a single render makes");
     }
 }
+
+#[test]
+fn the_window_opens_once_a_frame_per_client_is_composed() {
+    let single = run(None, 3);
+    let frame_time = single.report.makespan_s;
+    // A warm-up far shorter than a frame: the window waits for the first frames instead.
+    let early = Stream { duration: frame_time * 4.0, warmup: frame_time * 0.05 };
+    let r = run(Some(early), 3);
+    let open = r.report.app["window_start_s"].as_f64().unwrap();
+    assert_eq!(r.report.app["window_steady"], true);
+    assert!(open > 0.5 * frame_time, "the window opened at {open} s, before the first frames ({frame_time} s for all three)");
+    assert!(r.report.app["all_first_frames_s"].as_f64().is_some(), "every client had its first frame");
+    assert!(r.report.makespan_s >= open + early.window(), "clients streamed until the window closed");
+    // A stream over before the first frames are in: the window opens at its end, marked.
+    let short = Stream { duration: frame_time * 0.2, warmup: frame_time * 0.1 };
+    let r = run(Some(short), 3);
+    assert_eq!(r.report.app["window_steady"], false);
+    assert_eq!(r.report.app["window_start_s"].as_f64().unwrap(), short.duration);
+}

@@ -185,6 +185,11 @@ pub struct RunResult {
     /// With `stream`: traced rays per second after the warm-up, and frames composed.
     pub steady_rays_per_s: f64,
     pub frames_completed: u64,
+    /// With `stream`: when the window opened (`crate::render::Stream`), and whether a frame
+    /// per client had been composed by then; a window that is not steady measured the
+    /// first frames' fill, not a steady state (the stream is too short for the clients).
+    pub window_start_s: f64,
+    pub window_unsteady: bool,
     /// Whether the peak search saw throughput stop rising (less than 5% above the best, at two
     /// client counts in a row) before it ran out of client counts to try; meaningful on a
     /// point's peak run.
@@ -481,7 +486,15 @@ pub fn run(path: &Path, out: &Path, registry: &Registry, progress: &dyn Fn(&RunR
                     run.wall_s = t.elapsed().as_secs_f64();
                     progress(&run);
                     let y = run.weighted_rays_per_s;
+                    let unsteady = run.window_unsteady;
                     results.runs.push(run);
+                    // More clients would fill the window's start still longer: the search
+                    // ends, unreached, and this run is the peak only if no steady run was
+                    // had (it stays marked unsteady).
+                    if unsteady {
+                        best = best.or(Some((results.runs.len() - 1, y)));
+                        break;
+                    }
                     // Throughput stopped rising: less than 5% above the best so far, at two
                     // client counts in a row (one seed's noise, ±10% here, would otherwise end
                     // the search below the peak). The best run so far is the peak.
@@ -563,6 +576,8 @@ fn fill(run: &mut RunResult, r: &Rendered, spec: &ExperimentSpec, reference: Opt
     run.rays_per_s = r.report.app.get("rays_per_s").and_then(|v| v.as_f64()).unwrap_or(0.0);
     run.frames_completed = app("frames_completed");
     run.steady_rays_per_s = r.report.app.get("steady_rays_per_s").and_then(|v| v.as_f64()).unwrap_or(0.0);
+    run.window_start_s = r.report.app.get("window_start_s").and_then(|v| v.as_f64()).unwrap_or(0.0);
+    run.window_unsteady = r.report.app.get("window_steady").is_some_and(|v| v == false);
     let measured = if spec.stream.is_some() { run.steady_rays_per_s } else { run.rays_per_s };
     run.weighted_rays_per_s = measured * spec.ray_weight as f64;
     run.jobs_run = r.report.jobs_run;

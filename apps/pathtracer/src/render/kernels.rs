@@ -72,6 +72,28 @@ pub struct StreamStats {
     pub rays: u64,
     pub traced: u64,
     pub window_rays: u64,
+    /// Clients that have had their first frame composed, and when the last of them had it.
+    pub first_frames: usize,
+    pub all_first_frames: Option<f64>,
+    /// When the measurement window opened, and whether as many frames as clients had been
+    /// composed by then (see [`crate::render::Stream`]).
+    pub window_open: Option<(f64, bool)>,
+}
+
+impl StreamStats {
+    /// Whether a job started at `t` is inside the window, opening it at `duration` if it is
+    /// still shut then.
+    fn in_window(&mut self, st: &crate::render::Stream, t: f64) -> bool {
+        if self.window_open.is_none() && t >= st.duration {
+            self.window_open = Some((st.duration, false));
+        }
+        self.window_open.is_some_and(|(o, _)| t >= o && t < o + st.window())
+    }
+
+    /// Whether clients still request frames at `t`: until the window closes.
+    fn streaming(&self, st: &crate::render::Stream, t: f64) -> bool {
+        self.window_open.is_none_or(|(o, _)| t < o + st.window())
+    }
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -284,7 +306,7 @@ impl Shared {
         }
         let mut stats = self.stats.lock();
         stats.traced += n as u64;
-        if self.settings.stream.is_some_and(|st| st.in_window(ctx.started.0)) {
+        if self.settings.stream.is_some_and(|st| stats.in_window(&st, ctx.started.0)) {
             stats.window_rays += n as u64;
         }
     }
@@ -713,20 +735,37 @@ impl Shared {
             return Ok(());
         }
         let (c, index) = (frame.client, frame.index);
-        {
+        let streaming = {
             let mut st = self.stats.lock();
             st.frames_completed += 1;
             st.samples_requested += frame.acc.sum.len() as u64 * frame.spp as u64;
             st.samples_accumulated += frame.acc.finished;
             st.rays += frame.acc.rays;
-        }
+            let t = ctx.started.0;
+            match self.settings.stream {
+                Some(stream) => {
+                    if frame.first.is_none() {
+                        st.first_frames += 1;
+                        if st.first_frames == self.requests.len() {
+                            st.all_first_frames = Some(t);
+                        }
+                    }
+                    if st.frames_completed >= self.requests.len() as u64 && st.window_open.is_none() && t < stream.duration {
+                        st.window_open = Some((t.max(stream.warmup), true));
+                    }
+                    st.in_window(&stream, t);
+                    st.streaming(&stream, t)
+                }
+                None => false,
+            }
+        };
         if frame.first.is_none() {
             let k = 1.0 / frame.spp.max(1) as f64;
             frame.first = Some(frame.acc.sum.iter().map(|s| [(s[0] * k) as f32, (s[1] * k) as f32, (s[2] * k) as f32]).collect());
         }
         frame.clear_for(index + 1);
         ctx.replace(0, Arc::new(frame));
-        if !self.settings.stream.is_some_and(|st| ctx.started.0 < st.duration) {
+        if !streaming {
             return Ok(());
         }
         *self.closed[c as usize].lock() = 0;

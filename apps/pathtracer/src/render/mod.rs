@@ -58,9 +58,15 @@ pub struct RenderSettings {
     pub trace: bool,
 }
 
-/// Streaming clients: frames are requested for `duration` seconds of the run's clock;
-/// throughput is measured over `[warmup, duration)`, the steady state the paper's Fig. 8
-/// measures.
+/// Streaming clients: each requests its next frame when the last is composed. Throughput
+/// is measured over a window of `duration - warmup` seconds of the run's clock that opens
+/// at `warmup`, or later, once as many frames as there are clients have been composed (the
+/// clients' first requests, all made at once, have been served once over): before that
+/// the first frames' camera rays are still filling the pipeline, and a window over that
+/// burst reads a backlog as lost throughput (node A, 128 clients, `--stream 10 --warmup 3`:
+/// 10.5 M weighted rays/s; the same window from 15 s: 15.5). Clients request frames until
+/// the window closes. A window still unopened at `duration` opens then and is reported as
+/// not steady.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Stream {
     pub duration: f64,
@@ -68,8 +74,9 @@ pub struct Stream {
 }
 
 impl Stream {
-    pub fn in_window(&self, t: f64) -> bool {
-        t >= self.warmup && t < self.duration
+    /// The window's length.
+    pub fn window(&self) -> f64 {
+        self.duration - self.warmup
     }
 }
 
@@ -490,7 +497,11 @@ pub fn render_requests(
     if let Some(st) = settings.stream {
         report.app.insert("stream_s".into(), st.duration.into());
         report.app.insert("warmup_s".into(), st.warmup.into());
-        report.app.insert("steady_rays_per_s".into(), per_s(stats.window_rays as f64, st.duration - st.warmup).into());
+        let (open, steady) = stats.window_open.unwrap_or((st.duration, false));
+        report.app.insert("window_start_s".into(), open.into());
+        report.app.insert("window_steady".into(), steady.into());
+        report.app.insert("all_first_frames_s".into(), stats.all_first_frames.into());
+        report.app.insert("steady_rays_per_s".into(), per_s(stats.window_rays as f64, st.window()).into());
     }
     // The scale of the work, beside the paper's: jobs per second and rays per traversal job.
     let traversed: f64 = flow.traversals.iter().map(|t| t.1).sum();
