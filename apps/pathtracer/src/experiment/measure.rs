@@ -34,6 +34,25 @@ pub fn time_to_share_of_peak(series: &[[f64; 2]], share: f64) -> f64 {
     series.iter().find(|p| p[1] >= share * peak).map_or(0.0, |p| p[0])
 }
 
+/// The series' mean over the bins that end in `(from, to]` (0 where none do).
+pub fn mean_over(series: &[[f64; 2]], from: f64, to: f64) -> f64 {
+    let inside: Vec<f64> = series.iter().filter(|p| p[0] > from && p[0] <= to).map(|p| p[1]).collect();
+    if inside.is_empty() { 0.0 } else { inside.iter().sum::<f64>() / inside.len() as f64 }
+}
+
+/// The first time the mean of the last three bins reaches `share` of `level` (a steady
+/// state's throughput): one bin's burst does not count as arriving there. 0 for a series
+/// that never does.
+pub fn time_to_share_of_level(series: &[[f64; 2]], level: f64, share: f64) -> f64 {
+    (0..series.len())
+        .find(|&i| {
+            let from = i.saturating_sub(2);
+            let mean = series[from..=i].iter().map(|p| p[1]).sum::<f64>() / (i - from + 1) as f64;
+            mean >= share * level
+        })
+        .map_or(0.0, |i| series[i][0])
+}
+
 /// Of the scene bytes that crossed the network (channels of kind `tcp`) and began before
 /// `until`, the share between two nodes neither of which is `master`.
 pub fn slave_to_slave_share(flow: &Flow, master: &str, until: f64) -> f64 {
@@ -62,6 +81,16 @@ mod tests {
         assert_eq!(s[2], [3.0, 120.0]);
         assert_eq!(time_to_share_of_peak(&s, 0.9), 3.0);
         assert_eq!(time_to_share_of_peak(&s, 0.5), 2.0);
+    }
+
+    #[test]
+    fn a_burst_does_not_reach_the_steady_level_and_three_bins_do() {
+        let s: Vec<[f64; 2]> = [1.0, 9.5, 1.0, 1.0, 8.0, 9.0, 10.0, 10.0].iter().enumerate().map(|(i, &y)| [(i + 1) as f64, y]).collect();
+        let level = mean_over(&s, 5.0, 8.0);
+        assert_eq!(level, 29.0 / 3.0);
+        assert_eq!(time_to_share_of_level(&s, level, 0.9), 7.0, "not at the burst at 2 s, nor at 6 s (mean 6.0)");
+        assert_eq!(time_to_share_of_level(&s, 100.0, 0.9), 0.0);
+        assert_eq!(mean_over(&s, 8.0, 9.0), 0.0);
     }
 
     #[test]

@@ -212,7 +212,8 @@ pub struct RunResult {
     pub rel_mse: Option<f64>,
     /// Weighted rays per second over time, `[bin end (s), rays/s]` (with `series_bin`).
     pub series: Vec<[f64; 2]>,
-    /// When the series first reached 90% of its peak.
+    /// When the series first reached 90% of its peak; streaming, when the mean of its last
+    /// three bins first reached 90% of its mean over the window.
     pub time_to_90_s: f64,
     /// Share of the scene bytes on the LAN that went slave to slave (between nodes other
     /// than `master`) in transfers that began in the first `window_s` seconds.
@@ -590,7 +591,14 @@ fn fill(run: &mut RunResult, r: &Rendered, spec: &ExperimentSpec, reference: Opt
     if let Some(bin) = spec.series_bin {
         run.series =
             measure::throughput_series(&r.flow, run.rays, run.makespan_s, bin).into_iter().map(|[t, y]| [t, y * spec.ray_weight as f64]).collect();
-        run.time_to_90_s = measure::time_to_share_of_peak(&run.series, 0.9);
+        // Streaming, the peak is the steady state: the series' mean over the window.
+        run.time_to_90_s = match spec.stream {
+            Some(stream) => {
+                let level = measure::mean_over(&run.series, run.window_start_s, run.window_start_s + stream - spec.warmup);
+                measure::time_to_share_of_level(&run.series, level, 0.9)
+            }
+            None => measure::time_to_share_of_peak(&run.series, 0.9),
+        };
     }
     if let Some(m) = &spec.master {
         run.slave_to_slave_share = measure::slave_to_slave_share(&r.flow, m, spec.window_s);
