@@ -241,10 +241,15 @@ fn stability_conditions_each_run_and_relate_to_gmb() {
         assert_eq!(x["finished"], true, "{x}");
         assert_eq!(x["samples_lost"], 0, "{x}");
         let rel = x["makespan_vs_gmb"].as_f64().unwrap();
+        let speed = x["throughput_vs_gmb"].as_f64().unwrap();
         if x["scheduler"] == "gmb" {
             assert_eq!(rel, 1.0);
+            assert_eq!(speed, 1.0);
         } else {
             assert!(rel > 0.0, "{x}");
+            let ours = runs.iter().find(|g| g["scheduler"] == "gmb" && g["condition"] == x["condition"]).unwrap();
+            let want = x["weighted_rays_per_s"].as_f64().unwrap() / ours["weighted_rays_per_s"].as_f64().unwrap();
+            assert!((speed - want).abs() <= 1e-12 * want, "{x}");
         }
     }
     let plain = runs.iter().find(|x| x["scheduler"] == "gmb" && x["condition"] == "plain").unwrap();

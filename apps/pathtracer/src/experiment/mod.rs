@@ -208,6 +208,9 @@ pub struct RunResult {
     /// This run's makespan over GMB's at the same point and repeat (0 where GMB did not run
     /// or did not finish).
     pub makespan_vs_gmb: f64,
+    /// This run's `weighted_rays_per_s` over GMB's at the same point and repeat (above 1:
+    /// more than GMB's; 0 where GMB did not run or traced nothing).
+    pub throughput_vs_gmb: f64,
     /// relMSE of the first client's image against the reference (with `reference_spp`).
     pub rel_mse: Option<f64>,
     /// Weighted rays per second over time, `[bin end (s), rays/s]` (with `series_bin`).
@@ -631,13 +634,22 @@ fn relate_to_in_core(runs: &mut [RunResult]) {
     }
 }
 
-/// Fills `makespan_vs_gmb` for peak runs: over GMB's peak run at the same point and repeat.
+/// Fills `makespan_vs_gmb` and `throughput_vs_gmb` for peak runs: over GMB's peak run at
+/// the same point and repeat.
 fn relate_to_gmb(runs: &mut [RunResult]) {
-    let gmb: Vec<(f64, u32, f64)> =
-        runs.iter().filter(|r| r.scheduler == "gmb" && r.peak && r.finished).map(|r| (r.value, r.repeat, r.makespan_s)).collect();
+    let gmb: Vec<(f64, u32, f64, f64)> = runs
+        .iter()
+        .filter(|r| r.scheduler == "gmb" && r.peak && r.finished)
+        .map(|r| (r.value, r.repeat, r.makespan_s, r.weighted_rays_per_s))
+        .collect();
     for r in runs.iter_mut().filter(|r| r.finished) {
-        if let Some(g) = gmb.iter().find(|g| g.0 == r.value && g.1 == r.repeat).filter(|g| g.2 > 0.0) {
-            r.makespan_vs_gmb = r.makespan_s / g.2;
+        if let Some(g) = gmb.iter().find(|g| g.0 == r.value && g.1 == r.repeat) {
+            if g.2 > 0.0 {
+                r.makespan_vs_gmb = r.makespan_s / g.2;
+            }
+            if g.3 > 0.0 {
+                r.throughput_vs_gmb = r.weighted_rays_per_s / g.3;
+            }
         }
     }
 }
