@@ -50,6 +50,43 @@ struct Cached {
     chans: Vec<ChanId>,
     links: Vec<LinkId>,
     mems: Vec<MemId>,
+    /// The [`Stamps`] epoch it was routed in.
+    made: u64,
+}
+
+/// When each channel, link, memory and block last changed, as epochs: a cached route is
+/// good while nothing it touches changed since it was routed. Invalidation is then a stamp
+/// per changed thing, not a pass over the cache.
+#[derive(Debug)]
+struct Stamps {
+    epoch: u64,
+    chans: Vec<u64>,
+    links: Vec<u64>,
+    mems: Vec<u64>,
+    blocks: HashMap<DataId, u64>,
+}
+
+impl Stamps {
+    fn new(dcg: &Dcg) -> Stamps {
+        Stamps {
+            epoch: 1,
+            chans: vec![0; dcg.channels().len()],
+            links: vec![0; dcg.links().len()],
+            mems: vec![0; dcg.memories().len()],
+            blocks: HashMap::default(),
+        }
+    }
+
+    fn valid(&self, c: &Cached) -> bool {
+        let block_ok = match c.key {
+            RouteKey::Block(d) => self.blocks.get(&d).is_none_or(|&t| t < c.made),
+            RouteKey::Copies(_) => true,
+        };
+        block_ok
+            && c.chans.iter().all(|x| self.chans[x.index()] < c.made)
+            && c.links.iter().all(|x| self.links[x.index()] < c.made)
+            && c.mems.iter().all(|x| self.mems[x.index()] < c.made)
+    }
 }
 
 /// The schedule, the queue and the model, for one planning round at time `now`.
@@ -66,6 +103,7 @@ pub struct PlanCtx<'a> {
     runnable: &'a [Vec<bool>],
     /// Routes by a hash of their key; each bucket checks the full key.
     cache: HashMap<u64, Vec<Cached>>,
+    stamps: Stamps,
     /// E-jobs placed in this round.
     pub placed: Vec<u32>,
     /// What the last [`place`](Self::place) changed, for schedulers that cache estimates.
@@ -94,7 +132,20 @@ impl<'a> PlanCtx<'a> {
         sched: &'a mut Schedule,
         runnable: &'a [Vec<bool>],
     ) -> PlanCtx<'a> {
-        PlanCtx { now, dcg, model, kinds, data, jobs, sched, runnable, cache: HashMap::default(), placed: Vec::new(), changed: Change::default() }
+        PlanCtx {
+            now,
+            dcg,
+            model,
+            kinds,
+            data,
+            jobs,
+            sched,
+            runnable,
+            cache: HashMap::default(),
+            stamps: Stamps::new(dcg),
+            placed: Vec::new(),
+            changed: Change::default(),
+        }
     }
 
     /// Whether device `d` has a kernel for job kind `k`.
@@ -172,8 +223,14 @@ impl<'a> PlanCtx<'a> {
         let sdc = policy == RoutePolicy::Sdc;
         let sources = self.sched.sources(d);
         let key = if doomed { RouteKey::Block(d) } else { RouteKey::Copies(sources.iter().map(|s| (s.0.0, s.1.0.to_bits())).collect()) };
-        let bucket = self.cache.get(&h);
-        let pos = bucket.and_then(|b| b.iter().position(|c| c.key == key && c.target == m && c.size == size && c.sdc == sdc));
+        let stamps = &self.stamps;
+        let pos = match self.cache.get_mut(&h) {
+            Some(b) => {
+                b.retain(|c| stamps.valid(c));
+                b.iter().position(|c| c.key == key && c.target == m && c.size == size && c.sdc == sdc)
+            }
+            None => None,
+        };
         if let Some(i) = pos {
             return &self.cache[&h][i];
         }
@@ -191,7 +248,7 @@ impl<'a> PlanCtx<'a> {
             }
         }
         let b = self.cache.entry(h).or_default();
-        b.push(Cached { key, target: m, size, sdc, route, chans, links, mems });
+        b.push(Cached { key, target: m, size, sdc, route, chans, links, mems, made: self.stamps.epoch });
         b.last().expect("just pushed")
     }
 
@@ -200,7 +257,8 @@ impl<'a> PlanCtx<'a> {
         let (h, _) = self.route_hash(d, m, policy);
         let size = self.data.size(d);
         let sdc = policy == RoutePolicy::Sdc;
-        let hit = self.cache.get(&h).is_some_and(|b| b.len() == 1 && b[0].target == m && b[0].size == size && b[0].sdc == sdc);
+        let hit =
+            self.cache.get(&h).is_some_and(|b| b.len() == 1 && b[0].target == m && b[0].size == size && b[0].sdc == sdc && self.stamps.valid(&b[0]));
         let c = if hit { &self.cache[&h][0] } else { self.lookup(d, m, policy) };
         c.route.as_ref().map(|r| (r.arrival, c.chans.as_slice(), c.links.as_slice()))
     }
@@ -216,15 +274,20 @@ impl<'a> PlanCtx<'a> {
         if chans.is_empty() && mems.is_empty() && blocks.is_empty() {
             return;
         }
-        self.cache.retain(|_, bucket| {
-            bucket.retain(|c| {
-                !(matches!(c.key, RouteKey::Block(d) if blocks.contains(&d))
-                    || c.chans.iter().any(|x| chans.contains(x))
-                    || c.links.iter().any(|x| links.contains(x))
-                    || c.mems.iter().any(|x| mems.contains(x)))
-            });
-            !bucket.is_empty()
-        });
+        let s = &mut self.stamps;
+        for x in chans {
+            s.chans[x.index()] = s.epoch;
+        }
+        for x in links {
+            s.links[x.index()] = s.epoch;
+        }
+        for x in mems {
+            s.mems[x.index()] = s.epoch;
+        }
+        for &d in blocks {
+            s.blocks.insert(d, s.epoch);
+        }
+        s.epoch += 1;
     }
 
     fn check_kernel(&self, j: JobId, d: DevId) -> Result<(), PlaceError> {

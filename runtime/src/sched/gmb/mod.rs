@@ -8,6 +8,9 @@ use crate::route::RoutePolicy;
 use crate::units::Seconds;
 use rustc_hash::FxHashMap as HashMap;
 
+mod candidates;
+use candidates::{Entry, Keyed, PlaceQueue};
+
 #[derive(Clone, Debug)]
 pub struct GmbConfig {
     /// Plan every device up to `now + horizon` (the paper's `k`, 2 s in its experiments).
@@ -162,6 +165,8 @@ struct Group {
     after: Seconds,
     /// Bytes the representative needs in a device's memory at once.
     need: crate::units::Bytes,
+    /// Bumped whenever what the candidate queues hold for the group may be wrong.
+    ver: u32,
 }
 
 type GroupKey = (KindId, Vec<(DataId, u32)>);
@@ -182,6 +187,9 @@ struct Groups {
     by_data: HashMap<DataId, Vec<usize>>,
     /// Groups of earlier rounds, emptied, whose allocations the next ones reuse.
     spare: Vec<Group>,
+    /// The round's groups in the order they changed (with repeats): what each place's
+    /// candidate queue must file again.
+    log: Vec<usize>,
 }
 
 impl Groups {
@@ -195,6 +203,7 @@ impl Groups {
             by_link: HashMap::default(),
             by_data: HashMap::default(),
             spare: Vec::new(),
+            log: Vec::new(),
         }
     }
 
@@ -214,6 +223,13 @@ impl Groups {
         self.by_chan.clear();
         self.by_link.clear();
         self.by_data.clear();
+        self.log.clear();
+    }
+
+    /// Group `gi` changed: its candidate entries are out of date.
+    fn touch(&mut self, gi: usize) {
+        self.list[gi].ver = self.list[gi].ver.wrapping_add(1);
+        self.log.push(gi);
     }
 
     fn key(ctx: &PlanCtx<'_>, j: JobId) -> GroupKey {
@@ -250,6 +266,7 @@ impl Groups {
                 exec: Dense::default(),
                 after: Seconds::ZERO,
                 need: crate::units::Bytes::ZERO,
+                ver: 0,
             };
             let g = match self.spare.pop() {
                 Some(g) => Group { kind: job.kind, oldest: job.enqueued, sig: None, after: Seconds::ZERO, need: crate::units::Bytes::ZERO, ..g },
@@ -283,6 +300,7 @@ impl Groups {
         g.exec.clear();
         g.after = g.members.first().map_or(Seconds::ZERO, |&j| ctx.after_ready(j));
         g.need = g.members.first().map_or(crate::units::Bytes::ZERO, |&j| ctx.memory_need(j));
+        self.touch(gi);
     }
 
     fn invalidate(&mut self, ch: &super::Change) {
@@ -301,11 +319,13 @@ impl Groups {
             }
         }
         for d in &ch.blocks {
-            for &g in self.by_data.get(d).map(|v| v.as_slice()).unwrap_or(&[]) {
+            for i in 0..self.by_data.get(d).map_or(0, |v| v.len()) {
+                let g = self.by_data[d][i];
                 self.list[g].sig = None;
                 self.list[g].bound.clear();
                 self.list[g].allow.clear();
                 self.list[g].worth.clear();
+                self.touch(g);
             }
         }
     }
@@ -337,42 +357,6 @@ fn hold_back(small: &mut Vec<Small>, s: Small) {
         small.push(s);
     }
 }
-
-/// A group to route on a device visit, with the lower bounds it is searched in: the order
-/// of `consider` applied to those bounds, so that the first exact arrival that meets its
-/// bound ends the search (routing is the costly part). The heap pops the least first.
-#[derive(Clone, Copy, Debug)]
-struct Pending {
-    /// A lower bound on its start (−∞ for an aged group).
-    lo: Seconds,
-    /// Not a source job: source jobs win ties on start.
-    not_source: bool,
-    ratio: f64,
-    /// The load-blind arrival of its inputs.
-    bound: Seconds,
-    gi: usize,
-}
-
-impl Ord for Pending {
-    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
-        // Reversed: `BinaryHeap` is a max-heap. The group index makes the order total.
-        (o.lo.cmp(&self.lo)).then(o.not_source.cmp(&self.not_source)).then(o.ratio.total_cmp(&self.ratio)).then(o.gi.cmp(&self.gi))
-    }
-}
-
-impl PartialOrd for Pending {
-    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(o))
-    }
-}
-
-impl PartialEq for Pending {
-    fn eq(&self, o: &Self) -> bool {
-        self.cmp(o) == std::cmp::Ordering::Equal
-    }
-}
-
-impl Eq for Pending {}
 
 /// The best candidate so far for one device.
 #[derive(Clone, Copy, Debug)]
@@ -605,41 +589,251 @@ impl Gmb {
         None
     }
 
-    /// Scores group `gi` on device `d` with its inputs there at `arrival`, keeping the better
-    /// of it and `best`: aged before young (the longest waiting first), then the earliest
-    /// start (fetch-free jobs all start when the device is free), then source jobs (not in
-    /// the paper: new paths first make the largest batches), then the smallest
-    /// `T_setup / T_exec`.
+    /// GMB's choice for device `d`: aged before young (the longest waiting first), then the
+    /// earliest start (fetch-free jobs all start when the device is free), then source jobs
+    /// (not in the paper: new paths first make the largest batches), then the smallest
+    /// `T_setup / T_exec`. Branch and bound over the place's candidate queue: entries come
+    /// by a lower bound on their start, those that start when `d` is free by rank, and only
+    /// those that can still win are routed (routing is the costly part).
     #[allow(clippy::too_many_arguments)]
-    fn consider(&self, ctx: &PlanCtx<'_>, groups: &mut Groups, gi: usize, d: DevId, arrival: Seconds, aged: bool, best: &mut Option<Choice>) {
+    fn choose(
+        &self,
+        ctx: &mut PlanCtx<'_>,
+        groups: &mut Groups,
+        bounds: &Bounds,
+        pq: &mut PlaceQueue,
+        d: DevId,
+        aging: Seconds,
+        small: &mut Vec<Small>,
+    ) -> Option<Choice> {
+        self.file_changes(ctx, groups, bounds, pq, d, aging);
+        let m = ctx.dcg.compute(d).memory;
         let class = ctx.dcg.compute(d).class;
         let free = ctx.device_free(d);
-        let g = &mut groups.list[gi];
-        let rep = g.members[0];
-        let (_, ratio) = g.exec.get_or(class.0 as usize, || ctx.exec_time(rep, class));
-        let source = ctx.kinds[g.kind.index()].source;
-        let c = Choice { aged, start: free.max(arrival).max(g.after), source, ratio, group: gi, oldest: g.oldest };
-        let better = match best {
-            None => true,
-            Some(b) => {
-                if c.aged != b.aged {
-                    c.aged
-                } else if c.aged {
-                    c.oldest < b.oldest
-                } else if (c.start.0 - b.start.0).abs() > 1e-9 {
-                    c.start < b.start
-                } else if c.source != b.source {
-                    // Paths started as early as memory admits make the largest batches.
-                    c.source
-                } else {
-                    c.ratio < b.ratio
+        // Aged groups are chosen by age alone: no route needed to rank them.
+        let mut aside = Vec::new();
+        let mut pick = None;
+        while let Some(k) = pq.aged.pop() {
+            let g = &groups.list[k.gi];
+            if g.ver != k.ver || g.members.is_empty() {
+                continue;
+            }
+            aside.push(k);
+            if !ctx.admits_need(g.kind, g.need, m) {
+                continue;
+            }
+            let (bound, _) = group_bound(ctx, groups, bounds, k.gi, m);
+            let g = &mut groups.list[k.gi];
+            let rep = g.members[0];
+            let ratio = g.exec.get_or(class.0 as usize, || ctx.exec_time(rep, class)).1;
+            let source = ctx.kinds[g.kind.index()].source;
+            pick = Some(Choice { aged: true, start: free.max(bound).max(g.after), source, ratio, group: k.gi, oldest: g.oldest });
+            break;
+        }
+        pq.aged.extend(aside);
+        if pick.is_some() {
+            return pick;
+        }
+        pq.release(free);
+        let mut best: Option<Choice> = None;
+        let mut back: Vec<Entry> = Vec::new();
+        let mut top_small: Option<Option<usize>> = None;
+        while let Some(e) = pq.pop() {
+            let g = &groups.list[e.gi];
+            if g.ver != e.ver || g.members.is_empty() {
+                continue;
+            }
+            if !ctx.admits_need(g.kind, g.need, m) {
+                back.push(e);
+                continue;
+            }
+            let (lo, all_here, exact) = lower_start(ctx, groups, bounds, e.gi, m);
+            if lo.0 > e.lo.0 + 1e-12 {
+                // Its bound grew since it was filed: filed again under the new one.
+                pq.push(Entry { lo, ..e });
+                continue;
+            }
+            let source = !e.not_source;
+            if let Some(b) = &best {
+                let start = lo.max(free);
+                let outranks = (source && !b.source) || (source == b.source && e.ratio < b.ratio);
+                // Entries come by bound, and among those that start when `d` is free, by
+                // rank: once one cannot win, none after it can.
+                if start.0 > b.start.0 + 1e-9 || (b.start.0 <= free.0 + 1e-9 && !outranks) {
+                    back.push(e);
+                    break;
+                }
+                if start.0 >= b.start.0 - 1e-9 && !outranks {
+                    back.push(e);
+                    continue;
                 }
             }
-        };
-        if better {
-            *best = Some(c);
+            let bound = group_bound(ctx, groups, bounds, e.gi, m).0;
+            // Not worth its fetch, and not the most worthwhile such job: it waits, queued,
+            // for more work to join it (no route needed to know that).
+            let small_worth = if all_here { None } else { self.small_worth(ctx, groups, e.gi, m, class) };
+            if let Some(w) = small_worth
+                && *top_small.get_or_insert_with(|| self.top_small(ctx, groups, pq, m, class)) != Some(e.gi)
+            {
+                hold_back(small, (d, e.gi, w, bound));
+                back.push(e);
+                continue;
+            }
+            let arrival = match exact {
+                Some(t) => t,
+                None => {
+                    let sig = group_sig(ctx, groups, e.gi);
+                    let Some((t, chans, links)) = ctx.inputs_arrival(groups.list[e.gi].members[0], m, self.cfg.route) else {
+                        back.push(e);
+                        continue;
+                    };
+                    for c in chans {
+                        groups.by_chan.entry(c).or_default().push((sig, m));
+                    }
+                    for l in links {
+                        groups.by_link.entry(l).or_default().push((sig, m));
+                    }
+                    groups.arrival.insert((sig, m), t);
+                    groups.stale.remove(&(sig, m));
+                    t
+                }
+            };
+            let g = &groups.list[e.gi];
+            back.push(Entry { lo: arrival.max(g.after).max(e.lo), ..e });
+            // The most worthwhile small job, but its route is busy: it waits too.
+            if let Some(w) = small_worth
+                && (arrival - ctx.now).0 > 1.1 * (bound - ctx.now).0 + 1e-6
+            {
+                hold_back(small, (d, e.gi, w, bound));
+                continue;
+            }
+            let c = Choice { aged: false, start: free.max(arrival).max(g.after), source, ratio: e.ratio, group: e.gi, oldest: g.oldest };
+            if best.as_ref().is_none_or(|b| better(&c, b)) {
+                best = Some(c);
+            }
+        }
+        for e in back {
+            pq.push(e);
+        }
+        best
+    }
+
+    /// Files in `pq` every group changed since the place's last visit, as seen from its
+    /// device `d`: aged groups by age, young ones by a lower bound on their start, and those
+    /// the batch rule finds small by their worth.
+    fn file_changes(&self, ctx: &PlanCtx<'_>, groups: &mut Groups, bounds: &Bounds, pq: &mut PlaceQueue, d: DevId, aging: Seconds) {
+        let m = ctx.dcg.compute(d).memory;
+        let class = ctx.dcg.compute(d).class;
+        let capacity = ctx.dcg.memory(m).capacity;
+        while pq.cursor < groups.log.len() {
+            let gi = groups.log[pq.cursor];
+            pq.cursor += 1;
+            let g = &groups.list[gi];
+            let ver = g.ver;
+            if !pq.file(gi, ver) || g.members.is_empty() || !ctx.can_run(g.kind, d) || g.need > capacity || !anchors_allow(ctx, groups, gi, m) {
+                continue;
+            }
+            let g = &groups.list[gi];
+            if ctx.now - g.oldest > aging {
+                pq.aged.push(Keyed { key: g.oldest.0, gi, ver });
+                continue;
+            }
+            let (lo, all_here, _) = lower_start(ctx, groups, bounds, gi, m);
+            let g = &mut groups.list[gi];
+            let rep = g.members[0];
+            let ratio = g.exec.get_or(class.0 as usize, || ctx.exec_time(rep, class)).1;
+            let not_source = !ctx.kinds[g.kind.index()].source;
+            pq.push(Entry { lo, not_source, ratio, gi, ver });
+            if !all_here
+                && self.cfg.batch > 0.0
+                && let Some(w) = self.worth(ctx, groups, bounds, gi, m, class)
+            {
+                pq.small.push(Keyed { key: -w, gi, ver });
+            }
         }
     }
+
+    /// The batch rule: how much of its fetch into `m` group `gi`'s run on `class` is worth,
+    /// where less than the batch factor (cached: it depends on where the inputs are).
+    fn worth(&self, ctx: &PlanCtx<'_>, groups: &mut Groups, bounds: &Bounds, gi: usize, m: MemId, class: crate::dcg::ClassId) -> Option<f64> {
+        if let Some(&w) = groups.list[gi].worth.get(&(m, class.0)) {
+            return w;
+        }
+        let rep = groups.list[gi].members[0];
+        let fetch = ctx
+            .jobs
+            .get(rep)
+            .inputs
+            .iter()
+            .filter(|&&x| ctx.data.semantics(x) == Semantics::Replicable && ctx.sched.ready_in(x, m).is_none())
+            .map(|&x| (bounds.arrival(ctx, x, m) - ctx.now).0)
+            .fold(0.0, f64::max);
+        let exec = groups.list[gi].exec.get_or(class.0 as usize, || ctx.exec_time(rep, class)).0;
+        let w = (exec.0 < self.cfg.batch * fetch).then(|| exec.0 / fetch);
+        groups.list[gi].worth.insert((m, class.0), w);
+        w
+    }
+
+    /// Group `gi`'s worth if the batch rule holds it back from `m` now: small, and its block
+    /// would not stay once fetched (a block that stays is paid for once, for all the work to
+    /// come; not cached, since room shrinks within a round).
+    fn small_worth(&self, ctx: &PlanCtx<'_>, groups: &Groups, gi: usize, m: MemId, class: crate::dcg::ClassId) -> Option<f64> {
+        if self.cfg.batch <= 0.0 {
+            return None;
+        }
+        let w = groups.list[gi].worth.get(&(m, class.0)).copied().flatten()?;
+        (!stays_once_fetched(ctx, groups.list[gi].members[0], m)).then_some(w)
+    }
+
+    /// The most worthwhile small group the place could take now, the only one the batch
+    /// rule lets take a free route.
+    fn top_small(&self, ctx: &PlanCtx<'_>, groups: &Groups, pq: &mut PlaceQueue, m: MemId, class: crate::dcg::ClassId) -> Option<usize> {
+        let mut aside = Vec::new();
+        let mut top = None;
+        while let Some(k) = pq.small.pop() {
+            let g = &groups.list[k.gi];
+            if g.ver != k.ver || g.members.is_empty() {
+                continue;
+            }
+            aside.push(k);
+            if ctx.admits_need(g.kind, g.need, m) && self.small_worth(ctx, groups, k.gi, m, class).is_some() {
+                top = Some(k.gi);
+                break;
+            }
+        }
+        pq.small.extend(aside);
+        top
+    }
+}
+
+/// Whether choice `c` beats `b` (see [`Gmb::choose`]).
+fn better(c: &Choice, b: &Choice) -> bool {
+    if c.aged != b.aged {
+        c.aged
+    } else if c.aged {
+        c.oldest < b.oldest
+    } else if (c.start.0 - b.start.0).abs() > 1e-9 {
+        c.start < b.start
+    } else if c.source != b.source {
+        // Paths started as early as memory admits make the largest batches.
+        c.source
+    } else {
+        c.ratio < b.ratio
+    }
+}
+
+/// A lower bound on when group `gi` can start in memory `m` (its inputs there, its `after`
+/// met), whether its inputs are all there already, and their exact arrival where known.
+fn lower_start(ctx: &PlanCtx<'_>, groups: &mut Groups, bounds: &Bounds, gi: usize, m: MemId) -> (Seconds, bool, Option<Seconds>) {
+    let (bound, all_here) = group_bound(ctx, groups, bounds, gi, m);
+    let after = groups.list[gi].after;
+    if all_here {
+        return (bound.max(after), true, Some(bound));
+    }
+    let sig = group_sig(ctx, groups, gi);
+    let exact = groups.arrival.get(&(sig, m)).copied();
+    let known = exact.or_else(|| groups.stale.get(&(sig, m)).copied());
+    (known.map_or(bound, |k| k.max(bound)).max(after), false, exact)
 }
 
 impl Scheduler for Gmb {
@@ -712,10 +906,7 @@ impl Gmb {
         let mut waited = false;
         let mut deferred: Vec<(DevId, usize, JobId, Seconds)> = Vec::new();
         let mut small: Vec<Small> = Vec::new();
-        // Per device visit, kept to save allocations: the groups to route and the batch
-        // rule's worth.
-        let mut pending: Vec<Pending> = Vec::new();
-        let mut worth: HashMap<usize, f64> = HashMap::default();
+        let mut queues: Vec<PlaceQueue> = (0..places.list.len()).map(|_| PlaceQueue::default()).collect();
         while let Some(d) = (0..ndev)
             .map(|i| DevId(i as u32))
             .filter(|&d| !exhausted[d.index()])
@@ -726,137 +917,8 @@ impl Gmb {
         {
             let m = ctx.dcg.compute(d).memory;
             let class = ctx.dcg.compute(d).class;
-            let mem_capacity = ctx.dcg.memory(m).capacity;
             let free = ctx.device_free(d);
-            // Branch and bound: groups whose inputs are all here first (exact and cheap); the
-            // others in order of a lower bound on their arrival, stopping at the first bound
-            // that cannot beat the best so far. Groups that waited past `aging` are all evaluated.
-            let mut best: Option<Choice> = None;
-            pending.clear();
-            for gi in 0..groups.list.len() {
-                let g = &groups.list[gi];
-                if g.members.is_empty() || !ctx.can_run(g.kind, d) || g.need > mem_capacity {
-                    continue;
-                }
-                if !anchors_allow(ctx, &mut groups, gi, m) || !ctx.admits_need(groups.list[gi].kind, groups.list[gi].need, m) {
-                    continue;
-                }
-                let aged = ctx.now - groups.list[gi].oldest > aging;
-                let (bound, all_here) = group_bound(ctx, &mut groups, bounds, gi, m);
-                if all_here {
-                    self.consider(ctx, &mut groups, gi, d, bound, aged, &mut best);
-                } else {
-                    let sig = group_sig(ctx, &mut groups, gi);
-                    let known = groups.arrival.get(&(sig, m)).or_else(|| groups.stale.get(&(sig, m))).copied();
-                    let g = &mut groups.list[gi];
-                    let rep = g.members[0];
-                    let ratio = g.exec.get_or(class.0 as usize, || ctx.exec_time(rep, class)).1;
-                    let tight = known.map_or(bound, |k| k.max(bound));
-                    let lo = if aged { Seconds(f64::NEG_INFINITY) } else { tight.max(free).max(g.after) };
-                    pending.push(Pending { lo, not_source: !ctx.kinds[g.kind.index()].source, ratio, bound, gi });
-                }
-            }
-            // The batch rule: how much of its fetch each job's run is worth, where less than
-            // the batch factor; only the most worthwhile of these may take a free route.
-            worth.clear();
-            if self.cfg.batch > 0.0 {
-                let class = ctx.dcg.compute(d).class;
-                for &Pending { gi, .. } in &pending {
-                    if ctx.now - groups.list[gi].oldest > aging {
-                        continue;
-                    }
-                    let w = match groups.list[gi].worth.get(&(m, class.0)) {
-                        Some(&w) => w,
-                        None => {
-                            let rep = groups.list[gi].members[0];
-                            let fetch = ctx
-                                .jobs
-                                .get(rep)
-                                .inputs
-                                .iter()
-                                .filter(|&&x| ctx.data.semantics(x) == Semantics::Replicable && ctx.sched.ready_in(x, m).is_none())
-                                .map(|&x| (bounds.arrival(ctx, x, m) - ctx.now).0)
-                                .fold(0.0, f64::max);
-                            let exec = groups.list[gi].exec.get_or(class.0 as usize, || ctx.exec_time(rep, class)).0;
-                            let w = (exec.0 < self.cfg.batch * fetch).then(|| exec.0 / fetch);
-                            groups.list[gi].worth.insert((m, class.0), w);
-                            w
-                        }
-                    };
-                    // A block that stays once fetched is paid for once, for all the work to
-                    // come: no reason to wait. (Not cached: room shrinks within a round.)
-                    if let Some(w) = w
-                        && !stays_once_fetched(ctx, groups.list[gi].members[0], m)
-                    {
-                        worth.insert(gi, w);
-                    }
-                }
-            }
-            let best_small = worth.iter().map(|(&gi, &w)| (w, gi)).max_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1))).map(|x| x.1);
-            // A heap, not a sort: the search mostly ends after the first few.
-            let mut heap = std::collections::BinaryHeap::from(std::mem::take(&mut pending));
-            while let Some(Pending { lo, bound, gi, .. }) = heap.pop() {
-                let g = &groups.list[gi];
-                let aged = ctx.now - g.oldest > aging;
-                let small_worth = worth.get(&gi).copied();
-                // Not worth its fetch, and not the most worthwhile such job: it waits, queued,
-                // for more work to join it (no route needed to know that).
-                if let Some(w) = small_worth
-                    && best_small != Some(gi)
-                {
-                    hold_back(&mut small, (d, gi, w, bound));
-                    continue;
-                }
-                let g = &groups.list[gi];
-                if let Some(b) = &best {
-                    if b.aged && !aged {
-                        break;
-                    }
-                    if !b.aged {
-                        if lo.0 > b.start.0 + 1e-9 {
-                            break;
-                        }
-                        // Cannot start earlier, and no finer a job: it cannot win the tie.
-                        let class = ctx.dcg.compute(d).class;
-                        let rep = g.members[0];
-                        let ratio = groups.list[gi].exec.get_or(class.0 as usize, || ctx.exec_time(rep, class)).1;
-                        let source = ctx.kinds[groups.list[gi].kind.index()].source;
-                        if lo.0 >= b.start.0 - 1e-9 && ratio >= b.ratio && (b.source || !source) {
-                            continue;
-                        }
-                    }
-                }
-                // Aged groups are chosen by age alone: no route needed to rank them.
-                if aged {
-                    self.consider(ctx, &mut groups, gi, d, bound, aged, &mut best);
-                    continue;
-                }
-                let sig = group_sig(ctx, &mut groups, gi);
-                let arrival = match groups.arrival.get(&(sig, m)) {
-                    Some(&t) => t,
-                    None => {
-                        let Some((t, chans, links)) = ctx.inputs_arrival(groups.list[gi].members[0], m, self.cfg.route) else { continue };
-                        for c in chans {
-                            groups.by_chan.entry(c).or_default().push((sig, m));
-                        }
-                        for l in links {
-                            groups.by_link.entry(l).or_default().push((sig, m));
-                        }
-                        groups.arrival.insert((sig, m), t);
-                        groups.stale.remove(&(sig, m));
-                        t
-                    }
-                };
-                // The most worthwhile small job, but its route is busy: it waits too.
-                if let Some(w) = small_worth
-                    && (arrival - ctx.now).0 > 1.1 * (bound - ctx.now).0 + 1e-6
-                {
-                    hold_back(&mut small, (d, gi, w, bound));
-                    continue;
-                }
-                self.consider(ctx, &mut groups, gi, d, arrival, aged, &mut best);
-            }
-            pending = heap.into_vec();
+            let best = self.choose(ctx, &mut groups, bounds, &mut queues[places.of[d.index()]], d, aging, &mut small);
             // A job that could not start within the window (its inputs arrive after
             // `now + k`) is not planned this round: the device would wait on the fetch with
             // nothing else planned, and a later round may find it a better job or place.
