@@ -33,11 +33,12 @@ pub enum PlaceError {
 }
 
 /// Routes depend on where the copies are and from when, the size and the target; blocks
-/// with equal copies share one. A block on its way out of some memory is routed alone.
+/// with equal copies share one. A block on its way out of some memory is routed alone
+/// (and still by its copies: their ready times move as work is planned on them).
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 enum RouteKey {
     Copies(Vec<(u32, u64)>),
-    Block(DataId),
+    Block(DataId, Vec<(u32, u64)>),
 }
 
 #[derive(Debug, Clone)]
@@ -64,6 +65,10 @@ struct Stamps {
     links: Vec<u64>,
     mems: Vec<u64>,
     blocks: HashMap<DataId, u64>,
+    /// Per memory, the largest block any cached route brings into or through it, and
+    /// whether one was routed while its block did not fit there beside what it held.
+    biggest: Vec<Bytes>,
+    tight: Vec<bool>,
 }
 
 impl Stamps {
@@ -74,12 +79,14 @@ impl Stamps {
             links: vec![0; dcg.links().len()],
             mems: vec![0; dcg.memories().len()],
             blocks: HashMap::default(),
+            biggest: vec![Bytes::ZERO; dcg.memories().len()],
+            tight: vec![false; dcg.memories().len()],
         }
     }
 
     fn valid(&self, c: &Cached) -> bool {
         let block_ok = match c.key {
-            RouteKey::Block(d) => self.blocks.get(&d).is_none_or(|&t| t < c.made),
+            RouteKey::Block(d, _) => self.blocks.get(&d).is_none_or(|&t| t < c.made),
             RouteKey::Copies(_) => true,
         };
         block_ok
@@ -210,9 +217,8 @@ impl<'a> PlanCtx<'a> {
         let doomed = self.sched.residency.iter().any(|r| r.is_doomed(d));
         if doomed {
             d.hash(&mut h);
-        } else {
-            self.sched.hash_sources(d, &mut h);
         }
+        self.sched.hash_sources(d, &mut h);
         (m, self.data.size(d), policy == RoutePolicy::Sdc).hash(&mut h);
         (h.finish(), doomed)
     }
@@ -222,7 +228,8 @@ impl<'a> PlanCtx<'a> {
         let size = self.data.size(d);
         let sdc = policy == RoutePolicy::Sdc;
         let sources = self.sched.sources(d);
-        let key = if doomed { RouteKey::Block(d) } else { RouteKey::Copies(sources.iter().map(|s| (s.0.0, s.1.0.to_bits())).collect()) };
+        let copies = sources.iter().map(|s| (s.0.0, s.1.0.to_bits())).collect();
+        let key = if doomed { RouteKey::Block(d, copies) } else { RouteKey::Copies(copies) };
         let stamps = &self.stamps;
         let pos = match self.cache.get_mut(&h) {
             Some(b) => {
@@ -232,6 +239,23 @@ impl<'a> PlanCtx<'a> {
             None => None,
         };
         if let Some(i) = pos {
+            // Invariant: a cached route that is still valid is no earlier than routing again
+            // would give (a later one is safe, only less good; an earlier one would plan a
+            // transfer the channels cannot run).
+            #[cfg(debug_assertions)]
+            if policy == RoutePolicy::Sdc {
+                let view = self.sched.view(self.dcg, self.model, self.now, Some(d));
+                let fresh = sdc::route(self.dcg, &view, size, &sources, m, self.now).map(|r| r.arrival);
+                let cached = self.cache[&h][i].route.as_ref().map(|r| r.arrival);
+                debug_assert!(
+                    match (cached, fresh) {
+                        (Some(c), Some(f)) => f.0 <= c.0 + 1e-9,
+                        (Some(_), None) => false,
+                        (None, _) => true,
+                    },
+                    "cached route of {d:?} into {m:?} arrives at {cached:?}, routing again gives {fresh:?}"
+                );
+            }
             return &self.cache[&h][i];
         }
         let view = self.sched.view(self.dcg, self.model, self.now, Some(d));
@@ -245,6 +269,14 @@ impl<'a> PlanCtx<'a> {
                 chans.push(hop.chan);
                 links.extend(self.dcg.channel(hop.chan).links.iter().copied());
                 mems.push(self.dcg.channel(hop.chan).to);
+            }
+        }
+        for x in &mems {
+            let big = &mut self.stamps.biggest[x.index()];
+            *big = (*big).max(size);
+            let r = &self.sched.residency[x.index()];
+            if r.used() + size > r.capacity {
+                self.stamps.tight[x.index()] = true;
             }
         }
         let b = self.cache.entry(h).or_default();
@@ -281,8 +313,14 @@ impl<'a> PlanCtx<'a> {
         for x in links {
             s.links[x.index()] = s.epoch;
         }
+        // Room in a memory matters to a route only where the route's block does not fit
+        // beside what the memory holds (`Residency::plan_room`): a memory where every cached
+        // route's block fitted when it was routed, and still does, keeps them.
         for x in mems {
-            s.mems[x.index()] = s.epoch;
+            let r = &self.sched.residency[x.index()];
+            if s.tight[x.index()] || r.used() + s.biggest[x.index()] > r.capacity {
+                s.mems[x.index()] = s.epoch;
+            }
         }
         for &d in blocks {
             s.blocks.insert(d, s.epoch);
