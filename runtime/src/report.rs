@@ -77,6 +77,11 @@ pub struct Report {
     /// Planned E-jobs a device that ran dry took from the backlog of a twin in its memory.
     #[serde(default)]
     pub jobs_stolen: u64,
+    /// Jobs that created more than their output estimate: what is over had to find room
+    /// outside the job's reservation, and a run fails where there is none. Estimates are
+    /// bounds, so this is 0 for an app whose estimates are right.
+    #[serde(default)]
+    pub jobs_beyond_estimate: u64,
     pub transfers: u64,
     pub bytes_moved: u64,
     /// Time spent inside the scheduler (measured on the wall clock).

@@ -39,6 +39,7 @@ fn streaming_clients_render_frame_after_frame_and_lose_no_sample() {
     assert!(r.report.makespan_s >= stream.duration, "frames were requested until the stream's end");
     for r in [&single, &r] {
         assert_eq!(r.report.app["rays_traced"], r.report.app["rays"], "every ray shot is traced to its end once");
+        assert_eq!(r.report.jobs_beyond_estimate, 0, "every job created no more than its output estimate");
     }
     let steady = r.report.app["steady_rays_per_s"].as_f64().unwrap();
     let whole = r.report.app["rays_per_s"].as_f64().unwrap();

@@ -74,6 +74,8 @@ pub(crate) struct Executor<'a> {
     declined: Vec<bool>,
     /// Planned E-jobs a device took from a twin's backlog (`steal_for`).
     stolen: u64,
+    /// Jobs that created more than their output estimate.
+    beyond_estimate: u64,
     /// When the planner is free for the round that something is waiting for.
     plan_wake: Option<Seconds>,
     /// What a planning round costs, a moving average of the recent rounds as charged.
@@ -146,6 +148,7 @@ impl<'a> Executor<'a> {
             dirty: true,
             declined: vec![false; dcg.computes().len()],
             stolen: 0,
+            beyond_estimate: 0,
             plan_wake: None,
             round_cost: Seconds::ZERO,
         }
@@ -696,6 +699,9 @@ impl<'a> Executor<'a> {
         let mut ids: Vec<Option<DataId>> = vec![None; created.len()];
         let mut absorbed: Vec<bool> = vec![false; spawned.len()];
         let mut payloads: Vec<Option<Payload>> = created.iter().map(|c| Some(c.1.clone())).collect();
+        if created.iter().map(|c| c.0.size.0).sum::<u64>() > budget.0 {
+            self.beyond_estimate += 1;
+        }
         for (si, req) in spawned.iter().enumerate() {
             if let Some(target) = self.try_merge(req, &created, &mut payloads, m, &mut budget) {
                 absorbed[si] = true;
@@ -1127,6 +1133,7 @@ impl<'a> Executor<'a> {
             jobs_run: self.devs.iter().map(|d| d.jobs).sum(),
             jobs_merged: self.merged,
             jobs_stolen: self.stolen,
+            jobs_beyond_estimate: self.beyond_estimate,
             transfers: chans.iter().map(|c| c.transfers).sum(),
             bytes_moved: chans.iter().map(|c| c.bytes).sum(),
             scheduler_s: self.sched_s,

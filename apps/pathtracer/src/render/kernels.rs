@@ -31,6 +31,8 @@ use std::sync::{Arc, OnceLock};
 /// Bytes a ray occupies in a queue (what the timing model and the predictor see): a path
 /// ray holds 86, a shadow ray 60, and a merged queue up to 10% more (`queues::append_tight`).
 pub const RAY_BYTES: u64 = 96;
+/// Bytes of a client's frame request.
+pub(super) const REQUEST_BYTES: Bytes = Bytes(16);
 /// Whole-path jobs a frame is cut into per compute device, at most (tiles of 16 pixels at least).
 const PATH_JOBS_PER_DEVICE: u32 = 32;
 /// A splat's declared bytes, and a splat set's besides them.
@@ -717,7 +719,8 @@ impl Shared {
             kind: self.kinds().compose,
             inputs: vec![DataRef::Existing(self.frame_ids[c as usize]), p],
             after: vec![],
-            output_estimate: Bytes::ZERO,
+            // A stream's last compose of a frame creates the client's next request.
+            output_estimate: if self.settings.stream.is_some() { REQUEST_BYTES } else { Bytes::ZERO },
         });
         Ok(())
     }
@@ -769,7 +772,7 @@ impl Shared {
             return Ok(());
         }
         *self.closed[c as usize].lock() = 0;
-        let info = DataInfo { name: format!("request{c}.{}", index + 1), class: self.request_class, size: Bytes(16), merge_key: 0, tag: None };
+        let info = DataInfo { name: format!("request{c}.{}", index + 1), class: self.request_class, size: REQUEST_BYTES, merge_key: 0, tag: None };
         let r = ctx.create(info, Arc::new(FrameRequest { client: c, frame: index + 1 }));
         ctx.spawn(SpawnReq { kind: self.kinds().image_request, inputs: vec![r], after: vec![], output_estimate: Bytes(64) });
         Ok(())

@@ -434,7 +434,7 @@ pub fn render_requests(
     };
     let _ = shared.kinds.set(kinds);
     for c in 0..requests.len() {
-        let info = DataInfo { name: format!("request{c}"), class: request_class, size: Bytes(16), merge_key: 0, tag: None };
+        let info = DataInfo { name: format!("request{c}"), class: request_class, size: kernels::REQUEST_BYTES, merge_key: 0, tag: None };
         // Requests start where the first node's films are: a memory jobs run in.
         let r = rt.add_data(info, Arc::new(kernels::FrameRequest { client: c as u16, frame: 0 }), &[film_homes[0]]);
         rt.submit(JobSpec { kind: kinds.image_request, inputs: vec![r], output_estimate: Bytes(64), ..Default::default() });
