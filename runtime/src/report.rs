@@ -82,6 +82,10 @@ pub struct Report {
     /// bounds, so this is 0 for an app whose estimates are right.
     #[serde(default)]
     pub jobs_beyond_estimate: u64,
+    /// New work that became a job of its own, rather than joining a large queued job for
+    /// the same block, because another device of its memory was idle.
+    #[serde(default)]
+    pub jobs_run_apart: u64,
     pub transfers: u64,
     pub bytes_moved: u64,
     /// Time spent inside the scheduler (measured on the wall clock).

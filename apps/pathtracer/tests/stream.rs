@@ -67,3 +67,30 @@ fn the_window_opens_once_a_frame_per_client_is_composed() {
     assert_eq!(r.report.app["window_steady"], false);
     assert_eq!(r.report.app["window_start_s"].as_f64().unwrap(), short.duration);
 }
+
+/// Five clients on five CPU threads of one memory: camera rays of every client for a block
+/// would all join one queued job, which one thread runs while the rest idle and the clients
+/// fall into step; new work runs apart instead while a thread idles.
+#[test]
+fn new_work_for_a_block_runs_apart_while_a_thread_idles() {
+    const FIVE: &str = r#"
+        name = "five"
+        [[node]]
+        name = "n"
+        memory = [ { name = "ram", kind = "host", capacity = "4 GiB", holds = ["scene"] } ]
+        compute = [ { name = "cpu", backend = "cpu", class = "core", count = 5, memory = "ram" } ]
+    "#;
+    let spec = ClusterSpec::parse(FIVE, "five.toml".as_ref(), &kairos_pathtracer::registry()).unwrap();
+    let scene = default_scene(16, 16).unwrap();
+    let parts = kairos_pathtracer::partition::partition(&scene.mesh, 4);
+    let blocks: Vec<_> = parts.iter().enumerate().map(|(i, p)| kairos_pathtracer::block::SceneBlock::build(&scene, i, p)).collect();
+    let view = SceneView { materials: scene.materials, lights: scene.lights, camera: scene.camera.clone() };
+    let requests: Vec<Request> = (0..5).map(|k| Request { camera: scene.camera.orbited(5.0 * k as f32).unwrap(), spp: 2, seed: k as u64 }).collect();
+    let settings =
+        RenderSettings { spp: 2, blocks: 4, ray_weight: 100, stream: Some(Stream { duration: 4.0, warmup: 1.0 }), ..RenderSettings::default() };
+    let opts = RunOptions { clock: ClockKind::Virtual, sched_time_scale: 0.0, validate: true, ..RunOptions::default() };
+    let r = render_requests(view, blocks, requests, settings, &spec, &kairos_pathtracer::registry(), &opts).unwrap();
+    assert!(r.report.jobs_run_apart > 0, "no new work ran apart from a queued job");
+    assert_eq!(r.report.app["samples_accumulated"], r.report.app["samples_requested"], "and no sample was lost");
+    assert_eq!(r.report.app["rays_traced"], r.report.app["rays"]);
+}

@@ -76,6 +76,8 @@ pub(crate) struct Executor<'a> {
     stolen: u64,
     /// Jobs that created more than their output estimate.
     beyond_estimate: u64,
+    /// Spawns that did not join a queued job because `split_pays`.
+    run_apart: u64,
     /// When the planner is free for the round that something is waiting for.
     plan_wake: Option<Seconds>,
     /// What a planning round costs, a moving average of the recent rounds as charged.
@@ -149,6 +151,7 @@ impl<'a> Executor<'a> {
             declined: vec![false; dcg.computes().len()],
             stolen: 0,
             beyond_estimate: 0,
+            run_apart: 0,
             plan_wake: None,
             round_cost: Seconds::ZERO,
         }
@@ -703,7 +706,7 @@ impl<'a> Executor<'a> {
             self.beyond_estimate += 1;
         }
         for (si, req) in spawned.iter().enumerate() {
-            if let Some(target) = self.try_merge(req, &created, &mut payloads, m, &mut budget) {
+            if let Some(target) = self.try_merge(req, &created, &mut payloads, m, d, &mut budget) {
                 absorbed[si] = true;
                 tracing::trace!(?target, "merged into queued job");
             }
@@ -790,6 +793,7 @@ impl<'a> Executor<'a> {
         created: &[(crate::data::DataInfo, Payload)],
         payloads: &mut [Option<Payload>],
         m: MemId,
+        from: DevId,
         budget: &mut Bytes,
     ) -> Option<JobId> {
         let (pos, ci) = req.inputs.iter().enumerate().find_map(|(p, r)| match *r {
@@ -812,6 +816,16 @@ impl<'a> Executor<'a> {
         // and, where the scheduler asks for it, when merging pays (`merge_pays`). Otherwise
         // the new work makes a new job, which a device that falls idle sooner may take.
         let now = self.clock.now();
+        // A queued job large enough that its setup is a small part of its run is not made
+        // larger while another device of its memory idles: the new work becomes a job of its
+        // own, which that device can take, rather than waiting behind the whole queue (one
+        // job per block otherwise serialises a block's work, and closed-loop clients whose
+        // rays share such jobs fall into step).
+        if tj.state == JobState::Queued && self.scheduler.runs_new_work_apart() && self.split_pays(target, m, from, now) {
+            self.merge_index.remove(&key);
+            self.run_apart += 1;
+            return None;
+        }
         let planned = match tj.state {
             JobState::Queued => None,
             JobState::Planned => self.jobs.exec_of(target).filter(|&e| {
@@ -875,6 +889,24 @@ impl<'a> Executor<'a> {
         self.data.set_size(into, new_size);
         payloads[ci] = None;
         Some(target)
+    }
+
+    /// Whether queued job `j` in memory `m` is worth running apart from new work for it: a
+    /// device of `m` other than `from` that has a kernel for it is idle, and there its setup
+    /// would be at most a tenth of its run (so running the new work apart costs little).
+    fn split_pays(&self, j: JobId, m: MemId, from: DevId, now: Seconds) -> bool {
+        let job = self.jobs.get(j);
+        let ok = self.kernels_ok();
+        let sizes: Vec<Bytes> = job.inputs.iter().map(|&x| self.data.size(x)).collect();
+        let factor = self.model.data_factor(job.kind, self.data.block_of(&job.inputs));
+        self.dcg.devices_at(m).iter().any(|&o| {
+            let c = self.dcg.compute(o);
+            if o == from || !ok(job.kind, &c.backend) || self.running_dev[o.index()].is_some() || self.sched.device_free(o, now) > now {
+                return false;
+            }
+            let p = self.model.exec_params(c.class, job.kind);
+            p.setup.0 <= 0.1 * (p.time(&sizes) * factor).0
+        })
     }
 
     /// Whether `add` more bytes of planned, unstarted E-job `e`'s input `into` should join it
@@ -1134,6 +1166,7 @@ impl<'a> Executor<'a> {
             jobs_merged: self.merged,
             jobs_stolen: self.stolen,
             jobs_beyond_estimate: self.beyond_estimate,
+            jobs_run_apart: self.run_apart,
             transfers: chans.iter().map(|c| c.transfers).sum(),
             bytes_moved: chans.iter().map(|c| c.bytes).sum(),
             scheduler_s: self.sched_s,

@@ -72,6 +72,14 @@ pub trait Scheduler: Send {
     fn merges_into_planned(&self) -> bool {
         false
     }
+    /// Where new work for a block arrives while a queued job for it waits: whether it
+    /// becomes a job of its own when the queued one is already large (its setup a tenth of
+    /// its run or less) and another device of the memory idles (`true`; the executor's
+    /// `split_pays`), or always joins it (`false`, the default: the prior methods take a
+    /// block's queue whole).
+    fn runs_new_work_apart(&self) -> bool {
+        false
+    }
 }
 
 /// Options every scheduler factory receives.

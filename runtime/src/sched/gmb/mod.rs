@@ -35,8 +35,10 @@ pub struct GmbConfig {
     /// README.md "Variants"): when a device runs dry, as Sec. 4.2 does.
     pub plan_ahead: bool,
     /// New work for a block joins a planned, unstarted job for it where merging pays
-    /// ([`Scheduler::merges_into_planned`]; on by default, README.md "Variants"). Off
-    /// (`gmb-paper`): only while the job's block is fetched.
+    /// ([`Scheduler::merges_into_planned`]; on by default, README.md "Variants"), and runs
+    /// apart from a large queued job while a device idles
+    /// ([`Scheduler::runs_new_work_apart`]). Off (`gmb-paper`): only while the job's block
+    /// is fetched, and always into a queued job.
     pub merge_planned: bool,
 }
 
@@ -846,6 +848,10 @@ impl Scheduler for Gmb {
     }
 
     fn merges_into_planned(&self) -> bool {
+        self.cfg.merge_planned
+    }
+
+    fn runs_new_work_apart(&self) -> bool {
         self.cfg.merge_planned
     }
 
