@@ -821,7 +821,10 @@ impl<'a> Executor<'a> {
         // own, which that device can take, rather than waiting behind the whole queue (one
         // job per block otherwise serialises a block's work, and closed-loop clients whose
         // rays share such jobs fall into step).
-        if tj.state == JobState::Queued && self.scheduler.runs_new_work_apart() && self.split_pays(target, m, from, now) {
+        if tj.state == JobState::Queued
+            && self.scheduler.runs_new_work_apart()
+            && self.split_pays(target, m, from, now, info.size + req.output_estimate)
+        {
             self.merge_index.remove(&key);
             self.run_apart += 1;
             return None;
@@ -891,10 +894,19 @@ impl<'a> Executor<'a> {
         Some(target)
     }
 
-    /// Whether queued job `j` in memory `m` is worth running apart from new work for it: a
-    /// device of `m` other than `from` that has a kernel for it is idle, and there its setup
-    /// would be at most a tenth of its run (so running the new work apart costs little).
-    fn split_pays(&self, j: JobId, m: MemId, from: DevId, now: Seconds) -> bool {
+    /// Whether queued job `j` in memory `m` is worth running apart from new work for it, a
+    /// job that needs `apart` bytes of its own: `m` would be at most half full with that,
+    /// what it holds and the headroom source jobs leave (jobs apart each need room of their
+    /// own, and in a tight memory several that each wait for room can stall where one
+    /// merged job would not: `tests/blocks.rs` stalled at some planning costs with only
+    /// room beside what it holds asked for, at none without the rule); a device of `m` other than `from` that has a kernel for it is idle;
+    /// and there its setup would be at most a tenth of its run (so running the new work
+    /// apart costs little).
+    fn split_pays(&self, j: JobId, m: MemId, from: DevId, now: Seconds, apart: Bytes) -> bool {
+        let r = &self.sched.residency[m.index()];
+        if 2 * (r.used().0 + apart.0 + self.sched.headroom.0) > r.capacity.0 {
+            return false;
+        }
         let job = self.jobs.get(j);
         let ok = self.kernels_ok();
         let sizes: Vec<Bytes> = job.inputs.iter().map(|&x| self.data.size(x)).collect();
