@@ -59,7 +59,9 @@ pub(crate) struct Executor<'a> {
     rounds: u64,
     merged: u64,
     merge_index: HashMap<MergeKey, JobId>,
-    predicted_for: HashSet<JobId>,
+    /// Jobs below this id have had their predictions made: every job is `Queued` when
+    /// submitted and a round predicts first, so the next round sees each new job once.
+    predicted_below: usize,
     /// Predicted jobs by the job they were predicted from.
     predicted_children: HashMap<JobId, Vec<JobId>>,
     predictions: (u64, u64),
@@ -142,7 +144,7 @@ impl<'a> Executor<'a> {
             rounds: 0,
             merged: 0,
             merge_index: HashMap::new(),
-            predicted_for: HashSet::new(),
+            predicted_below: 0,
             predicted_children: HashMap::new(),
             predictions: (0, 0),
             fetched: HashSet::new(),
@@ -339,12 +341,12 @@ impl<'a> Executor<'a> {
             return;
         }
         let now = self.clock.now();
-        // Real jobs not yet run, and predictions shallower than the depth limit.
-        let mut frontier: Vec<JobId> = self
-            .jobs
-            .iter()
-            .filter(|j| matches!(j.state, JobState::Queued | JobState::Planned) && !self.predicted_for.contains(&j.id))
-            .map(|j| j.id)
+        // Jobs submitted since the last round and not yet run, and predictions shallower
+        // than the depth limit. (Scanning every job each round made a long stream's
+        // prediction quadratic in its jobs.)
+        let mut frontier: Vec<JobId> = (self.predicted_below..self.jobs.len())
+            .map(|i| JobId(i as u64))
+            .filter(|&j| matches!(self.jobs.get(j).state, JobState::Queued | JobState::Planned))
             .collect();
         while let Some(j) = frontier.pop() {
             let depth = {
@@ -359,7 +361,6 @@ impl<'a> Executor<'a> {
                 }
                 d
             };
-            self.predicted_for.insert(j);
             if depth >= self.predict_depth {
                 continue;
             }
@@ -389,6 +390,7 @@ impl<'a> Executor<'a> {
                 frontier.push(id);
             }
         }
+        self.predicted_below = self.jobs.len();
     }
 
     fn start_ready(&mut self) -> Result<(), RunError> {
