@@ -42,6 +42,14 @@ const RATE: f64 = 0.1;
 /// are not predicted: a job that small is not worth planning ahead for.
 const MIN_RAYS: f64 = 32.0;
 const MIN_SHARE: f64 = 0.01;
+/// Nor are jobs less likely to happen than not. A right prediction hides one fetch of the
+/// block and a wrong one wastes about as much (the fetch and its planning), so a
+/// prediction pays where it is right more often than wrong. A queue expected to receive
+/// `λ` rays (real ones: a declared ray may stand for many, and the chance that a job happens
+/// depends on how many rays could make it) gets at least one with probability at least
+/// `1 - e^{-λ}` (independent rays, each going there with some probability: the chance none
+/// does is at most `e^{-λ}`), so a queue is predicted where that is at least a half.
+const MIN_LIKELIHOOD: f64 = 0.5;
 /// Rays of a queue followed to their next block; more are counted as the sample says.
 const SAMPLE: usize = 256;
 /// The share of rays bound for a next block that go there, before any job has shown it.
@@ -53,6 +61,8 @@ const GO_ON_PRIOR: f64 = 0.5;
 struct Ahead {
     blocks: Vec<(usize, f64)>,
     settled: f64,
+    /// Declared rays per real ray of the queue.
+    weight: f64,
 }
 
 impl Ahead {
@@ -60,6 +70,7 @@ impl Ahead {
     fn scaled(mut self, k: f64) -> Ahead {
         self.blocks.iter_mut().for_each(|x| x.1 *= k);
         self.settled *= k;
+        self.weight = k;
         self
     }
 }
@@ -107,6 +118,8 @@ struct Model {
     /// Each real job's queue when it was predicted from: rays bound for a next block, and
     /// rays settled.
     ahead_at_prediction: HashMap<JobId, (f64, f64)>,
+    /// Declared rays per real ray, as the last real queue read showed (1 before any).
+    weight: f64,
     /// Rays each job read when it was predicted from: its queue may grow by merging before
     /// it runs, and accuracy compares rates, not the sizes of queues that kept growing.
     read_at_prediction: HashMap<JobId, f64>,
@@ -178,6 +191,7 @@ impl RayFlow {
             go_on: HashMap::new(),
             hit_here: HashMap::new(),
             ahead_at_prediction: HashMap::new(),
+            weight: 1.0,
             read_at_prediction: HashMap::new(),
             stats: PredictorReport::default(),
         };
@@ -294,7 +308,7 @@ impl Model {
         let mut blocks: Vec<(usize, f64)> = count.into_iter().collect();
         blocks.sort_by_key(|x| x.0);
         let declared = self.queue_of(job, data)?.1;
-        Some(Ahead { blocks, settled }.scaled(if read_rays > 0 { declared / read_rays as f64 } else { 0.0 }))
+        Some(Ahead { blocks, settled, weight: 1.0 }.scaled(if read_rays > 0 { declared / read_rays as f64 } else { 0.0 }))
     }
 
     fn go_on(&self, q: Queue) -> f64 {
@@ -346,7 +360,11 @@ impl Predictor for RayFlow {
         if !job.predicted {
             m.read_at_prediction.insert(job.id, rays);
         }
-        let mut flow: Vec<(Queue, f64)> = match m.ahead(job, data, read) {
+        let ahead = m.ahead(job, data, read);
+        if let Some(a) = ahead.as_ref().filter(|a| a.weight > 0.0) {
+            m.weight = a.weight;
+        }
+        let mut flow: Vec<(Queue, f64)> = match ahead {
             Some(Ahead { blocks: ahead, .. }) if q.0 == m.kinds.shade => {
                 // Bounces and shadow rays per hit as learnt, placed where the hits are.
                 let row = m.learnt_row(q);
@@ -361,7 +379,7 @@ impl Predictor for RayFlow {
                 }
                 f
             }
-            Some(Ahead { blocks, settled }) => {
+            Some(Ahead { blocks, settled, .. }) => {
                 m.ahead_at_prediction.insert(job.id, (blocks.iter().map(|x| x.1).sum(), settled));
                 let go = m.go_on(q);
                 let k = m.kinds;
@@ -376,7 +394,8 @@ impl Predictor for RayFlow {
             }
             None => m.row(q).into_iter().map(|(c, per)| (c, per * rays)).collect(),
         };
-        flow.retain(|&(_, r)| r >= MIN_RAYS && r >= MIN_SHARE * rays);
+        let weight = m.weight.max(1.0);
+        flow.retain(|&(_, r)| r >= MIN_RAYS && r >= MIN_SHARE * rays && 1.0 - (-r / weight).exp() >= MIN_LIKELIHOOD);
         flow.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
         flow.into_iter().map(|(c, r)| m.prediction(c, r)).collect()
     }
@@ -535,6 +554,39 @@ mod tests {
             hit_material: 0,
             tokens: 1,
         }
+    }
+
+    /// An intersect job in block 0 whose six rays stand for 600: `bound` of them head
+    /// along +x for block 1, the others' hits are final.
+    fn heading_on(bound: usize) -> (Job, impl Fn(DataId) -> Option<Payload>) {
+        let k = kinds();
+        let mut q = Rays::with_capacity(6);
+        for i in 0..6 {
+            q.push(ray(0.5, if i < bound { f32::INFINITY } else { 0.2 }));
+        }
+        let queue: Payload = Arc::new(q);
+        let read = move |x: DataId| (x == DataId(20)).then(|| queue.clone());
+        let mut real = job(k.intersect, Some(0), 600);
+        real.inputs.push(DataId(20));
+        real.size_hint = Some(vec![Bytes(1000), Bytes(600 * RAY_BYTES)]);
+        real.predicted = false;
+        (real, read)
+    }
+
+    #[test]
+    fn a_job_less_likely_to_happen_than_not_is_not_predicted() {
+        let (k, data) = (kinds(), DataTable::default());
+        // One real ray bound on, going on with the prior's even chance: 50 declared rays
+        // expected, enough work, but half a real ray, so block 1 gets none with
+        // probability e^-0.5 > 1/2.
+        let (real, read) = heading_on(1);
+        let p = flow().predict(&real, &data, &read);
+        assert_eq!(rays_to(&p, k.intersect, Some(1)), 0.0, "{p:?}");
+        assert_eq!(rays_to(&p, k.shade, None), 500.0, "settled hits are shaded for sure");
+        // Two bound on: one real ray expected, so block 1 gets one with probability 1 - e^-1.
+        let (real, read) = heading_on(2);
+        let p = flow().predict(&real, &data, &read);
+        assert_eq!(rays_to(&p, k.intersect, Some(1)), GO_ON_PRIOR * 200.0, "{p:?}");
     }
 
     #[test]
