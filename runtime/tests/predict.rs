@@ -33,6 +33,12 @@ impl Predictor for Neighbours {
 }
 
 fn run(depth: usize, fan: usize) -> (Report, Schedule) {
+    run_charged(depth, fan, 0.0)
+}
+
+/// With planning charged at `scale` times its wall time (0: free, so the runs do not depend
+/// on this machine's speed).
+fn run_charged(depth: usize, fan: usize, scale: f64) -> (Report, Schedule) {
     let mut b = DcgBuilder::default();
     let disk = b.memory("disk", "disk", Bytes(1 << 34));
     let ram = b.memory("ram", "host", Bytes(120 << 20));
@@ -43,7 +49,7 @@ fn run(depth: usize, fan: usize) -> (Report, Schedule) {
     let w = ray_workload(&mut rt, &[20_000_000; 8], &[disk; 8], 3000, 5, &["cpu"]);
     let blocks: Vec<DataId> = (0..8).map(DataId).collect();
     rt.set_predictor(Box::new(Neighbours { blocks, fan, observed: 0 }));
-    let out = rt.run(&Registry::new(), &RunOptions { predict_depth: depth, validate: true, ..Default::default() }).unwrap();
+    let out = rt.run(&Registry::new(), &RunOptions { predict_depth: depth, validate: true, sched_time_scale: scale, ..Default::default() }).unwrap();
     w.check().unwrap();
     (out.report, out.schedule)
 }
@@ -57,6 +63,22 @@ fn predictions_are_planned_checked_and_dropped() {
     let planned = s.execs.iter().filter(|e| e.predicted).count();
     assert!(planned > 0, "no prediction was planned");
     assert!(s.execs.iter().filter(|e| e.predicted).all(|e| e.actual.is_none()), "a predicted E-job ran");
+}
+
+/// A planner busy more than half the time is what real work waits for: it plans no
+/// predictions then (here charged a million times its wall time, so from the first round
+/// on), and the work is still all done.
+#[test]
+fn a_saturated_planner_makes_no_predictions() {
+    let (free, _) = run(1, 3);
+    let (saturated, _) = run_charged(1, 3, 1e6);
+    assert!(free.prediction.predicted > 0);
+    assert!(
+        saturated.prediction.predicted * 4 < free.prediction.predicted,
+        "{} vs {} free",
+        saturated.prediction.predicted,
+        free.prediction.predicted
+    );
 }
 
 #[test]
@@ -92,7 +114,7 @@ fn run_blockless(depth: usize) -> Report {
     let mut rt = Runtime::from_dcg(b.build());
     let w = ray_workload(&mut rt, &[20_000_000; 4], &[disk; 4], 2000, 3, &["cpu"]);
     rt.set_predictor(Box::new(Blockless));
-    let out = rt.run(&Registry::new(), &RunOptions { predict_depth: depth, validate: true, ..Default::default() }).unwrap();
+    let out = rt.run(&Registry::new(), &RunOptions { predict_depth: depth, validate: true, sched_time_scale: 0.0, ..Default::default() }).unwrap();
     w.check().unwrap();
     out.report
 }

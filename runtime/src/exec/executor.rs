@@ -27,6 +27,10 @@ type MergeKey = (KindId, Vec<DataId>, usize, u16, u64, MemId);
 /// when the first is not (see `start_ready`).
 const CHANNEL_LOOKAHEAD: usize = 8;
 
+/// Per round, the weight the planner's load keeps of what it was (about the last ten
+/// rounds count).
+const PLANNER_DECAY: f64 = 0.9;
+
 pub(crate) struct Executor<'a> {
     pub dcg: &'a Dcg,
     pub kinds: &'a [JobKind],
@@ -84,6 +88,9 @@ pub(crate) struct Executor<'a> {
     plan_wake: Option<Seconds>,
     /// What a planning round costs, a moving average of the recent rounds as charged.
     round_cost: Seconds,
+    /// The planner's recent busy time and the span it was busy in (each decayed by
+    /// `PLANNER_DECAY` a round), and when the last round's charge ended.
+    planner_load: (f64, f64, Seconds),
 }
 
 impl<'a> Executor<'a> {
@@ -156,6 +163,7 @@ impl<'a> Executor<'a> {
             run_apart: 0,
             plan_wake: None,
             round_cost: Seconds::ZERO,
+            planner_load: (0.0, 0.0, Seconds::ZERO),
         }
     }
 
@@ -319,6 +327,9 @@ impl<'a> Executor<'a> {
             self.declined[i] = self.hungry(i);
         }
         let ready_at = self.clock.charge(wall);
+        let (busy, span, last) = self.planner_load;
+        let (cost, end) = (self.clock.planning_cost(wall).0, ready_at.max(self.clock.now()));
+        self.planner_load = (busy * PLANNER_DECAY + cost, span * PLANNER_DECAY + (end - last).0.max(cost), end);
         if ready_at > now {
             for e in before..self.sched.execs.len() {
                 self.hold_until(Task::Exec(e as u32), ready_at);
@@ -338,6 +349,15 @@ impl<'a> Executor<'a> {
     fn predict(&mut self) {
         let Some(p) = self.predictor.as_mut() else { return };
         if self.predict_depth == 0 {
+            return;
+        }
+        // Predicted jobs are planned like real ones. While the planner is busy more than
+        // half the time it is what real work waits for, and planning predictions would delay
+        // it by more than the fetches they could hide (8 nodes, 16 clients, planning
+        // charged: 8.64 M weighted rays/s without prediction, 6.97 with it at depth 1).
+        let (busy, span, _) = self.planner_load;
+        if span > 0.0 && busy / span > 0.5 {
+            self.predicted_below = self.jobs.len();
             return;
         }
         let now = self.clock.now();
