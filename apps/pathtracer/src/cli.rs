@@ -171,8 +171,7 @@ pub enum Command {
         file: PathBuf,
         #[arg(long)]
         out: PathBuf,
-        /// Draw the charts again from DIR/results.json, rendering nothing (efficiency
-        /// experiments).
+        /// Draw the charts again from DIR/results.json, rendering nothing.
         #[arg(long)]
         replot: bool,
     },
@@ -374,11 +373,13 @@ pub fn main(cli: Cli) -> ExitCode {
             }
             let t = std::time::Instant::now();
             let efficiency = crate::experiment::efficiency::is_efficiency(&file);
-            if replot && !efficiency {
-                eprintln!("error: {}: --replot draws efficiency experiments only", file.display());
-                return ExitCode::FAILURE;
-            }
-            let runs = if efficiency { efficiency_experiment(&file, &out, replot) } else { sweep_experiment(&file, &out, &registry) };
+            let runs = if efficiency {
+                efficiency_experiment(&file, &out, replot)
+            } else if replot {
+                crate::experiment::replot(&file, &out).map(|r| r.runs.len())
+            } else {
+                sweep_experiment(&file, &out, &registry)
+            };
             match runs {
                 Ok(n) => {
                     eprintln!("{n} runs in {:.1} s", t.elapsed().as_secs_f64());

@@ -152,8 +152,15 @@ fn run_experiment(tag: &str, body: &str) -> serde_json::Value {
     let out = dir.join("out");
     let (code, _, err) = kairos(&["experiment", file.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
-    let r = serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
     assert!(std::fs::read(out.join("chart.png")).unwrap().starts_with(b"\x89PNG"));
+    // `--replot` draws the chart again from the results alone, and keeps them.
+    std::fs::remove_file(out.join("chart.png")).unwrap();
+    let (code, _, err) = kairos(&["experiment", file.to_str().unwrap(), "--out", out.to_str().unwrap(), "--replot"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(std::fs::read(out.join("chart.png")).unwrap().starts_with(b"\x89PNG"));
+    let again: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!(again["runs"].as_array().map(|a| a.len()), r["runs"].as_array().map(|a| a.len()));
     let _ = std::fs::remove_dir_all(&dir);
     r
 }

@@ -1,5 +1,6 @@
-//! Line charts for experiments: one series per scheduler, drawn to SVG with plotters and
-//! rasterised to PNG with resvg (system fonts for the labels).
+//! Charts for experiments, one series per scheduler: lines over a numeric sweep, grouped
+//! bars over named conditions (legend beside the plot, so it covers no data). Drawn to SVG
+//! with plotters and rasterised to PNG with resvg (system fonts for the labels).
 
 use plotters::prelude::*;
 
@@ -35,6 +36,9 @@ const COLOURS: [RGBColor; 8] = [
 impl Chart {
     /// The chart as an SVG document.
     pub fn svg(&self) -> Result<String, String> {
+        if self.x_ticks.is_some() {
+            return self.bars();
+        }
         let pts = || self.series.iter().flat_map(|s| s.points.iter().copied());
         let fx = |x: f64| if self.log_x { x.max(1e-12).log10() } else { x };
         let fy = |y: f64| if self.log_y { y.max(1e-12).log10() } else { y };
@@ -101,6 +105,75 @@ impl Chart {
     }
 }
 
+impl Chart {
+    /// Grouped bars: one group per named condition, one bar per series. On a log axis a
+    /// value of zero or less has no bar (it has no place there); the axis spans the rest.
+    fn bars(&self) -> Result<String, String> {
+        let ticks = self.x_ticks.clone().unwrap_or_default();
+        let shown = |y: f64| !self.log_y || y > 0.0;
+        let fy = |y: f64| if self.log_y { y.log10() } else { y };
+        let ys = || self.series.iter().flat_map(|s| s.points.iter()).filter(|p| shown(p.1)).map(|p| fy(p.1));
+        let (lo, hi) = ys().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| (a.min(y), b.max(y)));
+        if !lo.is_finite() {
+            return Err("nothing to chart".into());
+        }
+        let (y0, y1) = if self.log_y {
+            (lo.floor(), if hi > lo.floor() { hi.ceil() } else { lo.floor() + 1.0 })
+        } else {
+            (0.0, if hi > 0.0 { hi * 1.1 } else { 1.0 })
+        };
+        let width = (130 * ticks.len() as u32).max(720) + 200;
+        let mut out = String::new();
+        {
+            let root = SVGBackend::with_string(&mut out, (width, 460)).into_drawing_area();
+            let e = |e: &dyn std::fmt::Display| e.to_string();
+            root.fill(&WHITE).map_err(|x| e(&x))?;
+            let (plot, legend) = root.split_horizontally(width - 200);
+            let mut c = ChartBuilder::on(&plot)
+                .caption(&self.title, ("sans-serif", if self.title.len() > 70 { 14 } else { 20 }))
+                .margin(14)
+                .x_label_area_size(50)
+                .y_label_area_size(70)
+                .build_cartesian_2d(-0.5..(ticks.len() as f64 - 0.5), y0..y1)
+                .map_err(|x| e(&x))?;
+            let log_y = self.log_y;
+            let names = ticks.clone();
+            let x_fmt = move |v: &f64| {
+                let i = v.round();
+                if (v - i).abs() < 1e-6 && i >= 0.0 { names.get(i as usize).cloned().unwrap_or_default() } else { String::new() }
+            };
+            c.configure_mesh()
+                .disable_x_mesh()
+                .x_desc(&self.x_label)
+                .y_desc(&self.y_label)
+                .x_labels(ticks.len() * 4 + 4)
+                .x_label_formatter(&x_fmt)
+                .x_label_style(("sans-serif", 11))
+                .y_label_formatter(&|v| if log_y { plain(10f64.powf(*v)) } else { plain(*v) })
+                .draw()
+                .map_err(|x| e(&x))?;
+            let n = self.series.len().max(1) as f64;
+            let w = 0.8 / n;
+            for (k, s) in self.series.iter().enumerate() {
+                let col = COLOURS[k % COLOURS.len()];
+                let bars = s.points.iter().filter(|p| shown(p.1)).map(|&(x, y)| {
+                    let left = x - 0.4 + k as f64 * w;
+                    Rectangle::new([(left, y0), (left + w * 0.9, fy(y))], col.filled())
+                });
+                c.draw_series(bars).map_err(|x| e(&x))?;
+            }
+            for (k, s) in self.series.iter().enumerate() {
+                let col = COLOURS[k % COLOURS.len()];
+                let y = 40 + 22 * k as i32;
+                legend.draw(&Rectangle::new([(10, y), (26, y + 12)], col.filled())).map_err(|x| e(&x))?;
+                legend.draw(&Text::new(s.name.clone(), (32, y), ("sans-serif", 13))).map_err(|x| e(&x))?;
+            }
+            root.present().map_err(|x| e(&x))?;
+        }
+        Ok(out)
+    }
+}
+
 /// A tick label: three significant digits as a plain number (`2.51`, `0.0063`, `12400`),
 /// with an exponent only below 10⁻⁴ or from 10⁶ up.
 pub fn plain(v: f64) -> String {
@@ -109,7 +182,11 @@ pub fn plain(v: f64) -> String {
         return format!("{v}");
     }
     if !(1e-4..1e6).contains(&a) {
-        return format!("{v:.2e}");
+        // `3.2e7`, `1e-6`: the mantissa's trailing zeros dropped.
+        let s = format!("{v:.2e}");
+        let (m, x) = s.split_once('e').unwrap_or((&s, "0"));
+        let m = if m.contains('.') { m.trim_end_matches('0').trim_end_matches('.') } else { m };
+        return format!("{m}e{x}");
     }
     let digits = (2 - a.log10().floor() as i32).max(0) as usize;
     let s = format!("{v:.digits$}");
@@ -135,15 +212,46 @@ pub fn png(svg: &str) -> Result<Vec<u8>, String> {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+
+    fn conditions(second: f64) -> Chart {
+        let s = |name: &str, ys: [f64; 3]| Series { name: name.into(), points: ys.iter().enumerate().map(|(i, &y)| (i as f64, y)).collect() };
+        Chart {
+            title: "t".into(),
+            x_label: "condition".into(),
+            y_label: "ratio".into(),
+            log_x: false,
+            log_y: true,
+            x_ticks: Some(vec!["a".into(), "b".into(), "c".into()]),
+            series: vec![s("first-method", [1.0, 1.0, 1.0]), s("second-method", [0.5, second, 0.002])],
+        }
+    }
+
+    #[test]
+    fn conditions_are_grouped_bars_with_the_legend_beside_them() {
+        let all = conditions(0.1).svg().unwrap();
+        let one_zero = conditions(0.0).svg().unwrap();
+        // A zero has no bar on a log axis; every other value has one.
+        assert_eq!(all.matches("<rect").count(), one_zero.matches("<rect").count() + 1);
+        for name in ["first-method", "second-method", "\na\n", "\nb\n", "\nc\n", "\n0.001\n", "\n1\n"] {
+            assert!(all.contains(name), "{name} missing");
+        }
+        let exponent = |l: &str| l.split_once('e').is_some_and(|(m, x)| m.parse::<f64>().is_ok() && x.parse::<i32>().is_ok());
+        assert!(!all.lines().any(exponent), "tick labels are plain numbers here");
+        let nothing = Chart { series: vec![Series { name: "x".into(), points: vec![(0.0, 0.0)] }], ..conditions(0.1) };
+        assert!(nothing.svg().is_err(), "a chart with no bar to draw is an error, not an empty axis");
+    }
+
     #[test]
     fn tick_labels_are_plain_numbers() {
-        use super::plain;
         assert_eq!(plain(2.5118864), "2.51");
         assert_eq!(plain(0.0063095), "0.00631");
         assert_eq!(plain(12400.0), "12400");
         assert_eq!(plain(5.0), "5");
         assert_eq!(plain(0.25), "0.25");
-        assert_eq!(plain(3.2e7), "3.20e7");
+        assert_eq!(plain(3.2e7), "3.2e7");
+        assert_eq!(plain(1e-6), "1e-6");
+        assert_eq!(plain(2.51e-5), "2.51e-5");
         assert_eq!(plain(-1.5), "-1.5");
     }
 }

@@ -159,7 +159,8 @@ pub struct ChartSpec {
 }
 
 /// One render of the sweep.
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(default)]
 pub struct RunResult {
     pub scheduler: String,
     pub param: String,
@@ -238,7 +239,7 @@ pub struct RunResult {
     pub vs_in_core: f64,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Results {
     pub schema: u32,
     pub experiment: String,
@@ -698,6 +699,16 @@ fn series(spec: &ExperimentSpec, results: &Results) -> Vec<chart::Series> {
         out.push(chart::Series { name: sched.clone(), points });
     }
     out
+}
+
+/// Draws the chart of experiment `path` again from the results saved in `out`.
+pub fn replot(path: &Path, out: &Path) -> Result<Results, String> {
+    let spec = load(path)?;
+    let file = out.join("results.json");
+    let text = std::fs::read_to_string(&file).map_err(|e| err(&file, format!("cannot read: {e}; run the experiment first")))?;
+    let results: Results = serde_json::from_str(&text).map_err(|e| err(&file, e))?;
+    write(&spec, &results, out)?;
+    Ok(results)
 }
 
 fn write(spec: &ExperimentSpec, results: &Results, out: &Path) -> Result<(), String> {
