@@ -592,18 +592,8 @@ mod tests {
     #[test]
     fn a_real_queue_is_followed_to_the_blocks_its_rays_go_to() {
         let (mut f, k, data) = (flow(), kinds(), DataTable::default());
-        // In block 0: four rays bound along +x for block 1, two whose hit is final here. Six
-        // rays stand for 600 (a ray weight of 100).
-        let mut q = Rays::with_capacity(6);
-        for i in 0..6 {
-            q.push(ray(0.5, if i < 4 { f32::INFINITY } else { 0.2 }));
-        }
-        let queue: Payload = Arc::new(q);
-        let read = move |x: DataId| (x == DataId(20)).then(|| queue.clone());
-        let mut real = job(k.intersect, Some(0), 600);
-        real.inputs.push(DataId(20));
-        real.size_hint = Some(vec![Bytes(1000), Bytes(600 * RAY_BYTES)]);
-        real.predicted = false;
+        // In block 0: four rays bound along +x for block 1, two whose hit is final here.
+        let (real, read) = heading_on(4);
         let p = f.predict(&real, &data, &read);
         assert_eq!(rays_to(&p, k.intersect, Some(1)), GO_ON_PRIOR * 400.0);
         assert_eq!(rays_to(&p, k.intersect, Some(2)), 0.0, "no ray of the queue is bound for block 2");
