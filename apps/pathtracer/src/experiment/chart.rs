@@ -72,7 +72,10 @@ impl Chart {
                 .build_cartesian_2d(x0..x1, y0..y1)
                 .map_err(|x| e(&x))?;
             let (log_x, log_y, ticks) = (self.log_x, self.log_y, self.x_ticks.clone());
+            // A sweep over whole numbers (a depth, a node count) has ticks only there.
+            let whole = !log_x && pts().all(|p| p.0.fract() == 0.0);
             let x_fmt = move |v: &f64| match &ticks {
+                None if whole && (v - v.round()).abs() > 1e-6 => String::new(),
                 Some(t) => {
                     let i = v.round();
                     if (v - i).abs() < 1e-6 && i >= 0.0 { t.get(i as usize).cloned().unwrap_or_default() } else { String::new() }
@@ -240,6 +243,19 @@ mod tests {
         assert!(!all.lines().any(exponent), "tick labels are plain numbers here");
         let nothing = Chart { series: vec![Series { name: "x".into(), points: vec![(0.0, 0.0)] }], ..conditions(0.1) };
         assert!(nothing.svg().is_err(), "a chart with no bar to draw is an error, not an empty axis");
+    }
+
+    #[test]
+    fn a_sweep_over_whole_numbers_has_no_fractional_ticks() {
+        let line = |xs: [f64; 3]| Chart {
+            x_ticks: None,
+            log_y: false,
+            series: vec![Series { name: "m".into(), points: xs.iter().map(|&x| (x, 100.0 * x + 100.0)).collect() }],
+            ..conditions(0.1)
+        };
+        let whole = line([0.0, 1.0, 2.0]).svg().unwrap();
+        assert!(whole.contains("\n1\n") && !whole.contains("\n0.5\n"), "{whole}");
+        assert!(line([0.0, 0.5, 2.0]).svg().unwrap().contains("\n0.5\n"), "a fractional sweep keeps its ticks");
     }
 
     #[test]
