@@ -61,6 +61,9 @@ pub struct MemoryReport {
 pub struct PredictionReport {
     pub predicted: u64,
     pub confirmed: u64,
+    /// Predictions whose placeholders were withdrawn so that real work could pass them
+    /// (still scored).
+    pub withdrawn: u64,
     /// confirmed / predicted (0 when nothing was predicted).
     pub accuracy: f64,
 }

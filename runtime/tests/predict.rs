@@ -91,6 +91,23 @@ fn deeper_prediction_predicts_more_and_still_does_the_same_work() {
     assert!(s0.execs.iter().all(|e| !e.predicted));
 }
 
+/// A predicted E-job never runs; real work planned behind it that could start does not
+/// wait for it. At depth 2 on two threads placeholders head device timelines, and are
+/// withdrawn for the work behind them; they are still scored, and the work is all done.
+/// (Before a device whose timeline held only placeholders counted as fed, no round planned
+/// real work behind them, and none was withdrawn.)
+#[test]
+fn real_work_passes_predicted_placeholders() {
+    let (r, s) = run(2, 2);
+    assert!(r.prediction.withdrawn > 0, "{:?}", r.prediction);
+    assert!(r.prediction.withdrawn <= r.prediction.predicted);
+    assert!(r.prediction.confirmed <= r.prediction.predicted, "{:?}", r.prediction);
+    assert!(s.execs.iter().filter(|e| e.predicted).all(|e| e.actual.is_none()), "a predicted E-job ran");
+    let (off, _) = run(0, 2);
+    assert_eq!(off.prediction.withdrawn, 0);
+    eprintln!("MAKESPAN d2 {} d0 {} d1 {}", r.makespan_s, off.makespan_s, run(1, 2).0.makespan_s);
+}
+
 /// Predicts, for every job, one job of its kind that reads no block.
 struct Blockless;
 

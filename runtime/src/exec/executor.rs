@@ -68,7 +68,10 @@ pub(crate) struct Executor<'a> {
     predicted_below: usize,
     /// Predicted jobs by the job they were predicted from.
     predicted_children: HashMap<JobId, Vec<JobId>>,
-    predictions: (u64, u64),
+    /// Made, confirmed, withdrawn to let real work pass.
+    predictions: (u64, u64, u64),
+    /// Set while a stalled run looks for a claim that may pass the first in line.
+    unjam: bool,
     /// Replicable copies that arrived by transfer and no job has read yet: the next read of
     /// one is a cache miss of its memory.
     fetched: HashSet<(MemId, DataId)>,
@@ -153,7 +156,8 @@ impl<'a> Executor<'a> {
             merge_index: HashMap::new(),
             predicted_below: 0,
             predicted_children: HashMap::new(),
-            predictions: (0, 0),
+            predictions: (0, 0, 0),
+            unjam: false,
             fetched: HashSet::new(),
             reads: vec![(0, 0); dcg.memories().len()],
             dirty: true,
@@ -201,7 +205,16 @@ impl<'a> Executor<'a> {
                 self.start_ready()?;
                 let busy = self.running_dev.iter().any(|r| r.is_some()) || self.running_chan.iter().any(|r| r.is_some());
                 if !busy && self.next_wake().is_none() {
-                    return Err(self.stalled());
+                    // Claims in planned order can wait on each other across memories: break
+                    // the cycle by letting what fits in the room left pass the first in line.
+                    self.unjam = true;
+                    self.start_ready()?;
+                    self.unjam = false;
+                    let busy = self.running_dev.iter().any(|r| r.is_some()) || self.running_chan.iter().any(|r| r.is_some());
+                    if !busy {
+                        return Err(self.stalled());
+                    }
+                    tracing::debug!("memory claims jammed; one passed the first in line");
                 }
                 continue;
             }
@@ -237,10 +250,16 @@ impl<'a> Executor<'a> {
     }
 
     /// Device `i` has no planned work left, or, for a scheduler that plans ahead, less than
-    /// two rounds of planning take.
+    /// two rounds of planning take. Predicted E-jobs are not work: they never run, and a
+    /// device whose timeline holds only them would otherwise wait for no round (at depth 2,
+    /// rounds fell tenfold and throughput by 72%).
     fn hungry(&self, i: usize) -> bool {
-        let tl = &self.sched.devices[i];
-        if self.scheduler.plans_ahead() { tl.end() < self.clock.now() + self.round_cost * 2.0 } else { tl.idle() && self.running_dev[i].is_none() }
+        let real_end = self.sched.devices[i].pending().iter().rev().find(|e| !self.is_predicted(e.1)).map(|e| e.0.end);
+        if self.scheduler.plans_ahead() {
+            real_end.is_none_or(|end| end < self.clock.now() + self.round_cost * 2.0)
+        } else {
+            real_end.is_none() && self.running_dev[i].is_none()
+        }
     }
 
     fn finished(&self) -> bool {
@@ -424,6 +443,7 @@ impl<'a> Executor<'a> {
             if backlog && self.sched.devices[d].idle() {
                 self.steal_for(d, now);
             }
+            self.yield_predicted(d, now);
             let Some(Task::Exec(e)) = self.sched.devices[d].next() else { continue };
             let ex = &self.sched.execs[e as usize];
             if ex.predicted || !self.deps_done(&ex.deps) || self.not_before.get(&Task::Exec(e)).is_some_and(|&t| t > now) {
@@ -556,6 +576,35 @@ impl<'a> Executor<'a> {
         self.stolen += 1;
     }
 
+    /// Predicted E-jobs stand in a device's timeline for work not yet spawned (their
+    /// transfers are the prefetch) and never run. Real work planned behind them that could
+    /// start now does not wait for them: the predictions ahead of it are withdrawn (their
+    /// transfers go on) and are still scored when their parent finishes. Without this, at
+    /// depth 2 predicted E-jobs held device timelines until their real ancestor finished.
+    fn yield_predicted(&mut self, d: usize, now: Seconds) {
+        let pending = self.sched.devices[d].pending();
+        if !pending.first().is_some_and(|&(_, t)| self.is_predicted(t)) {
+            return;
+        }
+        let ready = pending.iter().position(|&(_, t)| {
+            let Task::Exec(e) = t else { return false };
+            let ex = &self.sched.execs[e as usize];
+            !ex.predicted && ex.state == TaskState::Planned && self.deps_done(&ex.deps) && !self.not_before.get(&t).is_some_and(|&w| w > now)
+        });
+        let Some(ready) = ready else { return };
+        let ahead: Vec<JobId> = pending[..ready]
+            .iter()
+            .filter_map(|&(_, t)| match t {
+                Task::Exec(e) if self.sched.execs[e as usize].predicted => Some(self.sched.execs[e as usize].jobs[0]),
+                _ => None,
+            })
+            .collect();
+        for j in ahead {
+            self.predictions.2 += 1;
+            self.drop_prediction(j);
+        }
+    }
+
     /// Device `d`'s work ended early at `now`: its planned E-jobs move as early as the device
     /// and their dependencies (as known now) allow, so that rounds see when it is really
     /// free. Nothing moves later: what depends on a moved job still finds it done in time.
@@ -608,19 +657,30 @@ impl<'a> Executor<'a> {
 
     /// Whether `claim` on `m` may take `size` bytes now: first in line with room for it, or
     /// (passing earlier claims, whose tasks run late) with room beside everything the earlier
-    /// claims will need. Planned order is kept where memory is short, and only there.
+    /// claims will need. Planned order is kept where memory is short, and only there; except
+    /// that when nothing runs and nothing could start (`unjam`), a claim that fits in the room
+    /// left passes a first in line that finds none. Claims can wait on each other across
+    /// memories: round-robin on four memories stalled with two crossing block transfers,
+    /// each short of room that jobs behind small ray transfers queued after them would free.
     fn room_beside_earlier(&self, m: MemId, claim: (Seconds, Task), size: Bytes) -> bool {
         if self.room_granted(m, claim, size) {
             return true;
         }
-        let earlier: u64 = self.claims[m.index()]
-            .range(..claim)
-            .map(|(_, task)| match *task {
-                Task::Exec(e) => self.sched.execs[e as usize].reserve.0,
-                Task::Transfer(y) => self.sched.transfers[y as usize].size.0,
-            })
-            .sum();
-        self.claims[m.index()].contains(&claim) && self.sched.present[m.index()] + earlier + size.0 <= self.dcg.memory(m).capacity.0
+        let claims = &self.claims[m.index()];
+        if !claims.contains(&claim) {
+            return false;
+        }
+        let need = |task: Task| match task {
+            Task::Exec(e) => self.sched.execs[e as usize].reserve.0,
+            Task::Transfer(y) => self.sched.transfers[y as usize].size.0,
+        };
+        let (present, capacity) = (self.sched.present[m.index()], self.dcg.memory(m).capacity.0);
+        let earlier: u64 = claims.range(..claim).map(|&(_, task)| need(task)).sum();
+        if present + earlier + size.0 <= capacity {
+            return true;
+        }
+        let first_waits = claims.first().is_some_and(|&(_, task)| present + need(task) > capacity);
+        self.unjam && first_waits && present + size.0 <= capacity
     }
 
     fn deps_done(&self, deps: &[Task]) -> bool {
@@ -1001,7 +1061,8 @@ impl<'a> Executor<'a> {
 
     /// The parent finished: confirm or drop each of its predicted children.
     fn check_predictions(&mut self, parent: JobId, shapes: &[Spawned]) {
-        let children = self.live_predictions_of(parent);
+        // Withdrawn predictions are scored too: withdrawing says nothing of their truth.
+        let children = self.predicted_children.remove(&parent).unwrap_or_default();
         if children.is_empty() && self.predictor.is_none() {
             return;
         }
@@ -1190,7 +1251,7 @@ impl<'a> Executor<'a> {
                 }
             })
             .collect();
-        let (predicted, confirmed) = self.predictions;
+        let (predicted, confirmed, withdrawn) = self.predictions;
         Report {
             clock: self.clock.name().into(),
             scheduler: self.scheduler.name().into(),
@@ -1209,7 +1270,12 @@ impl<'a> Executor<'a> {
             channels: chans,
             links,
             memories,
-            prediction: PredictionReport { predicted, confirmed, accuracy: if predicted > 0 { confirmed as f64 / predicted as f64 } else { 0.0 } },
+            prediction: PredictionReport {
+                predicted,
+                confirmed,
+                withdrawn,
+                accuracy: if predicted > 0 { confirmed as f64 / predicted as f64 } else { 0.0 },
+            },
             model: self.model.error_by_kind(&self.kinds.iter().map(|k| k.name.clone()).collect::<Vec<_>>()),
             peak_rss_bytes: crate::report::peak_rss_bytes(),
             app: Default::default(),
