@@ -76,6 +76,9 @@ pub struct Schedule {
     deliveries: HashMap<(DataId, MemId), Vec<Delivery>>,
     /// Evictions the executor has to carry out: (memory, block).
     pub evictions: Vec<(MemId, DataId)>,
+    /// Predicted E-jobs the planner took off device timelines this round
+    /// ([`Schedule::withdraw_trailing_predictions`]), for the executor to finish.
+    pub withdrawn: Vec<u32>,
     /// Bytes really held per memory now (payloads present, transfers arriving, running
     /// E-jobs' output reservations), kept by whoever executes the schedule.
     pub present: Vec<u64>,
@@ -127,6 +130,7 @@ impl Schedule {
             owners: HashMap::default(),
             deliveries: HashMap::default(),
             evictions: Vec::new(),
+            withdrawn: Vec::new(),
             present: vec![0; dcg.memories().len()],
             peak: vec![0; dcg.memories().len()],
             demand: Default::default(),
@@ -166,6 +170,23 @@ impl Schedule {
 
     pub fn device_free(&self, d: DevId, now: Seconds) -> Seconds {
         self.devices[d.index()].end().max(now)
+    }
+
+    /// When device `d` is free for real work: predicted E-jobs planned after all its real
+    /// work give way to it ([`Schedule::withdraw_trailing_predictions`]).
+    pub fn device_free_for_real(&self, d: DevId, now: Seconds) -> Seconds {
+        let tl = &self.devices[d.index()];
+        let pending = tl.pending();
+        let real = pending.iter().rposition(
+            |&(_, t)| !matches!(t, Task::Exec(e) if self.execs[e as usize].predicted && self.execs[e as usize].state == TaskState::Planned),
+        );
+        match real {
+            Some(i) if i + 1 == pending.len() => tl.end().max(now),
+            Some(i) => pending[i].0.end.max(now),
+            None if pending.is_empty() => tl.end().max(now),
+            // Only predictions are pending: free once the last finished work ended.
+            None => tl.done_end().max(now),
+        }
     }
 
     /// The unfinished E-job that owns movable block `d`, and when it is planned to end.
@@ -335,6 +356,34 @@ impl Schedule {
     /// Commits an E-job. `deps` must include the tasks that bring its inputs; its inputs
     /// must be planned in the device's memory by then.
     #[allow(clippy::too_many_arguments)]
+    /// Takes the predicted E-jobs planned last on device `d`, after all its real work, off
+    /// its timeline, so that real work placed now starts where the real work ends: a
+    /// placeholder never runs, and real work planned behind it would wait for nothing. Their
+    /// inputs are unpinned (copies doomed and free to leave go to `evictions`) and their
+    /// reservations returned; the executor finishes the job (`withdrawn`).
+    pub fn withdraw_trailing_predictions(&mut self, dcg: &Dcg, d: DevId) {
+        let m = dcg.compute(d).memory;
+        while let Some(&(_, Task::Exec(e))) = self.devices[d.index()].pending().last() {
+            let ex = &self.execs[e as usize];
+            if !ex.predicted || ex.state != TaskState::Planned {
+                break;
+            }
+            self.devices[d.index()].remove(Task::Exec(e));
+            let ex = &mut self.execs[e as usize];
+            ex.state = TaskState::Cancelled;
+            let (inputs, reserve) = (ex.inputs.clone(), ex.reserve);
+            for x in inputs {
+                if self.residency[m.index()].unpin(x) {
+                    self.evictions.push((m, x));
+                }
+            }
+            if reserve > Bytes::ZERO {
+                self.residency[m.index()].unreserve(reserve);
+            }
+            self.withdrawn.push(e);
+        }
+    }
+
     pub fn commit_exec(&mut self, dcg: &Dcg, e: PlannedExec) -> u32 {
         let id = self.execs.len() as u32;
         let m = dcg.compute(e.device).memory;
@@ -587,5 +636,55 @@ impl ChannelState for PlanView<'_> {
             }
         }
         r.space_from(size, self.keep, &self.sched.demand)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dcg::DcgBuilder;
+
+    fn exec(d: DevId, start: f64, end: f64, predicted: bool) -> PlannedExec {
+        PlannedExec {
+            device: d,
+            kind: KindId(0),
+            jobs: vec![JobId(0)],
+            inputs: vec![],
+            sizes: vec![],
+            at: Interval::new(Seconds(start), Seconds(end)),
+            deps: vec![],
+            reserve: Bytes(100),
+            predicted,
+            planned_at: Seconds::ZERO,
+            state: TaskState::Planned,
+            actual: None,
+        }
+    }
+
+    /// Predicted E-jobs after a device's real work give way to real work: the device is free
+    /// for it where the real work ends, and withdrawing them frees their time and room.
+    #[test]
+    fn trailing_predictions_give_way_to_real_work() {
+        let mut b = DcgBuilder::default();
+        let ram = b.memory("ram", "host", Bytes(1 << 20));
+        let d = b.compute("cpu0", "cpu", "core", ram);
+        let dcg = b.build();
+        let mut s = Schedule::new(&dcg);
+        let real = s.commit_exec(&dcg, exec(d, 0.0, 1.0, false));
+        let p1 = s.commit_exec(&dcg, exec(d, 1.0, 2.0, true));
+        let p2 = s.commit_exec(&dcg, exec(d, 2.0, 3.0, true));
+        assert_eq!(s.device_free(d, Seconds::ZERO), Seconds(3.0));
+        assert_eq!(s.device_free_for_real(d, Seconds::ZERO), Seconds(1.0));
+        let live = s.residency[ram.index()].live();
+        s.withdraw_trailing_predictions(&dcg, d);
+        assert_eq!(s.withdrawn, vec![p2, p1]);
+        assert_eq!(s.device_free(d, Seconds::ZERO), Seconds(1.0));
+        assert_eq!(s.residency[ram.index()].live(), live - Bytes(200));
+        assert!([p1, p2].iter().all(|&e| s.execs[e as usize].state == TaskState::Cancelled));
+        assert_eq!(s.execs[real as usize].state, TaskState::Planned);
+        // Only predictions left: free once the finished work ended.
+        let mut s = Schedule::new(&dcg);
+        s.commit_exec(&dcg, exec(d, 0.5, 1.5, true));
+        assert_eq!(s.device_free_for_real(d, Seconds(0.2)), Seconds(0.2));
     }
 }

@@ -47,6 +47,11 @@ impl Timeline {
         if self.done == self.entries.len() { self.done_end } else { self.entries.last().map_or(Seconds::ZERO, |e| e.0.end) }
     }
 
+    /// When the latest finished entry actually ended.
+    pub fn done_end(&self) -> Seconds {
+        self.done_end
+    }
+
     /// Whether every entry has finished.
     pub fn idle(&self) -> bool {
         self.done == self.entries.len()

@@ -324,14 +324,25 @@ impl<'a> Executor<'a> {
         let before_x = self.sched.transfers.len();
         let placed = {
             let mut ctx = PlanCtx::new(now, self.dcg, &self.model, self.kinds, &self.data, &mut self.jobs, &mut self.sched, &self.runnable);
+            // Predicted jobs become ready as their parents are placed: with prediction on,
+            // real work is planned first, then the predictions ready by then.
+            let predicting = self.predictor.is_some() && self.predict_depth > 0;
+            if predicting {
+                ctx.set_pass(false);
+            }
             self.scheduler.plan(&mut ctx).map_err(RunError::Place)?;
+            if predicting && ctx.jobs.queue().iter().any(|&j| ctx.jobs.get(j).predicted) {
+                ctx.set_pass(true);
+                self.scheduler.plan(&mut ctx).map_err(RunError::Place)?;
+            }
             ctx.placed.len()
         };
         let wall = t0.elapsed();
         self.sched_s += wall.as_secs_f64();
+        self.finish_withdrawn(before);
         for e in before..self.sched.execs.len() {
             let ex = &self.sched.execs[e];
-            if ex.reserve > Bytes::ZERO {
+            if ex.reserve > Bytes::ZERO && ex.state == TaskState::Planned {
                 let m = self.dcg.compute(ex.device).memory;
                 self.claims[m.index()].insert((ex.at.start, Task::Exec(e as u32)));
             }
@@ -350,7 +361,8 @@ impl<'a> Executor<'a> {
         let (cost, end) = (self.clock.planning_cost(wall).0, ready_at.max(self.clock.now()));
         self.planner_load = (busy * PLANNER_DECAY + cost, span * PLANNER_DECAY + (end - last).0.max(cost), end);
         if ready_at > now {
-            for e in before..self.sched.execs.len() {
+            let planned: Vec<usize> = (before..self.sched.execs.len()).filter(|&e| self.sched.execs[e].state == TaskState::Planned).collect();
+            for e in planned {
                 self.hold_until(Task::Exec(e as u32), ready_at);
             }
             for x in before_x..self.sched.transfers.len() {
@@ -602,6 +614,26 @@ impl<'a> Executor<'a> {
         for j in ahead {
             self.predictions.2 += 1;
             self.drop_prediction(j);
+        }
+    }
+
+    /// The planner withdrew these predicted E-jobs from device timelines for real work
+    /// (`Schedule::withdraw_trailing_predictions`): their claims and holds go, and their jobs
+    /// are dropped with the predictions made from them, still scored when their parent ends.
+    /// E-jobs from `before` on were planned this round and have no claim yet.
+    fn finish_withdrawn(&mut self, before: usize) {
+        for e in std::mem::take(&mut self.sched.withdrawn) {
+            let ex = &self.sched.execs[e as usize];
+            let (m, start, job) = (self.dcg.compute(ex.device).memory, ex.at.start, ex.jobs[0]);
+            if (e as usize) < before {
+                self.claims[m.index()].remove(&(start, Task::Exec(e)));
+                self.release_hold(Task::Exec(e));
+            }
+            self.predictions.2 += 1;
+            self.jobs.set_state(job, JobState::Discarded);
+            for g in self.live_predictions_of(job) {
+                self.drop_prediction(g);
+            }
         }
     }
 

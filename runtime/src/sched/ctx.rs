@@ -115,6 +115,8 @@ pub struct PlanCtx<'a> {
     pub placed: Vec<u32>,
     /// What the last [`place`](Self::place) changed, for schedulers that cache estimates.
     pub changed: Change,
+    /// Which jobs this pass plans: real ones, or predicted ones (`Some(true)`), or all.
+    pass: Option<bool>,
 }
 
 /// Channels, links and blocks whose state a placement changed.
@@ -152,7 +154,19 @@ impl<'a> PlanCtx<'a> {
             stamps: Stamps::new(dcg),
             placed: Vec::new(),
             changed: Change::default(),
+            pass: None,
         }
+    }
+
+    /// Plans only real jobs (`false`) or only predicted ones (`true`) from now on. A round
+    /// plans real work first, with predicted E-jobs after a device's real work giving way to
+    /// it, and then the predictions behind it: a prediction never delays real work.
+    pub fn set_pass(&mut self, predicted: bool) {
+        self.pass = Some(predicted);
+    }
+
+    fn in_pass(&self, j: JobId) -> bool {
+        self.pass.is_none_or(|p| self.jobs.get(j).predicted == p)
     }
 
     /// Whether device `d` has a kernel for job kind `k`.
@@ -160,14 +174,15 @@ impl<'a> PlanCtx<'a> {
         self.runnable[k.index()][d.index()]
     }
 
-    /// When device `d` is free for new work.
+    /// When device `d` is free for new work: for real work, where its real work ends
+    /// (predicted E-jobs after it give way).
     pub fn device_free(&self, d: DevId) -> Seconds {
-        self.sched.device_free(d, self.now)
+        if self.pass == Some(false) { self.sched.device_free_for_real(d, self.now) } else { self.sched.device_free(d, self.now) }
     }
 
-    /// Ready jobs, oldest first.
+    /// Ready jobs of this pass, oldest first.
     pub fn queue(&self) -> Vec<JobId> {
-        self.jobs.queue().iter().copied().collect()
+        self.jobs.queue().iter().copied().filter(|&j| self.in_pass(j)).collect()
     }
 
     /// Bytes job `j` needs in a device's memory at once: inputs and output estimate.
@@ -431,6 +446,9 @@ impl<'a> PlanCtx<'a> {
         if wanted > Bytes::ZERO && crate::route::ChannelState::space_from(&probe, m, wanted).is_none() {
             return Err(PlaceError::Unreachable { job: j, data: distinct[0], memory: self.dcg.memory(m).name.clone() });
         }
+        if !job.predicted {
+            self.sched.withdraw_trailing_predictions(self.dcg, d);
+        }
         let mut deps: Vec<Task> = Vec::new();
         let mut ready = self.device_free(d).max(self.after_ready(j));
         let mut pinned: Vec<(DataId, Seconds)> = Vec::new();
@@ -538,6 +556,7 @@ impl<'a> PlanCtx<'a> {
             }
         }
         self.changed.ready = self.jobs.mark_planned(j, e);
+        self.changed.ready.retain(|&r| self.pass.is_none_or(|p| self.jobs.get(r).predicted == p));
         self.invalidate(&[], &[], &[m], &[]);
         self.placed.push(e);
         Ok(e)
