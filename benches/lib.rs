@@ -23,22 +23,21 @@ pub const RAYS_PER_JOB: u64 = 65_536;
 
 pub fn fig7_problem(root: &std::path::Path, blocks: usize, jobs: usize, seed: u64) -> PlanningProblem {
     let mut reg = Registry::new();
-    for (role, names) in
-        [(Role::Compute, &["cpu", "wgpu"][..]), (Role::Memory, &["host", "disk", "gpu"][..]), (Role::Channel, &["disk", "pcie", "tcp"][..])]
-    {
+    for (role, names) in [(Role::Compute, &["wgpu"][..]), (Role::Memory, &["disk", "gpu"][..]), (Role::Channel, &["disk", "pcie", "tcp"][..])] {
         for n in names {
-            reg.add_known(role, n, "bench");
+            reg.add_known(role, n, "bench").unwrap();
         }
     }
+    reg.add_known_memory("host", MemoryProps::HOST, "bench").unwrap();
+    reg.add_known_compute("cpu", &[KernelFormat::HOST], "bench").unwrap();
     let spec = ClusterSpec::load(&root.join("specs/clusters/hpg17-fig7.toml"), &reg).expect("hpg17-fig7 spec");
     let dcg = Dcg::from_spec(&spec);
     // A reference core traces ~2 M incoherent rays/s: 16 ns a ray, 0.5 ns a queue byte.
     let kinds = vec![JobKind {
         source: false,
         name: "intersect".into(),
-        backends: vec!["cpu".into(), "wgpu".into()],
         gathers: false,
-        host: Arc::new(|_| Ok(())),
+        kernels: Kernels::host(Arc::new(|_| Ok(()))),
         cost: ExecParams::linear(Seconds(50e-6), vec![0.0, 0.5e-9]),
     }];
     let mut rt = Runtime::new(&spec);
@@ -77,7 +76,8 @@ pub fn fig7_problem(root: &std::path::Path, blocks: usize, jobs: usize, seed: u6
             Seconds::ZERO,
         );
     }
-    let runnable = vec![dcg.computes().iter().map(|d| kinds[0].backends.contains(&d.backend)).collect()];
+    // The kind runs on every device: the CPU threads, and the GPUs as host-kernel stand-ins.
+    let runnable = vec![vec![true; dcg.computes().len()]];
     PlanningProblem { dcg, model, kinds, data, jobs: table, sched, runnable }
 }
 

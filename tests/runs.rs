@@ -11,7 +11,7 @@ fn setup(spec: &str, blocks: usize, rays: u32) -> (Runtime, Workload) {
     let mut rt = Runtime::new(&spec);
     let home = rt.dcg().holders("scene")[0];
     let sizes: Vec<u64> = (0..blocks).map(|i| 2_000_000 + 300_000 * i as u64).collect();
-    let w = ray_workload(&mut rt, &sizes, &vec![home; blocks], rays, 42, &["cpu"]);
+    let w = ray_workload(&mut rt, &sizes, &vec![home; blocks], rays, 42);
     (rt, w)
 }
 
@@ -64,9 +64,8 @@ fn the_empty_backend_finishes_jobs_without_running_them() {
     let kind = rt.add_kind(JobKind {
         source: false,
         name: "never".into(),
-        backends: vec!["empty".into()],
         gathers: false,
-        host: std::sync::Arc::new(|_| Err("the empty backend ran a kernel".into())),
+        kernels: Kernels::host(std::sync::Arc::new(|_| Err("the empty backend ran a kernel".into()))),
         cost: ExecParams::linear(Seconds(1e-3), vec![]),
     });
     for _ in 0..5 {

@@ -4,11 +4,12 @@
 //! E-job measurements come from real-clock runs of the app (which alone knows how to make
 //! jobs of several sizes): [`Samples::add_run`] takes them from a run's schedule. Channels
 //! are probed directly ([`probe_channels`]): blocks of several sizes moved over each opened
-//! channel, the ones out of a disk memory as extents of a scratch file.
+//! channel, the ones out of a file-backed memory as extents of a scratch file.
 
-use crate::backend::{Event, Registry, TransferWork};
+use crate::backend::{Event, Registry, Role, TransferWork};
 use crate::data::{DataId, Payload};
 use crate::dcg::Dcg;
+use crate::exec::open::Opener;
 use crate::ondisk::{LoadFn, OnDisk};
 use crate::schedule::Schedule;
 use crate::timing::fit::{self, Sample, Weighting};
@@ -46,19 +47,34 @@ impl Samples {
     }
 }
 
-/// Moves `reps` blocks of each size over every channel of `dcg` whose backend is live,
-/// recording each time. Blocks out of a `disk` memory are extents of a file written in
-/// `scratch` (and removed after).
-pub fn probe_channels(dcg: &Dcg, registry: &Registry, sizes: &[Bytes], reps: usize, scratch: &Path, into: &mut Samples) -> Result<(), String> {
+/// Moves `reps` blocks of each size over every channel of `dcg` whose backends (its own and
+/// its endpoints') are live, recording each time; `options` are the spec's backend options.
+/// Blocks out of a file-backed memory are extents of a file written in `scratch` (and
+/// removed after).
+pub fn probe_channels(
+    dcg: &Dcg,
+    registry: &Registry,
+    options: &BTreeMap<String, toml::Table>,
+    sizes: &[Bytes],
+    reps: usize,
+    scratch: &Path,
+    into: &mut Samples,
+) -> Result<(), String> {
     let max = sizes.iter().map(|s| s.0).max().unwrap_or(0);
     let file = scratch.join(format!("kairos-calibrate-{}.bin", std::process::id()));
     let mut wrote = false;
     let result = (|| {
-        for ch in dcg.channels() {
-            let Some(b) = registry.channel(&ch.kind) else { continue };
+        for c in dcg.chan_ids() {
+            let ch = dcg.channel(c);
+            let live = |role: Role, name: &str| registry.backend_for(role, name).is_some();
+            if !(live(Role::Channel, &ch.kind) && live(Role::Memory, &dcg.memory(ch.from).kind) && live(Role::Memory, &dcg.memory(ch.to).kind)) {
+                continue;
+            }
+            let mut opener = Opener::new(dcg, registry, options);
+            let (from, to) = (opener.memory(ch.from).map_err(|e| e.to_string())?, opener.memory(ch.to).map_err(|e| e.to_string())?);
             let (tx, rx) = crossbeam::channel::unbounded();
-            let mut unit = b.open(ch, tx).map_err(|e| e.to_string())?;
-            let from_disk = dcg.memory(ch.from).kind == "disk";
+            let mut unit = opener.channel(c, from.as_ref(), to.as_ref(), tx).map_err(|e| e.to_string())?;
+            let from_disk = dcg.memory(ch.from).props.file_backed;
             if from_disk && !wrote {
                 // Distinct bytes per extent, so no two reads share pages.
                 let per = max as usize;

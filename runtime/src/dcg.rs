@@ -43,10 +43,30 @@ id!(
     ClassId, u16
 );
 
+/// What a memory is, as far as the runtime and schedulers care: properties, never a name.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub struct MemoryProps {
+    /// Host code (a host kernel, a CPU thread) reads its payloads in place: this process's
+    /// RAM. A GPU's memory is not.
+    pub host_visible: bool,
+    /// It holds extents of files ([`OnDisk`](crate::OnDisk)), not loaded data: a job never
+    /// reads from it, and a transfer out of it reads the file.
+    pub file_backed: bool,
+}
+
+impl MemoryProps {
+    pub const HOST: MemoryProps = MemoryProps { host_visible: true, file_backed: false };
+    pub const FILES: MemoryProps = MemoryProps { host_visible: false, file_backed: true };
+    /// A device's own memory (a GPU's).
+    pub const DEVICE: MemoryProps = MemoryProps { host_visible: false, file_backed: false };
+}
+
 #[derive(Debug, Clone)]
 pub struct MemoryDevice {
     pub name: String,
     pub kind: String,
+    /// What its backend says it is (a spec gets it from the registry).
+    pub props: MemoryProps,
     pub capacity: Bytes,
     pub node: usize,
     pub holds: Vec<String>,
@@ -98,7 +118,8 @@ impl Dcg {
             b.nodes.push(n.name.clone());
         }
         for m in &spec.memories {
-            b.memory_on(m.node, &m.name, &m.kind, m.capacity, m.holds.clone());
+            let id = b.memory_on(m.node, &m.name, &m.kind, m.capacity, m.holds.clone());
+            b.set_props(id, m.props);
         }
         for l in &spec.links {
             b.links.push(Link { name: l.name.clone(), bandwidth: l.bandwidth });
@@ -205,14 +226,19 @@ impl DcgBuilder {
         self.memory_on(node, name, kind, capacity, vec![])
     }
     fn memory_on(&mut self, node: usize, name: &str, kind: &str, capacity: Bytes, holds: Vec<String>) -> MemId {
-        self.memories.push(MemoryDevice { name: name.into(), kind: kind.into(), capacity, node, holds });
+        self.memories.push(MemoryDevice { name: name.into(), kind: kind.into(), props: MemoryProps::HOST, capacity, node, holds });
         MemId(self.memories.len() as u32 - 1)
+    }
+    /// What memory `m` is; a memory added in code is host RAM until this says otherwise.
+    pub fn set_props(&mut self, m: MemId, props: MemoryProps) {
+        self.memories[m.index()].props = props;
     }
     pub fn hold(&mut self, m: MemId, tag: &str) {
         self.memories[m.index()].holds.push(tag.into());
     }
+    /// A channel of kind `copy` (a name only tests and embedders that build a DCG in code see).
     pub fn channel(&mut self, from: MemId, to: MemId, latency: Seconds, bandwidth: BytesPerSec) -> ChanId {
-        self.channel_full(from, to, "memcpy", latency, bandwidth, vec![])
+        self.channel_full(from, to, "copy", latency, bandwidth, vec![])
     }
     pub fn link(&mut self, name: &str, bandwidth: BytesPerSec) -> LinkId {
         self.links.push(Link { name: name.into(), bandwidth });

@@ -18,16 +18,15 @@ id!(
 );
 
 /// The host implementation of a job kind: what the CPU backend and the virtual clock run.
+/// (Kernels in other formats are [`DeviceKernel`](crate::kernel::DeviceKernel)s.)
 /// An `Err` fails the run with the job named.
 pub type HostKernel = Arc<dyn Fn(&mut JobCtx) -> Result<(), String> + Send + Sync>;
 
 #[derive(Clone)]
 pub struct JobKind {
     pub name: String,
-    /// Backends with a kernel for this kind. A scheduler never places a job on a device
-    /// whose backend is not listed.
-    pub backends: Vec<String>,
-    pub host: HostKernel,
+    /// Its kernels by format. A job runs only on devices whose backend runs one of them.
+    pub kernels: crate::kernel::Kernels,
     /// Planning constants where the spec gives none for a device class.
     pub cost: ExecParams,
     /// Whether jobs of this kind may move [anchored](crate::data::Semantics::Anchored) inputs
@@ -42,7 +41,7 @@ pub struct JobKind {
 
 impl std::fmt::Debug for JobKind {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("JobKind").field("name", &self.name).field("backends", &self.backends).finish()
+        f.debug_struct("JobKind").field("name", &self.name).field("kernels", &self.kernels).finish()
     }
 }
 
@@ -131,7 +130,9 @@ impl std::fmt::Debug for JobCtx {
 }
 
 impl JobCtx {
-    pub(crate) fn new(job: JobId, kind: KindId, device: &crate::dcg::ComputeDevice, input_ids: Vec<DataId>, inputs: Vec<Payload>) -> JobCtx {
+    /// The context of job `job` of `kind` on `device`, reading `inputs` (what the executor
+    /// builds; public for backends' tests, which run units directly).
+    pub fn new(job: JobId, kind: KindId, device: &crate::dcg::ComputeDevice, input_ids: Vec<DataId>, inputs: Vec<Payload>) -> JobCtx {
         JobCtx {
             job,
             kind,
@@ -175,6 +176,11 @@ impl JobCtx {
     /// updated in place). Only movable inputs may be replaced: the job owns them.
     pub fn replace(&mut self, i: usize, payload: Payload) {
         self.replaced.push((i, payload));
+    }
+
+    /// The blocks created so far, in order.
+    pub fn created(&self) -> impl Iterator<Item = (&DataInfo, &Payload)> {
+        self.created.iter().map(|(i, p)| (i, p))
     }
 
     /// Bytes created so far.

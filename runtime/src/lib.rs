@@ -6,7 +6,8 @@
 //! least squares, per-device and per-channel [`Timeline`]s, the Greedy Makespan Balancing
 //! scheduler ([`sched::Gmb`]) and the Smallest Datapath Contention router ([`route`]).
 //! It knows nothing of rays and names no concrete backend: apps register job kinds and
-//! data classes, backends register devices, memories and channels into a [`Registry`].
+//! data classes, backends register devices, memories and channels into a [`Registry`]
+//! ([`backend`] says how).
 //!
 //! ## A complete small embedding
 //!
@@ -23,15 +24,16 @@
 //!     name = "n"
 //!     memory = [ { name = "far",  kind = "host", capacity = "1 GiB", holds = ["numbers"] },
 //!                { name = "near", kind = "host", capacity = "1 GiB" } ]
-//!     compute = [ { name = "a", backend = "host", class = "core", memory = "far" },
-//!                 { name = "b", backend = "host", class = "core", memory = "near" } ]
+//!     compute = [ { name = "a", backend = "thread", class = "core", memory = "far" },
+//!                 { name = "b", backend = "thread", class = "core", memory = "near" } ]
 //!     channel = [ { from = "far", to = "near", kind = "copy", latency = "1 ms", bandwidth = "100 MB/s", duplex = true } ]
 //! "#;
 //! // The backends a spec may name: here only by name, since the virtual clock drives them.
+//! // The threads run host kernels; the memories are host RAM.
 //! let mut registry = Registry::new();
-//! registry.add_known(Role::Memory, "host", "example");
-//! registry.add_known(Role::Compute, "host", "example");
-//! registry.add_known(Role::Channel, "copy", "example");
+//! registry.add_known_memory("host", MemoryProps::HOST, "example").unwrap();
+//! registry.add_known_compute("thread", &[KernelFormat::HOST], "example").unwrap();
+//! registry.add_known(Role::Channel, "copy", "example").unwrap();
 //! let spec = ClusterSpec::parse(spec, "example.toml".as_ref(), &registry).unwrap();
 //!
 //! let mut rt = Runtime::new(&spec);
@@ -41,27 +43,25 @@
 //! let double = rt.add_kind(JobKind {
 //!     source: false,
 //!     name: "double".into(),
-//!     backends: vec!["host".into()],
 //!     gathers: false,
-//!     host: Arc::new(|ctx: &mut JobCtx| {
+//!     kernels: Kernels::host(Arc::new(|ctx: &mut JobCtx| {
 //!         let s = *ctx.input::<u64>(0);
 //!         ctx.create(DataInfo { name: "result".into(), class: DataClassId(1), size: Bytes(8), merge_key: 0, tag: None }, Arc::new(2 * s));
 //!         ctx.consume(0);
 //!         Ok(())
-//!     }),
+//!     })),
 //!     cost: per_byte(1e9),
 //! });
 //! let sum = rt.add_kind(JobKind {
 //!     source: false,
 //!     name: "sum".into(),
-//!     backends: vec!["host".into()],
 //!     gathers: false,
-//!     host: Arc::new(move |ctx: &mut JobCtx| {
+//!     kernels: Kernels::host(Arc::new(move |ctx: &mut JobCtx| {
 //!         let s: u64 = ctx.input::<Vec<u64>>(0).iter().sum();
 //!         let out = ctx.create(DataInfo { name: "sum".into(), class: sums, size: Bytes(8), merge_key: 0, tag: None }, Arc::new(s));
 //!         ctx.spawn(SpawnReq { kind: double, inputs: vec![out], after: vec![], output_estimate: Bytes(8) });
 //!         Ok(())
-//!     }),
+//!     })),
 //!     cost: per_byte(1e8),
 //! });
 //! for i in 0..4u64 {
@@ -86,6 +86,7 @@ pub mod data;
 pub mod dcg;
 pub mod exec;
 pub mod job;
+pub mod kernel;
 pub mod ondisk;
 pub mod predict;
 pub mod report;
@@ -102,10 +103,11 @@ pub mod timing;
 pub mod trace;
 pub mod units;
 
-pub use backend::{Availability, Registry, Role};
+pub use backend::{Availability, MemoryProps, Registry, RegistryError, Role};
 pub use data::{DataClass, DataClassId, DataId, DataInfo, DataTable, Payload, Semantics};
 pub use dcg::{ChanId, ClassId, Dcg, DcgBuilder, DevId, MemId};
 pub use job::{DataRef, HostKernel, Job, JobCtx, JobId, JobKind, JobSpec, KindId, SpawnReq};
+pub use kernel::{DeviceKernel, Kernel, KernelFormat, Kernels};
 pub use ondisk::OnDisk;
 pub use predict::{Prediction, Predictor, ReadFn, Spawned};
 pub use report::Report;

@@ -8,6 +8,7 @@ use crate::exec::executor::Executor;
 use crate::exec::store::HeapStore;
 use crate::exec::truth::Truth;
 use crate::job::{JobId, JobKind, JobSpec, JobTable, KindId};
+use crate::kernel::KernelFormat;
 use crate::predict::Predictor;
 use crate::report::Report;
 use crate::sched::{PlaceError, SchedOptions};
@@ -232,22 +233,14 @@ impl Runtime {
 
     /// Runs every submitted job (and what they spawn) to the end.
     pub fn run(self, registry: &Registry, opts: &RunOptions) -> Result<RunOutcome, RunError> {
-        let Runtime { spec, dcg, data, initial, mut kinds, jobs, predictor } = self;
-        if !opts.stand_in.is_empty() {
-            if opts.clock == ClockKind::Real {
-                return Err(RunError::Setup(format!(
-                    "host kernels stand in for `{}` only on the virtual clock; drop the stand-in or use the virtual clock",
-                    opts.stand_in.join(", ")
-                )));
-            }
-            for k in &mut kinds {
-                for b in &opts.stand_in {
-                    if !k.backends.contains(b) {
-                        k.backends.push(b.clone());
-                    }
-                }
-            }
+        let Runtime { spec, dcg, data, initial, kinds, jobs, predictor } = self;
+        if !opts.stand_in.is_empty() && opts.clock == ClockKind::Real {
+            return Err(RunError::Setup(format!(
+                "host kernels stand in for `{}` only on the virtual clock; drop the stand-in or use the virtual clock",
+                opts.stand_in.join(", ")
+            )));
         }
+        let kernels = choose_kernels(&dcg, registry, &kinds, opts);
         let mut model = planning_model(&dcg, spec.as_ref(), &kinds);
         if opts.model_scale != 1.0 {
             model = model.scaled(opts.model_scale);
@@ -279,22 +272,10 @@ impl Runtime {
             }
             ClockKind::Real => {
                 let (tx, rx) = crossbeam::channel::unbounded();
-                let mut units = Vec::new();
-                for d in dcg.computes() {
-                    let b = registry.compute(&d.backend).ok_or_else(|| RunError::NotBuilt { backend: d.backend.clone(), what: d.name.clone() })?;
-                    units.push(b.open(d, tx.clone()).map_err(|e| RunError::Backend { message: e.to_string() })?);
-                }
-                let mut chans = Vec::new();
-                for c in dcg.channels() {
-                    let b = registry.channel(&c.kind).ok_or_else(|| RunError::NotBuilt { backend: c.kind.clone(), what: c.name.clone() })?;
-                    chans.push(b.open(c, tx.clone()).map_err(|e| RunError::Backend { message: e.to_string() })?);
-                }
-                let mut stores = Vec::new();
-                for m in dcg.memories() {
-                    let b = registry.memory(&m.kind).ok_or_else(|| RunError::NotBuilt { backend: m.kind.clone(), what: m.name.clone() })?;
-                    stores.push(b.open(m).map_err(|e| RunError::Backend { message: e.to_string() })?);
-                }
-                (Box::new(RealClock::new(epoch, units, chans, rx)), stores)
+                let none = Default::default();
+                let options = spec.as_ref().map_or(&none, |s| &s.backend_options);
+                let o = crate::exec::open::open_all(&dcg, registry, options, &tx)?;
+                (Box::new(RealClock::new(epoch, o.units, o.channels, rx)), o.stores)
             }
         };
         for (m, d, p) in initial {
@@ -306,7 +287,7 @@ impl Runtime {
             })?;
             stores[m.index()].put(d, p, size).map_err(|e| RunError::Backend { message: e.to_string() })?;
         }
-        let mut ex = Executor::new(&dcg, &kinds, data, jobs, sched, model, stores, clock, scheduler);
+        let mut ex = Executor::new(&dcg, &kinds, kernels, data, jobs, sched, model, stores, clock, scheduler);
         ex.validate = opts.validate;
         ex.predictor = predictor;
         ex.predict_depth = opts.predict_depth;
@@ -315,6 +296,36 @@ impl Runtime {
         report.cluster = spec.as_ref().map_or_else(|| "inline".into(), |s| s.name.clone());
         Ok(RunOutcome { report, schedule: ex.sched, data: ex.data, stores: ex.stores })
     }
+}
+
+/// The kernel format each device runs each kind in (`[kind][device]`, `None`: it cannot run
+/// it): the first of its backend's formats the kind has a kernel in. The virtual clock runs
+/// host kernels, so there a device runs a kind only if the kind has a host kernel too, and a
+/// stand-in backend's devices run host kernels whatever their formats.
+fn choose_kernels(dcg: &Dcg, registry: &Registry, kinds: &[JobKind], opts: &RunOptions) -> Vec<Vec<Option<KernelFormat>>> {
+    let formats: Vec<Vec<KernelFormat>> = dcg
+        .computes()
+        .iter()
+        .map(|d| {
+            let mut f = registry.compute_formats(&d.backend).to_vec();
+            if opts.stand_in.contains(&d.backend) && !f.contains(&KernelFormat::HOST) {
+                f.push(KernelFormat::HOST);
+            }
+            f
+        })
+        .collect();
+    kinds
+        .iter()
+        .map(|k| {
+            formats
+                .iter()
+                .map(|f| match opts.clock {
+                    ClockKind::Real => k.kernels.pick(f).cloned(),
+                    ClockKind::Virtual => (k.kernels.pick(f).is_some() && k.kernels.host_kernel().is_some()).then_some(KernelFormat::HOST),
+                })
+                .collect()
+        })
+        .collect()
 }
 
 fn planning_model(dcg: &Dcg, spec: Option<&ClusterSpec>, kinds: &[JobKind]) -> TimingModel {

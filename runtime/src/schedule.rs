@@ -426,7 +426,7 @@ impl Schedule {
     /// Checks every invariant of the plan: timelines without overlaps, dependencies
     /// respected, inputs resident before E-jobs start, no memory over capacity, no job on a
     /// device without a kernel. Cancelled tasks are ignored.
-    pub fn validate(&self, dcg: &Dcg, kernels: &dyn Fn(KindId, &str) -> bool) -> Result<(), Violation> {
+    pub fn validate(&self, dcg: &Dcg, kernels: &dyn Fn(KindId, DevId) -> bool) -> Result<(), Violation> {
         // Links are shared: transfers on one may overlap in fact (they share its bandwidth), so
         // only their plan must not.
         let check_tl = |name: &str, tl: &Timeline, exclusive: bool| -> Result<(), Violation> {
@@ -487,7 +487,7 @@ impl Schedule {
                 continue;
             }
             let dev = dcg.compute(e.device);
-            if !kernels(e.kind, &dev.backend) {
+            if !kernels(e.kind, e.device) {
                 return Err(Violation::NoKernel { job: e.jobs[0], device: dev.name.clone(), backend: dev.backend.clone() });
             }
             for &d in &e.inputs {

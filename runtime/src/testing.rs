@@ -40,7 +40,7 @@ impl std::fmt::Debug for Workload {
 
 /// Registers the classes and the kind, adds `sizes.len()` blocks at `homes`, and submits
 /// the first queue of each block (rays `0..rays` spread by their first block).
-pub fn ray_workload(rt: &mut Runtime, sizes: &[u64], homes: &[MemId], rays: u32, seed: u64, backends: &[&str]) -> Workload {
+pub fn ray_workload(rt: &mut Runtime, sizes: &[u64], homes: &[MemId], rays: u32, seed: u64) -> Workload {
     let block = rt.add_data_class(DataClass { name: "block".into(), semantics: Semantics::Replicable, merge: None });
     let queue = rt.add_data_class(DataClass {
         name: "queue".into(),
@@ -69,9 +69,8 @@ pub fn ray_workload(rt: &mut Runtime, sizes: &[u64], homes: &[MemId], rays: u32,
     let kind = rt.add_kind(JobKind {
         source: false,
         name: "trace".into(),
-        backends: backends.iter().map(|s| s.to_string()).collect(),
         gathers: false,
-        host: Arc::new(move |ctx: &mut JobCtx| {
+        kernels: Kernels::host(Arc::new(move |ctx: &mut JobCtx| {
             let b = *ctx.input::<usize>(0);
             let rays = ctx.input::<Rays>(1).0.clone();
             let mut next: Vec<Vec<(u32, u32)>> = vec![Vec::new(); nblocks];
@@ -99,7 +98,7 @@ pub fn ray_workload(rt: &mut Runtime, sizes: &[u64], homes: &[MemId], rays: u32,
                 ctx.spawn(SpawnReq { kind: me, inputs: vec![DataRef::Existing(ids[nb]), q], after: vec![], output_estimate: size });
             }
             Ok(())
-        }),
+        })),
         cost: ExecParams::linear(Seconds(1e-4), vec![1e-10, 1e-8]),
     });
     *kind_slot.lock() = Some(kind);
@@ -135,4 +134,14 @@ impl Workload {
         let dup = got.windows(2).filter(|w| w[0] == w[1]).count();
         Err(format!("processed {} (ray, hop) pairs, expected {} ({dup} duplicates)", got.len(), self.expected.len()))
     }
+}
+
+/// A registry for virtual-clock tests: the runtime's schedulers, and each of `computes` a
+/// compute backend known by name whose devices run host kernels (no backend is in it).
+pub fn registry(computes: &[&str]) -> Registry {
+    let mut r = Registry::new();
+    for c in computes {
+        r.add_known_compute(c, &[KernelFormat::HOST], "a test's simulated device").expect("distinct names");
+    }
+    r
 }

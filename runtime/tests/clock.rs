@@ -18,13 +18,15 @@ const SPEC: &str = r#"
 
 fn run(noise: f64, opts: RunOptions) -> Report {
     let mut reg = Registry::new();
-    for (r, n) in [(Role::Memory, "disk"), (Role::Memory, "host"), (Role::Compute, "cpu"), (Role::Channel, "disk")] {
-        reg.add_known(r, n, "test");
+    for (r, n) in [(Role::Memory, "disk"), (Role::Channel, "disk")] {
+        reg.add_known(r, n, "test").unwrap();
     }
+    reg.add_known_memory("host", MemoryProps::HOST, "test").unwrap();
+    reg.add_known_compute("cpu", &[KernelFormat::HOST], "test").unwrap();
     let spec = ClusterSpec::parse(&SPEC.replace("NOISE", &noise.to_string()), "clock.toml".as_ref(), &reg).unwrap();
     let mut rt = Runtime::new(&spec);
     let disk = rt.dcg().find_memory("n.disk").unwrap();
-    let w = ray_workload(&mut rt, &[10_000_000; 6], &[disk; 6], 20_000, 3, &["cpu"]);
+    let w = ray_workload(&mut rt, &[10_000_000; 6], &[disk; 6], 20_000, 3);
     let out = rt.run(&reg, &RunOptions { validate: true, ..opts }).unwrap();
     w.check().unwrap();
     out.report
@@ -101,16 +103,19 @@ impl sched::Scheduler for Recording {
 fn a_round_starts_when_the_previous_ones_charge_has_ended() {
     const SCALE: f64 = 1000.0;
     let mut reg = Registry::new();
-    for (r, n) in [(Role::Memory, "disk"), (Role::Memory, "host"), (Role::Compute, "cpu"), (Role::Channel, "disk")] {
-        reg.add_known(r, n, "test");
+    for (r, n) in [(Role::Memory, "disk"), (Role::Channel, "disk")] {
+        reg.add_known(r, n, "test").unwrap();
     }
-    reg.add_scheduler("recording", "gmb, recorded", |o| {
+    reg.add_known_memory("host", MemoryProps::HOST, "test").unwrap();
+    reg.add_known_compute("cpu", &[KernelFormat::HOST], "test").unwrap();
+    reg.add_scheduler("test", "recording", "gmb, recorded", |o| {
         Box::new(Recording(sched::Gmb::new(sched::GmbConfig { horizon: o.horizon, ..Default::default() })))
-    });
+    })
+    .unwrap();
     let spec = ClusterSpec::parse(&SPEC.replace("NOISE", "0").replace("count = 3", "count = 16"), "clock.toml".as_ref(), &reg).unwrap();
     let mut rt = Runtime::new(&spec);
     let disk = rt.dcg().find_memory("n.disk").unwrap();
-    let w = ray_workload(&mut rt, &[1_000_000; 12], &[disk; 12], 20_000, 3, &["cpu"]);
+    let w = ray_workload(&mut rt, &[1_000_000; 12], &[disk; 12], 20_000, 3);
     let mut opts = RunOptions { scheduler: "recording".into(), sched_time_scale: SCALE, validate: true, ..Default::default() };
     // A short horizon: devices run dry one by one, while a round is being charged.
     opts.sched.horizon = Seconds(1e-3);
@@ -140,13 +145,12 @@ fn a_device_that_runs_dry_takes_its_slow_twins_backlog() {
         factor = 3.0
     "#;
     let mut reg = Registry::new();
-    for (r, n) in [(Role::Memory, "host"), (Role::Compute, "cpu")] {
-        reg.add_known(r, n, "test");
-    }
+    reg.add_known_memory("host", MemoryProps::HOST, "test").unwrap();
+    reg.add_known_compute("cpu", &[KernelFormat::HOST], "test").unwrap();
     let spec = ClusterSpec::parse(TWINS, "twins.toml".as_ref(), &reg).unwrap();
     let mut rt = Runtime::new(&spec);
     let ram = rt.dcg().find_memory("n.ram").unwrap();
-    let w = ray_workload(&mut rt, &[1_000_000; 8], &[ram; 8], 20_000, 3, &["cpu"]);
+    let w = ray_workload(&mut rt, &[1_000_000; 8], &[ram; 8], 20_000, 3);
     let opts = RunOptions { validate: true, learn: false, sched_time_scale: 0.0, ..Default::default() };
     let report = rt.run(&reg, &opts).unwrap().report;
     w.check().unwrap();

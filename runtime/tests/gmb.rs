@@ -52,10 +52,10 @@ fn run_case(
     let dcg = cluster(n, &devs, &chords, cap);
     let mut rt = Runtime::from_dcg(dcg);
     let home_ids: Vec<MemId> = homes.iter().map(|&h| MemId(h as u32)).collect();
-    let w = ray_workload(&mut rt, &sizes, &home_ids, rays, seed, &["cpu"]);
+    let w = ray_workload(&mut rt, &sizes, &home_ids, rays, seed);
     let mut opts = RunOptions { scheduler: sched.into(), validate: true, ..Default::default() };
     opts.sched.horizon = Seconds(horizon);
-    let out = rt.run(&Registry::new(), &opts).map_err(|e| e.to_string())?;
+    let out = rt.run(&registry(&["cpu"]), &opts).map_err(|e| e.to_string())?;
     w.check()?;
     for (m, r) in out.report.memories.iter().enumerate() {
         if r.peak_bytes > r.capacity_bytes {
@@ -110,8 +110,8 @@ fn gmb_never_places_a_job_without_a_kernel() {
     }
     b.compute("gpu0", "wgpu", "titan", gpu);
     let mut rt = Runtime::from_dcg(b.build());
-    let w = ray_workload(&mut rt, &[4_000_000; 4], &[ram; 4], 500, 3, &["wgpu"]);
-    let out = rt.run(&Registry::new(), &RunOptions { validate: true, ..Default::default() }).unwrap();
+    let w = ray_workload(&mut rt, &[4_000_000; 4], &[ram; 4], 500, 3);
+    let out = rt.run(&registry(&["wgpu"]), &RunOptions { validate: true, ..Default::default() }).unwrap();
     w.check().unwrap();
     let jobs: Vec<(String, u64)> = out.report.devices.iter().map(|d| (d.name.clone(), d.jobs)).collect();
     assert!(jobs.iter().all(|(n, j)| (n == "gpu0") == (*j > 0)), "{jobs:?}");
@@ -132,13 +132,12 @@ fn a_job_whose_inputs_cannot_fit_together_is_refused() {
     let kind = rt.add_kind(JobKind {
         source: false,
         name: "pair".into(),
-        backends: vec!["cpu".into()],
         gathers: false,
-        host: Arc::new(|_| Ok(())),
+        kernels: Kernels::host(Arc::new(|_| Ok(()))),
         cost: ExecParams::linear(Seconds(1e-3), vec![]),
     });
     rt.submit(JobSpec { kind, inputs: vec![a, c], ..Default::default() });
-    let err = rt.run(&Registry::new(), &RunOptions::default()).unwrap_err().to_string();
+    let err = rt.run(&registry(&["cpu"]), &RunOptions::default()).unwrap_err().to_string();
     assert!(err.contains("do not fit in the memory of any device"), "{err}");
 }
 
@@ -169,9 +168,8 @@ fn aging_ends_starvation_with_a_small_horizon() {
         let kind = rt.add_kind(JobKind {
             source: false,
             name: "work".into(),
-            backends: vec!["cpu".into()],
             gathers: false,
-            host: Arc::new(move |ctx: &mut JobCtx| {
+            kernels: Kernels::host(Arc::new(move |ctx: &mut JobCtx| {
                 for _ in 0..3 {
                     use std::sync::atomic::Ordering::Relaxed;
                     if ctx.input_ids[0] == local && left.fetch_update(Relaxed, Relaxed, |v| v.checked_sub(1)).is_ok() {
@@ -179,15 +177,15 @@ fn aging_ends_starvation_with_a_small_horizon() {
                     }
                 }
                 Ok(())
-            }),
+            })),
             cost: ExecParams::linear(Seconds(5e-3), vec![0.0]),
         });
         let remote_job = rt.submit(JobSpec { kind, inputs: vec![remote], ..Default::default() });
         for _ in 0..10 {
             rt.submit(JobSpec { kind, inputs: vec![local], ..Default::default() });
         }
-        let mut reg = Registry::new();
-        reg.add_scheduler(name, "", f);
+        let mut reg = registry(&["cpu"]);
+        reg.add_scheduler("test", name, "", f).unwrap();
         let out = rt.run(&reg, &RunOptions { scheduler: name.into(), validate: true, ..Default::default() }).unwrap();
         let e = out.schedule.execs.iter().find(|e| e.jobs.contains(&remote_job)).unwrap();
         assert_eq!(e.device, d);
@@ -218,9 +216,8 @@ fn gmb_prefers_fetch_free_then_coarse_work() {
     let kinds = vec![JobKind {
         source: false,
         name: "k".into(),
-        backends: vec!["cpu".into()],
         gathers: false,
-        host: Arc::new(|_| Ok(())),
+        kernels: Kernels::host(Arc::new(|_| Ok(()))),
         cost: ExecParams::linear(Seconds(1e-2), vec![1e-9]),
     }];
     let model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
@@ -259,9 +256,8 @@ fn plan_window(k: f64, with_near: bool) -> (Vec<JobId>, [JobId; 3]) {
     let kinds = vec![JobKind {
         source: false,
         name: "k".into(),
-        backends: vec!["cpu".into()],
         gathers: false,
-        host: Arc::new(|_| Ok(())),
+        kernels: Kernels::host(Arc::new(|_| Ok(()))),
         cost: ExecParams::linear(Seconds(1e-2), vec![1e-9]),
     }];
     let model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
@@ -297,9 +293,8 @@ fn plan_batch(batch: f64, worth: bool, cheap: bool, room: u64) -> (Vec<JobId>, J
     let kind = |name: &str, per_byte: f64| JobKind {
         source: false,
         name: name.into(),
-        backends: vec!["cpu".into()],
         gathers: false,
-        host: Arc::new(|_| Ok(())),
+        kernels: Kernels::host(Arc::new(|_| Ok(()))),
         cost: ExecParams::linear(Seconds(1e-2), vec![per_byte]),
     };
     let kinds = vec![kind("heavy", 2.1e-8), kind("light", 1e-9)];
@@ -368,13 +363,12 @@ fn add_one() -> JobKind {
     JobKind {
         source: false,
         name: "add".into(),
-        backends: vec!["cpu".into()],
         gathers: false,
-        host: Arc::new(|ctx: &mut JobCtx| {
+        kernels: Kernels::host(Arc::new(|ctx: &mut JobCtx| {
             let v = *ctx.input::<u64>(0);
             ctx.replace(0, Arc::new(v + 1));
             Ok(())
-        }),
+        })),
         cost: ExecParams::linear(Seconds(1e-3), vec![0.0]),
     }
 }
@@ -400,7 +394,7 @@ fn jobs_updating_a_movable_block_take_turns() {
         for _ in 0..50 {
             rt.submit(JobSpec { kind, inputs: vec![counter], ..Default::default() });
         }
-        let out = rt.run(&Registry::new(), &RunOptions { scheduler: sched.into(), validate: true, ..Default::default() }).unwrap();
+        let out = rt.run(&registry(&["cpu"]), &RunOptions { scheduler: sched.into(), validate: true, ..Default::default() }).unwrap();
         let v = *out.payload(counter).unwrap().downcast_ref::<u64>().unwrap();
         assert_eq!(v, 50, "{sched}: lost updates");
         assert_eq!(out.holders(counter).len(), 1, "{sched}: a movable block in two places");
@@ -431,13 +425,12 @@ fn anchored_blocks_stay_and_only_gathering_jobs_move_them() {
         let sum = rt.add_kind(JobKind {
             source: false,
             name: "sum".into(),
-            backends: vec!["cpu".into()],
             gathers: true,
-            host: Arc::new(|ctx: &mut JobCtx| {
+            kernels: Kernels::host(Arc::new(|ctx: &mut JobCtx| {
                 let v = *ctx.input::<u64>(0) + *ctx.input::<u64>(1);
                 ctx.replace(0, Arc::new(v));
                 Ok(())
-            }),
+            })),
             cost: ExecParams::linear(Seconds(1e-3), vec![0.0, 0.0]),
         });
         let mut last = Vec::new();
@@ -445,7 +438,7 @@ fn anchored_blocks_stay_and_only_gathering_jobs_move_them() {
             last = vec![rt.submit(JobSpec { kind: add, inputs: vec![here], ..Default::default() })];
         }
         let done = rt.submit(JobSpec { kind: sum, inputs: vec![here, there], after: last, ..Default::default() });
-        let out = rt.run(&Registry::new(), &RunOptions { scheduler: sched.into(), validate: true, ..Default::default() }).unwrap();
+        let out = rt.run(&registry(&["cpu"]), &RunOptions { scheduler: sched.into(), validate: true, ..Default::default() }).unwrap();
         let jobs: Vec<(String, u64)> = out.report.devices.iter().map(|d| (d.name.clone(), d.jobs)).collect();
         // The 30 updates of film0 ran on a0, the only device of m0, though b0..b2 sat idle.
         assert!(jobs.iter().find(|(n, _)| n == "a0").unwrap().1 >= 30, "{sched}: {jobs:?}");
@@ -470,9 +463,8 @@ fn cpu_beside_gpu(vram: u64, gpu: ExecParams) -> (Dcg, DataTable, DataClassId, V
     let kinds = vec![JobKind {
         source: false,
         name: "k".into(),
-        backends: vec!["cpu".into()],
         gathers: false,
-        host: Arc::new(|_| Ok(())),
+        kernels: Kernels::host(Arc::new(|_| Ok(()))),
         cost: ExecParams::linear(Seconds(1e-4), vec![1e-7]),
     }];
     let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
@@ -595,9 +587,8 @@ fn plan_new_work(source: bool) -> String {
     let kind = |name: &str, source: bool| JobKind {
         source,
         name: name.into(),
-        backends: vec!["cpu".into()],
         gathers: false,
-        host: Arc::new(|_| Ok(())),
+        kernels: Kernels::host(Arc::new(|_| Ok(()))),
         cost: ExecParams::linear(Seconds(1e-2), vec![0.0]),
     };
     let kinds = vec![kind("new", source), kind("busy", false)];
@@ -649,9 +640,8 @@ fn gmb_plans_with_the_channels_the_model_has_now() {
     let kinds = vec![JobKind {
         source: false,
         name: "k".into(),
-        backends: vec!["cpu".into()],
         gathers: false,
-        host: Arc::new(|_| Ok(())),
+        kernels: Kernels::host(Arc::new(|_| Ok(()))),
         cost: ExecParams::linear(Seconds(0.0), vec![1e-7]),
     }];
     let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
@@ -681,7 +671,7 @@ fn gmb_plans_with_the_channels_the_model_has_now() {
 /// one more node: a memory joined both ways to `m0` with that many devices (class `spoke`).
 /// Blocks stay where the base cluster has them; planning is free (`sched_time_scale = 0`).
 fn makespan_with(n: usize, devs: &[usize], chords: &[(usize, usize)], spoke: Option<usize>, sizes: &[u64], rays: u32, seed: u64) -> f64 {
-    run_with(n, devs, chords, spoke, sizes, rays, seed, &Registry::new(), "gmb").makespan_s
+    run_with(n, devs, chords, spoke, sizes, rays, seed, &registry(&["cpu"]), "gmb").makespan_s
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -723,7 +713,7 @@ fn run_with(
     };
     let mut rt = Runtime::from_dcg(dcg);
     let home_ids: Vec<MemId> = homes.iter().map(|&h| MemId(h as u32)).collect();
-    let w = ray_workload(&mut rt, sizes, &home_ids, rays, seed, &["cpu"]);
+    let w = ray_workload(&mut rt, sizes, &home_ids, rays, seed);
     let opts = RunOptions { validate: true, sched_time_scale: 0.0, scheduler: scheduler.into(), ..Default::default() };
     let out = rt.run(reg, &opts).expect("the run completes");
     w.check().expect("every ray processed once");
@@ -749,10 +739,11 @@ fn a_node_that_takes_no_work_does_not_slow_the_others() {
 /// `cargo test --release -p kairos-runtime --test gmb new_work -- --nocapture`).
 #[test]
 fn new_work_joins_a_planned_job_that_no_device_could_start_sooner() {
-    let mut reg = Registry::new();
-    reg.add_scheduler("gmb-queue-only", "gmb merging only into queued jobs", |o| {
+    let mut reg = registry(&["cpu"]);
+    reg.add_scheduler("test", "gmb-queue-only", "gmb merging only into queued jobs", |o| {
         Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: o.batch, merge_planned: false, ..GmbConfig::default() }))
-    });
+    })
+    .unwrap();
     let mut s = 12345u64;
     let mut next = |m: u64| rng::splitmix64(&mut s) % m;
     let (mut with, mut without, mut jobs_with, mut jobs_without) = (0.0, 0.0, 0, 0);
@@ -790,9 +781,8 @@ fn a_cached_route_does_not_evict_the_input_the_job_pins() {
     let kinds = vec![JobKind {
         source: false,
         name: "k".into(),
-        backends: vec!["cpu".into()],
         gathers: false,
-        host: Arc::new(|_| Ok(())),
+        kernels: Kernels::host(Arc::new(|_| Ok(()))),
         cost: ExecParams::linear(Seconds(1e-3), vec![1e-9, 1e-9]),
     }];
     let model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());

@@ -14,9 +14,8 @@ fn two_classes() -> (Dcg, Vec<JobKind>) {
     let kinds = vec![JobKind {
         source: false,
         name: "k".into(),
-        backends: vec!["cpu".into()],
         gathers: false,
-        host: Arc::new(|_| Ok(())),
+        kernels: Kernels::host(Arc::new(|_| Ok(()))),
         cost: ExecParams::linear(Seconds(1e-3), vec![1e-8]),
     }];
     (b.build(), kinds)
@@ -185,8 +184,8 @@ const SQRT_SPEC: &str = r#"
 
 fn sqrt_spec(sqrt: &str) -> Result<ClusterSpec, String> {
     let mut reg = Registry::new();
-    reg.add_known(Role::Memory, "host", "test");
-    reg.add_known(Role::Compute, "cpu", "test");
+    reg.add_known_memory("host", MemoryProps::HOST, "test").unwrap();
+    reg.add_known_compute("cpu", &[KernelFormat::HOST], "test").unwrap();
     ClusterSpec::parse(&SQRT_SPEC.replace("SQRT", sqrt), "sqrt.toml".as_ref(), &reg).map_err(|e| e.to_string())
 }
 

@@ -46,10 +46,11 @@ fn run_charged(depth: usize, fan: usize, scale: f64) -> (Report, Schedule) {
     b.compute("cpu0", "cpu", "core", ram);
     b.compute("cpu1", "cpu", "core", ram);
     let mut rt = Runtime::from_dcg(b.build());
-    let w = ray_workload(&mut rt, &[20_000_000; 8], &[disk; 8], 3000, 5, &["cpu"]);
+    let w = ray_workload(&mut rt, &[20_000_000; 8], &[disk; 8], 3000, 5);
     let blocks: Vec<DataId> = (0..8).map(DataId).collect();
     rt.set_predictor(Box::new(Neighbours { blocks, fan, observed: 0 }));
-    let out = rt.run(&Registry::new(), &RunOptions { predict_depth: depth, validate: true, sched_time_scale: scale, ..Default::default() }).unwrap();
+    let out =
+        rt.run(&registry(&["cpu"]), &RunOptions { predict_depth: depth, validate: true, sched_time_scale: scale, ..Default::default() }).unwrap();
     w.check().unwrap();
     (out.report, out.schedule)
 }
@@ -129,9 +130,9 @@ fn run_blockless(depth: usize) -> Report {
     b.channel(disk, ram, Seconds(8e-3), BytesPerSec(130e6));
     b.compute("cpu0", "cpu", "core", ram);
     let mut rt = Runtime::from_dcg(b.build());
-    let w = ray_workload(&mut rt, &[20_000_000; 4], &[disk; 4], 2000, 3, &["cpu"]);
+    let w = ray_workload(&mut rt, &[20_000_000; 4], &[disk; 4], 2000, 3);
     rt.set_predictor(Box::new(Blockless));
-    let out = rt.run(&Registry::new(), &RunOptions { predict_depth: depth, validate: true, sched_time_scale: 0.0, ..Default::default() }).unwrap();
+    let out = rt.run(&registry(&["cpu"]), &RunOptions { predict_depth: depth, validate: true, sched_time_scale: 0.0, ..Default::default() }).unwrap();
     w.check().unwrap();
     out.report
 }

@@ -203,9 +203,9 @@ fn a_slave_fetches_from_another_slave_when_the_master_is_busy() {
         latency = "0.3 ms"
     "#;
     let mut reg = Registry::new();
-    reg.add_known(Role::Memory, "host", "test");
-    reg.add_known(Role::Compute, "cpu", "test");
-    reg.add_known(Role::Channel, "tcp", "test");
+    reg.add_known_memory("host", MemoryProps::HOST, "test").unwrap();
+    reg.add_known_compute("cpu", &[KernelFormat::HOST], "test").unwrap();
+    reg.add_known(Role::Channel, "tcp", "test").unwrap();
     let spec = ClusterSpec::parse(text, "fig9.toml".as_ref(), &reg).unwrap();
     let dcg = Dcg::from_spec(&spec);
     let [master, s1, s2, s3] = ["master.ram", "s1.ram", "s2.ram", "s3.ram"].map(|n| dcg.find_memory(n).unwrap());

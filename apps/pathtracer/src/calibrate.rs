@@ -45,7 +45,7 @@ pub fn run(spec_path: &Path, scene: Option<&Path>, registry: &Registry, progress
         }
         progress("channels");
         let sizes: Vec<Bytes> = PROBE.iter().map(|&b| Bytes(b)).collect();
-        probe_channels(&dcg, registry, &sizes, 3, &scratch, &mut samples)
+        probe_channels(&dcg, registry, &spec.backend_options, &sizes, 3, &scratch, &mut samples)
     })();
     let _ = std::fs::remove_dir_all(&scratch);
     result?;

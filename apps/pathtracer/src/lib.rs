@@ -24,10 +24,14 @@ use kairos_runtime::{Registry, Role};
 /// Every backend and scheduler this build offers, plus the names of backends that specs
 /// may use but this build cannot drive yet (the virtual clock simulates them).
 pub fn registry() -> Registry {
+    build_registry().expect("the backends linked into this build offer distinct names")
+}
+
+fn build_registry() -> Result<Registry, kairos_runtime::RegistryError> {
     let mut r = Registry::new();
-    kairos_backend_cpu::register(&mut r);
-    kairos_backend_empty::register(&mut r);
-    kairos_backend_disk::register(&mut r);
+    kairos_backend_cpu::register(&mut r)?;
+    kairos_backend_empty::register(&mut r)?;
+    kairos_backend_disk::register(&mut r)?;
     for (role, name, note) in [
         (Role::Compute, "wgpu", "the wgpu backend"),
         (Role::Compute, "opencl", "the OpenCL backend"),
@@ -35,7 +39,7 @@ pub fn registry() -> Registry {
         (Role::Channel, "pcie", "host<->GPU copies of the wgpu or OpenCL backend"),
         (Role::Channel, "tcp", "the TCP backend"),
     ] {
-        r.add_known(role, name, note);
+        r.add_known(role, name, note)?;
     }
-    r
+    Ok(r)
 }

@@ -1,8 +1,8 @@
 //! The disk→RAM channel: one thread, transfers in order, each a real read of its extent.
 
-use crossbeam::channel::{Sender, unbounded};
+use kairos_backend_sdk::Worker;
 use kairos_runtime::OnDisk;
-use kairos_runtime::backend::{BackendError, ChannelBackend, ChannelUnit, Event, TransferWork};
+use kairos_runtime::backend::{BackendError, ChannelUnit, Event, EventSender, TransferWork};
 use kairos_runtime::data::Payload;
 use kairos_runtime::dcg::Channel;
 use std::collections::HashMap;
@@ -13,37 +13,21 @@ use std::time::Instant;
 /// Open files kept per channel; past this many, the oldest are closed.
 const OPEN_FILES: usize = 64;
 
-#[derive(Debug)]
-pub struct DiskChannel;
-
-impl ChannelBackend for DiskChannel {
-    fn describe(&self) -> &str {
-        "reads blocks from files into host RAM (pread), then drops them from the page cache"
-    }
-    fn open(&self, ch: &Channel, events: Sender<Event>) -> Result<Box<dyn ChannelUnit>, BackendError> {
-        let (tx, rx) = unbounded::<TransferWork>();
-        let name = ch.name.clone();
-        std::thread::Builder::new()
-            .name(format!("kairos-{name}"))
-            .spawn(move || {
-                let mut files = Files::default();
-                for w in rx {
-                    crate::give_back_freed_heap();
-                    let started = Instant::now();
-                    let (payload, io_bytes) = match read(&mut files, &w.payload) {
-                        Ok((p, n)) => (Ok(p), n),
-                        Err(e) => (Err(e), 0),
-                    };
-                    let ended = Instant::now();
-                    tracing::debug!(channel = %name, bytes = io_bytes, secs = (ended - started).as_secs_f64(), "disk read");
-                    if events.send(Event::Transfer { transfer: w.transfer, payload, io_bytes, started, ended }).is_err() {
-                        break;
-                    }
-                }
-            })
-            .map_err(|e| BackendError { backend: "disk".into(), message: format!("cannot start channel thread: {e}") })?;
-        Ok(Box::new(DiskUnit { tx }))
-    }
+pub(crate) fn open(ch: &Channel, events: EventSender) -> Result<Box<dyn ChannelUnit>, BackendError> {
+    let name = ch.name.clone();
+    let mut files = Files::default();
+    let w = Worker::spawn(super::NAME, &ch.name, events, move |w: TransferWork| {
+        crate::give_back_freed_heap();
+        let started = Instant::now();
+        let (payload, io_bytes) = match read(&mut files, &w.payload) {
+            Ok((p, n)) => (Ok(p), n),
+            Err(e) => (Err(e), 0),
+        };
+        let ended = Instant::now();
+        tracing::debug!(channel = %name, bytes = io_bytes, secs = (ended - started).as_secs_f64(), "disk read");
+        Event::Transfer { transfer: w.transfer, payload, io_bytes, started, ended }
+    })?;
+    Ok(Box::new(DiskUnit(w)))
 }
 
 fn read(files: &mut Files, payload: &Payload) -> Result<(Payload, u64), String> {
@@ -77,12 +61,10 @@ impl Files {
     }
 }
 
-struct DiskUnit {
-    tx: Sender<TransferWork>,
-}
+struct DiskUnit(Worker<TransferWork>);
 
 impl ChannelUnit for DiskUnit {
     fn submit(&mut self, work: TransferWork) {
-        self.tx.send(work).expect("channel thread alive while its unit exists");
+        self.0.submit(work);
     }
 }

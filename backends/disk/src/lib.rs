@@ -1,5 +1,5 @@
-//! The disk backend: a memory device backed by files (`disk`) and the channel that reads
-//! them into host RAM (`disk`).
+//! The disk backend (`disk`): memory devices backed by files (kind `disk`) and the channel
+//! that reads them into host RAM (kind `disk`).
 //!
 //! A disk memory holds [`OnDisk`] extents, never bytes: its blocks are on the disk. The
 //! channel reads an extent with positioned reads into the payload the app's loader builds,
@@ -9,21 +9,68 @@
 //! disk: the runtime's residency is the only cache.
 //!
 //! Writing to disk (spilling movable blocks) is not offered: a `disk` channel must go from
-//! a disk memory to a host memory.
+//! a file-backed memory to a host-visible one.
 
 mod channel;
 mod memory;
 
-pub use channel::DiskChannel;
-pub use memory::DiskMemory;
-
-use kairos_runtime::Registry;
+use kairos_backend_sdk::check_options;
+use kairos_runtime::backend::{Backend, BackendError, ChannelUnit, Ends, EventSender, MemoryProps, MemoryStore, NodeBackend, NodeInfo, Offers};
+use kairos_runtime::dcg::{Channel, MemoryDevice};
+use kairos_runtime::{Registry, RegistryError};
 use std::sync::Arc;
 
-/// Registers `disk` as a memory and as a channel backend.
-pub fn register(r: &mut Registry) {
-    r.add_memory("disk", Arc::new(DiskMemory));
-    r.add_channel("disk", Arc::new(DiskChannel));
+const NAME: &str = "disk";
+
+/// Registers `disk` as a memory kind and a channel kind.
+pub fn register(r: &mut Registry) -> Result<(), RegistryError> {
+    r.add(env!("CARGO_PKG_NAME"), Arc::new(Disk))
+}
+
+#[derive(Debug)]
+pub struct Disk;
+
+impl Backend for Disk {
+    fn name(&self) -> &str {
+        NAME
+    }
+    fn describe(&self) -> &str {
+        "blocks in files, read into host RAM on demand (pread; page cache dropped after each read)"
+    }
+    fn offers(&self) -> Offers {
+        Offers { memories: vec![(NAME.into(), MemoryProps::FILES)], computes: vec![], channels: vec![NAME.into()] }
+    }
+    fn open(&self, node: &NodeInfo<'_>) -> Result<Box<dyn NodeBackend>, BackendError> {
+        check_options(NAME, node.options, &[])?;
+        Ok(Box::new(DiskNode))
+    }
+}
+
+struct DiskNode;
+
+impl NodeBackend for DiskNode {
+    fn memory(&mut self, mem: &MemoryDevice) -> Result<Box<dyn MemoryStore>, BackendError> {
+        Ok(Box::new(memory::DiskStore::new(mem)))
+    }
+    fn channel(&mut self, ch: &Channel, ends: Ends<'_>, events: EventSender) -> Result<Box<dyn ChannelUnit>, BackendError> {
+        let unit = format!("{NAME}: {}", ch.name);
+        if !ends.from.memory.props.file_backed {
+            return Err(BackendError::new(
+                unit,
+                format!("a disk channel reads files; {} (kind `{}`) is not file-backed", ends.from.memory.name, ends.from.memory.kind),
+            ));
+        }
+        if !ends.to.memory.props.host_visible {
+            return Err(BackendError::new(
+                unit,
+                format!(
+                    "a disk channel reads into host RAM; {} (kind `{}`) is not host-visible: go through a host memory",
+                    ends.to.memory.name, ends.to.memory.kind
+                ),
+            ));
+        }
+        channel::open(ch, events)
+    }
 }
 
 /// Drops the page cache's copy of `len` bytes at `offset` of `file` (clean pages only: a

@@ -1,37 +1,30 @@
 //! A memory device whose blocks are extents of files.
 
+use kairos_backend_sdk::HostStore;
 use kairos_runtime::OnDisk;
-use kairos_runtime::backend::{BackendError, MemoryBackend, MemoryStore};
+use kairos_runtime::backend::{BackendError, MemoryStore};
 use kairos_runtime::data::{DataId, Payload};
 use kairos_runtime::dcg::MemoryDevice;
-use kairos_runtime::exec::store::HeapStore;
 use kairos_runtime::units::Bytes;
 
-#[derive(Debug)]
-pub struct DiskMemory;
-
-impl MemoryBackend for DiskMemory {
-    fn describe(&self) -> &str {
-        "blocks in files, read on demand (page cache dropped after each read)"
-    }
-    fn open(&self, mem: &MemoryDevice) -> Result<Box<dyn MemoryStore>, BackendError> {
-        Ok(Box::new(DiskStore { name: mem.name.clone(), extents: HeapStore::default() }))
-    }
+/// The extents, kept as any payload is: only what `put` accepts differs.
+pub(crate) struct DiskStore {
+    extents: HostStore,
 }
 
-/// The extents, kept as any payload is: only what `put` accepts differs.
-struct DiskStore {
-    name: String,
-    extents: HeapStore,
+impl DiskStore {
+    pub(crate) fn new(mem: &MemoryDevice) -> DiskStore {
+        DiskStore { extents: HostStore::new(mem) }
+    }
 }
 
 impl MemoryStore for DiskStore {
     fn put(&mut self, d: DataId, payload: Payload, size: Bytes) -> Result<(), BackendError> {
         let Some(extent) = payload.downcast_ref::<OnDisk>() else {
-            return Err(BackendError {
-                backend: "disk".into(),
-                message: format!("{} holds blocks in files only; block {d:?} is in memory (no channel may write into a disk memory)", self.name),
-            });
+            return Err(BackendError::new(
+                self.extents.name(),
+                format!("it holds blocks in files only; block {d:?} is in memory (no channel may write into a disk memory)"),
+            ));
         };
         // Whatever of the extent the page cache holds (from the write that made it) goes, so
         // the first read is a real one too.

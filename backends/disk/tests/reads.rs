@@ -2,20 +2,26 @@
 //! not from the page cache, and arrives as the loader built it.
 
 use kairos_backend_disk::storage_read_bytes;
-use kairos_runtime::backend::{ChannelBackend, Event, MemoryBackend, TransferWork};
+use kairos_runtime::backend::{Event, TransferWork};
 use kairos_runtime::data::Payload;
+use kairos_runtime::exec::open::Opener;
+use kairos_runtime::exec::store::HeapStore;
 use kairos_runtime::ondisk::LoadFn;
-use kairos_runtime::{ClusterSpec, DataId, Dcg, OnDisk, Registry, Role};
+use kairos_runtime::{ChanId, ClusterSpec, DataId, Dcg, KernelFormat, MemId, MemoryProps, OnDisk, Registry};
 use std::io::{Read, Write};
 use std::sync::Arc;
 
 const LEN: usize = 24 << 20;
 
-fn spec() -> Dcg {
+fn registry() -> Registry {
     let mut r = Registry::new();
-    kairos_backend_disk::register(&mut r);
-    r.add_known(Role::Memory, "host", "test");
-    r.add_known(Role::Compute, "cpu", "test");
+    kairos_backend_disk::register(&mut r).unwrap();
+    r.add_known_memory("host", MemoryProps::HOST, "test").unwrap();
+    r.add_known_compute("cpu", &[KernelFormat::HOST], "test").unwrap();
+    r
+}
+
+fn spec(r: &Registry) -> Dcg {
     let text = r#"
         [[node]]
         name = "n"
@@ -23,7 +29,7 @@ fn spec() -> Dcg {
         compute = [ { name = "c", backend = "cpu", class = "core", memory = "ram" } ]
         channel = [ { from = "disk", to = "ram", kind = "disk", latency = "1 ms", bandwidth = "1 GB/s" } ]
     "#;
-    Dcg::from_spec(&ClusterSpec::parse(text, "disk.toml".as_ref(), &r).unwrap())
+    Dcg::from_spec(&ClusterSpec::parse(text, "disk.toml".as_ref(), r).unwrap())
 }
 
 fn checksum(bytes: &[u8]) -> u64 {
@@ -51,11 +57,14 @@ fn every_read_hits_the_disk_and_arrives_whole() {
         Ok(Arc::new(v) as Payload)
     });
     let extent: Payload = Arc::new(OnDisk { path: path.clone(), offset: 4, len: LEN as u64, load });
-    let dcg = spec();
-    let mut store = kairos_backend_disk::DiskMemory.open(&dcg.memories()[0]).unwrap();
+    let r = registry();
+    let dcg = spec(&r);
+    let none = Default::default();
+    let mut opener = Opener::new(&dcg, &r, &none);
+    let mut store = opener.memory(MemId(0)).unwrap();
     store.put(DataId(0), extent, kairos_runtime::Bytes(LEN as u64)).unwrap();
     let (tx, rx) = crossbeam::channel::unbounded();
-    let mut unit = kairos_backend_disk::DiskChannel.open(&dcg.channels()[0], tx).unwrap();
+    let mut unit = opener.channel(ChanId(0), store.as_ref(), &HeapStore::default(), tx).unwrap();
     for round in 0..2 {
         let before = storage_read_bytes().unwrap();
         let payload = store.get(DataId(0)).unwrap();
@@ -79,8 +88,10 @@ fn every_read_hits_the_disk_and_arrives_whole() {
 
 #[test]
 fn a_disk_memory_refuses_bytes_in_memory() {
-    let dcg = spec();
-    let mut store = kairos_backend_disk::DiskMemory.open(&dcg.memories()[0]).unwrap();
+    let r = registry();
+    let dcg = spec(&r);
+    let none = Default::default();
+    let mut store = Opener::new(&dcg, &r, &none).memory(MemId(0)).unwrap();
     let e = store.put(DataId(3), Arc::new(vec![1u8; 8]), kairos_runtime::Bytes(8)).unwrap_err();
     assert!(e.to_string().contains("files only"), "{e}");
 }

@@ -144,7 +144,8 @@ pub struct VirtualClock {
     pending: BinaryHeap<Reverse<(Seconds, u64, u32)>>,
     results: std::collections::HashMap<u32, (JobCtx, Result<(), String>, Seconds)>,
     fluid: Fluid,
-    transfers: std::collections::HashMap<u32, (Payload, Seconds)>,
+    /// In flight: the payload, when it started, whether it comes out of a file-backed memory.
+    transfers: std::collections::HashMap<u32, (Payload, Seconds, bool)>,
     seq: u64,
     wall_scale: f64,
     /// When the planner is done with the rounds charged so far: there is one planner, so a
@@ -175,7 +176,11 @@ impl Clock for VirtualClock {
         self.now
     }
     fn start_exec(&mut self, d: DevId, mut work: Work, sizes: &[Bytes]) {
-        let result = (work.kernel)(&mut work.ctx);
+        // The virtual clock runs host kernels (`choose_kernels` sends it no other).
+        let result = match &work.kernel {
+            crate::kernel::Kernel::Host(f) => f(&mut work.ctx),
+            crate::kernel::Kernel::Device(_) => Err(format!("the virtual clock runs host kernels; it was sent a `{}` kernel", work.format)),
+        };
         let dur = self.truth.exec_time(&self.dcg, d, work.ctx.kind, sizes, work.exec as u64);
         let end = self.now + dur;
         self.seq += 1;
@@ -185,7 +190,8 @@ impl Clock for VirtualClock {
     fn start_transfer(&mut self, c: ChanId, work: TransferWork) {
         let (lat, rate) = self.truth.channel(&self.dcg, c, work.transfer as u64);
         self.fluid.start(work.transfer, c, self.now, lat, rate, work.size);
-        self.transfers.insert(work.transfer, (work.payload, self.now));
+        let from_files = self.dcg.memory(self.dcg.channel(c).from).props.file_backed;
+        self.transfers.insert(work.transfer, (work.payload, self.now, from_files));
     }
     fn wait(&mut self, wake: Option<Seconds>) -> Result<Vec<Done>, String> {
         loop {
@@ -200,11 +206,16 @@ impl Clock for VirtualClock {
             self.now = t;
             let mut out = Vec::new();
             for x in finished {
-                let (payload, started) = self.transfers.remove(&x).expect("transfer in flight");
-                // The work is real: a block on disk is read, though its time is the truth's.
-                let (payload, io_bytes) = match crate::ondisk::materialize(payload) {
-                    Ok((p, n)) => (Ok(p), n),
-                    Err(e) => (Err(e), 0),
+                let (payload, started, from_files) = self.transfers.remove(&x).expect("transfer in flight");
+                // The work is real: a block out of a file-backed memory is read, though its
+                // time is the truth's.
+                let (payload, io_bytes) = if from_files {
+                    match crate::ondisk::materialize(payload) {
+                        Ok((p, n)) => (Ok(p), n),
+                        Err(e) => (Err(e), 0),
+                    }
+                } else {
+                    (Ok(payload), 0)
                 };
                 out.push(Done::Transfer { transfer: x, payload, io_bytes, started, ended: t });
             }

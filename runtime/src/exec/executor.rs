@@ -8,6 +8,7 @@ use crate::backend::{MemoryStore, TransferWork, Work};
 use crate::data::{DataId, DataTable, Payload, Semantics};
 use crate::dcg::{Dcg, DevId, MemId};
 use crate::job::{DataRef, JobCtx, JobId, JobKind, JobSpec, JobState, JobTable, KindId};
+use crate::kernel::KernelFormat;
 use crate::predict::{Prediction, Predictor, Spawned};
 use crate::report::{ChannelReport, DeviceReport, LinkReport, MemoryReport, PredictionReport, Report};
 use crate::runtime::RunError;
@@ -43,6 +44,8 @@ pub(crate) struct Executor<'a> {
     pub scheduler: Box<dyn Scheduler>,
     pub predictor: Option<Box<dyn Predictor>>,
     pub predict_depth: usize,
+    /// `[kind][device]`: the kernel format the device runs the kind in, if any.
+    kernels: Vec<Vec<Option<KernelFormat>>>,
     pub runnable: Vec<Vec<bool>>,
     pub validate: bool,
     pub faults: Vec<(Seconds, crate::runtime::Fault)>,
@@ -101,6 +104,7 @@ impl<'a> Executor<'a> {
     pub fn new(
         dcg: &'a Dcg,
         kinds: &'a [JobKind],
+        kernels: Vec<Vec<Option<KernelFormat>>>,
         data: DataTable,
         jobs: JobTable,
         sched: Schedule,
@@ -109,7 +113,7 @@ impl<'a> Executor<'a> {
         clock: Box<dyn Clock + 'a>,
         scheduler: Box<dyn Scheduler>,
     ) -> Executor<'a> {
-        let runnable = kinds.iter().map(|k| dcg.computes().iter().map(|d| k.backends.contains(&d.backend)).collect()).collect();
+        let runnable = kernels.iter().map(|k| k.iter().map(Option::is_some).collect()).collect();
         let mut sched = sched;
         let largest = (0..data.len() as u32).map(DataId).filter(|&d| data.semantics(d) == Semantics::Replicable).map(|d| data.size(d)).max();
         sched.headroom = largest.map_or(Bytes::ZERO, |b| Bytes(2 * b.0));
@@ -129,6 +133,7 @@ impl<'a> Executor<'a> {
             scheduler,
             predictor: None,
             predict_depth: 0,
+            kernels,
             runnable,
             validate: cfg!(debug_assertions),
             faults: Vec::new(),
@@ -171,8 +176,8 @@ impl<'a> Executor<'a> {
         }
     }
 
-    fn kernels_ok(&self) -> impl Fn(KindId, &str) -> bool + '_ {
-        move |k: KindId, backend: &str| self.kinds[k.index()].backends.iter().any(|b| b == backend)
+    fn kernels_ok(&self) -> impl Fn(KindId, DevId) -> bool + '_ {
+        move |k: KindId, d: DevId| self.runnable[k.index()][d.index()]
     }
 
     /// Runs until no work is left. Returns the report.
@@ -492,8 +497,9 @@ impl<'a> Executor<'a> {
             self.running_dev[d] = Some(e);
             let mut ctx = JobCtx::new(job, ex.kind, &self.dcg.computes()[d], ex.inputs.clone(), inputs);
             ctx.started = now;
-            let kernel = self.kinds[ex.kind.index()].host.clone();
-            self.clock.start_exec(DevId(d as u32), Work { exec: e, ctx, kernel }, &ex.sizes);
+            let format = self.kernels[ex.kind.index()][d].clone().expect("planned only where the device has a kernel for the kind");
+            let kernel = self.kinds[ex.kind.index()].kernels.get(&format).expect("chosen from the kind's kernels").clone();
+            self.clock.start_exec(DevId(d as u32), Work { exec: e, ctx, format, kernel }, &ex.sizes);
         }
         for c in 0..self.dcg.channels().len() {
             if self.running_chan[c].is_some() {
@@ -535,7 +541,7 @@ impl<'a> Executor<'a> {
     /// dry would otherwise idle until the next round while the other's backlog runs late.
     fn steal_for(&mut self, d: usize, now: Seconds) {
         let dev = &self.dcg.computes()[d];
-        let (m, class, backend) = (dev.memory, dev.class, dev.backend.clone());
+        let (m, class) = (dev.memory, dev.class);
         // Its new interval could end later than planned: nothing planned may wait on it.
         let waited_on = |e: u32| {
             let waits = |t: &(Interval, Task)| match t.1 {
@@ -561,7 +567,7 @@ impl<'a> Executor<'a> {
                         && !ex.predicted
                         && self.deps_done(&ex.deps)
                         && !self.not_before.get(&t).is_some_and(|&w| w > now)
-                        && kernels_ok(ex.kind, &backend)
+                        && kernels_ok(ex.kind, DevId(o as u32))
                         && !waited_on(e);
                     movable.then_some((at.end, e))
                 });
@@ -1027,7 +1033,7 @@ impl<'a> Executor<'a> {
         let factor = self.model.data_factor(job.kind, self.data.block_of(&job.inputs));
         self.dcg.devices_at(m).iter().any(|&o| {
             let c = self.dcg.compute(o);
-            if o == from || !ok(job.kind, &c.backend) || self.running_dev[o.index()].is_some() || self.sched.device_free(o, now) > now {
+            if o == from || !ok(job.kind, o) || self.running_dev[o.index()].is_some() || self.sched.device_free(o, now) > now {
                 return false;
             }
             let p = self.model.exec_params(c.class, job.kind);
@@ -1064,7 +1070,7 @@ impl<'a> Executor<'a> {
         let better = |md: MemId, arrive: Seconds| {
             self.dcg.devices_at(md).iter().any(|&d| {
                 let t = time(d, &own);
-                ok(ex.kind, &self.dcg.compute(d).backend) && (t.0 < 0.9 * mine.0 || self.sched.device_free(d, now).max(arrive) + t < merged_end)
+                ok(ex.kind, d) && (t.0 < 0.9 * mine.0 || self.sched.device_free(d, now).max(arrive) + t < merged_end)
             })
         };
         if better(m, now) {

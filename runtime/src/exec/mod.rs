@@ -2,5 +2,6 @@
 
 pub mod clock;
 pub(crate) mod executor;
+pub mod open;
 pub mod store;
 pub mod truth;

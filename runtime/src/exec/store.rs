@@ -1,5 +1,6 @@
-//! The in-process payload store: what every memory device is on the virtual clock, and what
-//! host-RAM backends build on.
+//! The in-process payload store: what every memory device is on the virtual clock (which
+//! simulates devices, whatever their backend), and what host-RAM backends build on (through
+//! the backend SDK's `HostStore`).
 
 use crate::backend::{BackendError, MemoryStore};
 use crate::data::{DataId, Payload};
@@ -15,6 +16,13 @@ pub struct HeapStore {
 impl std::fmt::Debug for HeapStore {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("HeapStore").field("blocks", &self.blocks.len()).field("bytes", &self.bytes).finish()
+    }
+}
+
+impl HeapStore {
+    /// The size block `d` was put with.
+    pub fn size_of(&self, d: DataId) -> Option<Bytes> {
+        self.blocks.get(&d).map(|b| b.1)
     }
 }
 

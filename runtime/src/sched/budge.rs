@@ -107,7 +107,7 @@ impl Scheduler for Budge {
                     break;
                 };
                 let m = ctx.dcg.compute(d).memory;
-                let gpu_like = ctx.dcg.memory(m).kind != "host";
+                let gpu_like = !ctx.dcg.memory(m).props.host_visible;
                 let mut best: Option<(f64, (crate::job::KindId, Vec<crate::data::DataId>))> = None;
                 for (key, (members, fill)) in &queues {
                     if !(ctx.can_run(key.0, d) && ctx.fits(members[0], d)) {

@@ -64,6 +64,8 @@ pub struct MemorySpec {
     pub name: String,
     pub node: usize,
     pub kind: String,
+    /// What its backend says it is.
+    pub props: crate::dcg::MemoryProps,
     pub capacity: Bytes,
     /// Data sets (named by the app) this memory holds at the start.
     pub holds: Vec<String>,
@@ -142,6 +144,8 @@ pub struct ClusterSpec {
     /// Device class → speed relative to the reference core of the app's default costs.
     pub speeds: Vec<(String, f64)>,
     pub truth: TruthSpec,
+    /// The `[backend.NAME]` tables, handed to each backend as it is opened.
+    pub backend_options: std::collections::BTreeMap<String, toml::Table>,
     pub source: SpecSource,
 }
 

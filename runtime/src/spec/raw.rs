@@ -23,6 +23,9 @@ pub(super) struct RawSpec {
     pub timing: RawTiming,
     #[serde(default)]
     pub truth: RawTruth,
+    /// Options per backend, by the backend's name: `[backend.wgpu] adapter = "llvmpipe"`.
+    #[serde(default)]
+    pub backend: BTreeMap<Spanned<String>, toml::Table>,
 }
 
 #[derive(Debug, Deserialize, Default, Clone)]

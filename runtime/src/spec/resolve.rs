@@ -99,6 +99,7 @@ pub(super) fn resolve(raw: RawSpec, source: SpecSource, registry: &Registry) -> 
                 name: format!("{name}.{mname}"),
                 node: ni,
                 kind: m.kind.get_ref().clone(),
+                props: cx.registry.memory_props(m.kind.get_ref()).unwrap_or_default(),
                 capacity: m.capacity,
                 holds: m.holds.clone(),
                 span: mspan,
@@ -316,6 +317,18 @@ pub(super) fn resolve(raw: RawSpec, source: SpecSource, registry: &Registry) -> 
 
     check_reachability(&cx, &memories, &computes, &channels)?;
 
+    let mut backend_options = BTreeMap::new();
+    for (name, table) in raw.backend {
+        if !registry.takes_options(name.get_ref()) {
+            return Err(cx.err(
+                &name.span(),
+                format!("options for unknown backend `{}`", name.get_ref()),
+                format!("use one of: {}", registry.option_names().join(", ")),
+            ));
+        }
+        backend_options.insert(name.into_inner(), table);
+    }
+
     Ok(ClusterSpec {
         name: raw.name.unwrap_or_else(|| source.path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()),
         nodes,
@@ -326,6 +339,7 @@ pub(super) fn resolve(raw: RawSpec, source: SpecSource, registry: &Registry) -> 
         exec,
         speeds,
         truth: TruthSpec { noise: raw.truth.noise, seed: raw.truth.seed, exec: truth_exec, scale },
+        backend_options,
         source,
     })
 }

@@ -73,12 +73,12 @@ mod tests {
             (crate::backend::Role::Memory, "host"),
             (crate::backend::Role::Memory, "gpu"),
             (crate::backend::Role::Memory, "disk"),
-            (crate::backend::Role::Channel, "memcpy"),
+            (crate::backend::Role::Channel, "copy"),
             (crate::backend::Role::Channel, "pcie"),
             (crate::backend::Role::Channel, "disk"),
             (crate::backend::Role::Channel, "tcp"),
         ] {
-            r.add_known(role, name, "test");
+            r.add_known(role, name, "test").unwrap();
         }
         ClusterSpec::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../specs/clusters/hpg17-fig7.toml"), &r).unwrap()
     }

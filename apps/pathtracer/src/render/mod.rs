@@ -245,11 +245,12 @@ impl Blocks {
             Blocks::Store { manifest, .. } => manifest.blocks[i].bytes,
         }
     }
-    /// Block `i` as memory `kind` keeps it.
-    fn payload(&self, i: usize, kind: &str, clock: ClockKind, loaded: &mut Option<Payload>) -> Result<Payload, RunError> {
-        match (self, kind) {
-            (Blocks::Store { dir, manifest }, "disk") => Ok(Arc::new(crate::store::on_disk(dir, manifest, i))),
-            (Blocks::InMemory(_), "disk") if clock == ClockKind::Real => Err(RunError::Setup(
+    /// Block `i` as a memory with `props` keeps it: an extent of the store's file where the
+    /// memory is file-backed, else loaded.
+    fn payload(&self, i: usize, props: MemoryProps, clock: ClockKind, loaded: &mut Option<Payload>) -> Result<Payload, RunError> {
+        match (self, props.file_backed) {
+            (Blocks::Store { dir, manifest }, true) => Ok(Arc::new(crate::store::on_disk(dir, manifest, i))),
+            (Blocks::InMemory(_), true) if clock == ClockKind::Real => Err(RunError::Setup(
                 "the cluster keeps the scene on a disk memory, and this scene is in memory: build a block store with \
                  `kairos scene build` and render the store, or use a cluster whose RAM holds the scene"
                     .into(),
@@ -398,13 +399,12 @@ pub fn render_requests(
         block_bytes.push(info.size);
         let mut loaded = None;
         let copies =
-            holders.iter().map(|&m| Ok((m, blocks.payload(i, &dcg.memory(m).kind, opts.clock, &mut loaded)?))).collect::<Result<_, RunError>>()?;
+            holders.iter().map(|&m| Ok((m, blocks.payload(i, dcg.memory(m).props, opts.clock, &mut loaded)?))).collect::<Result<_, RunError>>()?;
         block_ids.push(rt.add_data_at(info, copies));
     }
     check_room(&dcg, &block_bytes, &film_homes, &requests, &settings, shared.ray_bytes())?;
     let _ = shared.block_ids.set(block_ids.clone());
 
-    let backends: Vec<String> = vec!["cpu".into(), "empty".into()];
     // Costs on the reference core: ~1 µs per ray through a block, less to shade or shadow.
     let per_ray = 1e-6 / RAY_BYTES as f64;
     let kind = |rt: &mut Runtime, name: &str, f: fn(&Shared, &mut JobCtx) -> Result<(), String>, setup: f64, per_byte: Vec<f64>| {
@@ -413,10 +413,9 @@ pub fn render_requests(
             // Generating camera rays starts new paths: held back while memory is short.
             source: name == "generate" || name == "path",
             name: name.into(),
-            backends: backends.clone(),
             // Films never move (anchored): flushes send what they hold.
             gathers: false,
-            host: Arc::new(move |c: &mut JobCtx| f(&s, c)),
+            kernels: Kernels::host(Arc::new(move |c: &mut JobCtx| f(&s, c))),
             cost: ExecParams::linear(Seconds(setup), per_byte),
         })
     };
