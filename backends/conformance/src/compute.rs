@@ -6,6 +6,7 @@ use crate::{Check, PATIENCE, Suite};
 use kairos_runtime::backend::{Event, Role, TransferWork, Work};
 use kairos_runtime::data::{DataClassId, DataId, DataInfo, Payload};
 use kairos_runtime::dcg::DevId;
+use kairos_runtime::exec::open::Opener;
 use kairos_runtime::job::{HostKernel, JobCtx, JobId, KindId};
 use kairos_runtime::kernel::{Kernel, KernelFormat, Kernels};
 use kairos_runtime::units::Bytes;
@@ -44,7 +45,9 @@ fn kernels(s: &Suite) -> Kernels {
 
 /// Input `bytes` as the device's memory holds them: in place where host code reads that
 /// memory, else carried in over a channel from a host memory.
-fn input_for(s: &Suite, d: DevId, data: Vec<u8>) -> Result<Payload, String> {
+/// (Carried by `opener`, which opened the device: a device's memory is the one its node's
+/// backend opened.)
+fn input_for(s: &Suite, opener: &mut Opener<'_>, d: DevId, data: Vec<u8>) -> Result<Payload, String> {
     let m = s.dcg.compute(d).memory;
     let mem = s.dcg.memory(m);
     if mem.props.host_visible {
@@ -61,7 +64,6 @@ fn input_for(s: &Suite, d: DevId, data: Vec<u8>) -> Result<Payload, String> {
                 && s.live(Role::Memory, &s.dcg.memory(ch.from).kind)
         })
         .ok_or_else(|| format!("no channel from a host memory into {}, so no input can reach the device", mem.name))?;
-    let mut opener = s.opener();
     let ch = s.dcg.channel(c);
     let from = opener.memory(ch.from).map_err(|e| e.to_string())?;
     let to = opener.memory(m).map_err(|e| e.to_string())?;
@@ -111,7 +113,7 @@ fn run_jobs(s: &Suite, d: DevId) -> Result<(), String> {
     let (tx, rx) = crossbeam::channel::unbounded();
     let mut unit = opener.compute(d, tx).map_err(|e| format!("opening it: {e}"))?;
     for (i, (b, _)) in plan.iter().enumerate() {
-        let input = input_for(s, d, b.clone())?;
+        let input = input_for(s, &mut opener, d, b.clone())?;
         let ctx = JobCtx::new(JobId(100 + i as u64), KindId(0), dev, vec![DataId(i as u32)], vec![input]);
         unit.submit(Work { exec: i as u32, ctx, format: format.clone(), kernel: kernel.clone() });
     }

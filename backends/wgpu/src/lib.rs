@@ -1,0 +1,88 @@
+//! The wgpu backend (`wgpu`): one GPU per node through wgpu (Vulkan or GL; lavapipe on a
+//! machine without a GPU), shared by
+//! - memories of kind `wgpu`: the GPU's memory, blocks held as [`GpuBuffer`]s;
+//! - channels of kind `wgpu`: host RAM → GPU (`Queue::write_buffer`) and GPU → host RAM
+//!   (a copy into a mappable staging buffer, mapped and read);
+//! - compute devices of backend `wgpu`, running kernels of format `wgsl`: a job kind's
+//!   [`DeviceKernel`](kairos_runtime::DeviceKernel) gets a [`WgpuCtx`] (the device, its
+//!   queue, a pipeline cache) and its inputs as `GpuBuffer`s.
+//!
+//! A host block crosses to the GPU as its bytes: a payload of `Vec<u8>` (what apps that
+//! give a class a device layout upload). Options (`[backend.wgpu]`): `adapter`, a part of
+//! the adapter's name to choose it by; `backends`, `"vulkan"` or `"gl"` (default: both).
+
+mod channel;
+mod compute;
+mod gpu;
+mod memory;
+
+pub use gpu::{Gpu, GpuBuffer, WgpuCtx};
+
+use kairos_backend_sdk::check_options;
+use kairos_runtime::backend::{
+    Backend, BackendError, ChannelUnit, ComputeUnit, Ends, EventSender, MemoryProps, MemoryStore, NodeBackend, NodeInfo, Offers,
+};
+use kairos_runtime::dcg::{Channel, ComputeDevice, MemoryDevice};
+use kairos_runtime::kernel::KernelFormat;
+use kairos_runtime::{Registry, RegistryError};
+use std::sync::Arc;
+
+const NAME: &str = "wgpu";
+
+/// Registers the backend.
+pub fn register(r: &mut Registry) -> Result<(), RegistryError> {
+    r.add(env!("CARGO_PKG_NAME"), Arc::new(Wgpu))
+}
+
+#[derive(Debug)]
+pub struct Wgpu;
+
+impl Backend for Wgpu {
+    fn name(&self) -> &str {
+        NAME
+    }
+    fn describe(&self) -> &str {
+        "a GPU through wgpu (Vulkan or GL; lavapipe without one): its memory, host<->GPU copies, WGSL kernels"
+    }
+    fn offers(&self) -> Offers {
+        Offers {
+            memories: vec![(NAME.into(), MemoryProps::DEVICE)],
+            computes: vec![(NAME.into(), vec![KernelFormat::WGSL])],
+            channels: vec![NAME.into()],
+        }
+    }
+    fn open(&self, node: &NodeInfo<'_>) -> Result<Box<dyn NodeBackend>, BackendError> {
+        check_options(NAME, node.options, &["adapter", "backends"])?;
+        let text = |k: &str| -> Result<Option<&str>, BackendError> {
+            match node.options.get(k) {
+                None => Ok(None),
+                Some(toml::Value::String(s)) => Ok(Some(s.as_str())),
+                Some(v) => Err(BackendError::new(NAME, format!("[backend.wgpu] {k} = {v} should be a string"))),
+            }
+        };
+        let backends = match text("backends")? {
+            None => wgpu::Backends::VULKAN | wgpu::Backends::GL,
+            Some("vulkan") => wgpu::Backends::VULKAN,
+            Some("gl") => wgpu::Backends::GL,
+            Some(o) => return Err(BackendError::new(NAME, format!("[backend.wgpu] backends = \"{o}\": use \"vulkan\" or \"gl\""))),
+        };
+        let gpu = Gpu::open(backends, text("adapter")?).map_err(|e| BackendError::new(format!("{NAME} on node {}", node.name), e))?;
+        Ok(Box::new(WgpuNode { gpu: Arc::new(gpu) }))
+    }
+}
+
+struct WgpuNode {
+    gpu: Arc<Gpu>,
+}
+
+impl NodeBackend for WgpuNode {
+    fn memory(&mut self, mem: &MemoryDevice) -> Result<Box<dyn MemoryStore>, BackendError> {
+        Ok(Box::new(memory::GpuStore::new(mem, self.gpu.clone())))
+    }
+    fn compute(&mut self, dev: &ComputeDevice, events: EventSender) -> Result<Box<dyn ComputeUnit>, BackendError> {
+        compute::open(dev, self.gpu.clone(), events)
+    }
+    fn channel(&mut self, ch: &Channel, ends: Ends<'_>, events: EventSender) -> Result<Box<dyn ChannelUnit>, BackendError> {
+        channel::open(ch, &ends, events)
+    }
+}
