@@ -3,7 +3,7 @@
 
 use crate::payload::{as_bytes, bytes, checksum};
 use crate::{Check, PATIENCE, Suite};
-use kairos_runtime::backend::{Event, Role, TransferWork, Work};
+use kairos_runtime::backend::{Event, Role, Work};
 use kairos_runtime::data::{DataClassId, DataId, DataInfo, Payload};
 use kairos_runtime::dcg::DevId;
 use kairos_runtime::exec::open::Opener;
@@ -43,39 +43,15 @@ fn kernels(s: &Suite) -> Kernels {
     s.device_kernels.iter().fold(Kernels::host(host), |k, (f, dk)| k.with(f.clone(), dk.clone()))
 }
 
-/// Input `bytes` as the device's memory holds them: in place where host code reads that
-/// memory, else carried in over a channel from a host memory.
-/// (Carried by `opener`, which opened the device: a device's memory is the one its node's
-/// backend opened.)
+/// Input `data` as the device's memory holds them: in place where host code reads that
+/// memory, else carried in over a channel from a host memory by `opener` (which opened the
+/// device: a device's memory is the one its node's backend opened).
 fn input_for(s: &Suite, opener: &mut Opener<'_>, d: DevId, data: Vec<u8>) -> Result<Payload, String> {
     let m = s.dcg.compute(d).memory;
-    let mem = s.dcg.memory(m);
-    if mem.props.host_visible {
+    if s.dcg.memory(m).props.host_visible {
         return Ok(Arc::new(data));
     }
-    let c = s
-        .dcg
-        .chan_ids()
-        .find(|&c| {
-            let ch = s.dcg.channel(c);
-            ch.to == m
-                && s.dcg.memory(ch.from).props.host_visible
-                && s.live(Role::Channel, &ch.kind)
-                && s.live(Role::Memory, &s.dcg.memory(ch.from).kind)
-        })
-        .ok_or_else(|| format!("no channel from a host memory into {}, so no input can reach the device", mem.name))?;
-    let ch = s.dcg.channel(c);
-    let from = opener.memory(ch.from).map_err(|e| e.to_string())?;
-    let to = opener.memory(m).map_err(|e| e.to_string())?;
-    let (tx, rx) = crossbeam::channel::unbounded();
-    let mut unit = opener.channel(c, from.as_ref(), to.as_ref(), tx).map_err(|e| e.to_string())?;
-    let size = Bytes(data.len() as u64);
-    unit.submit(TransferWork { transfer: 0, data: DataId(0), size, payload: Arc::new(data) });
-    match rx.recv_timeout(PATIENCE) {
-        Ok(Event::Transfer { payload: Ok(p), .. }) => Ok(p),
-        Ok(Event::Transfer { payload: Err(e), .. }) => Err(format!("carrying the input in over {}: {e}", ch.name)),
-        other => Err(format!("carrying the input in over {}: {other:?}", ch.name)),
-    }
+    crate::transfer::carry_in(s, opener, m, data)
 }
 
 fn run_jobs(s: &Suite, d: DevId) -> Result<(), String> {

@@ -5,9 +5,10 @@ use crate::payload::{as_bytes, bytes, checksum, held_by};
 use crate::{Check, PATIENCE, Suite};
 use kairos_runtime::backend::{Event, MemoryStore, Role, TransferWork};
 use kairos_runtime::data::{DataId, Payload};
-use kairos_runtime::dcg::ChanId;
+use kairos_runtime::dcg::{ChanId, MemId};
 use kairos_runtime::exec::open::Opener;
 use kairos_runtime::units::Bytes;
+use std::sync::Arc;
 
 pub(crate) fn checks(s: &Suite) -> Vec<Check> {
     let mut out = Vec::new();
@@ -92,4 +93,24 @@ fn carry(s: &Suite, c: ChanId) -> Result<(), String> {
         return Err(format!("carried back over {}, {} bytes of {len} arrived, or other bytes", s.dcg.channel(b).name, got.len()));
     }
     Ok(())
+}
+
+/// `data` carried into device memory `m` over a channel from a host memory, by `opener`: the
+/// block as `m` holds it.
+pub(crate) fn carry_in(s: &Suite, opener: &mut Opener<'_>, m: MemId, data: Vec<u8>) -> Result<Payload, String> {
+    let mem = s.dcg.memory(m);
+    let c = s
+        .dcg
+        .chan_ids()
+        .find(|&c| {
+            let ch = s.dcg.channel(c);
+            let from = s.dcg.memory(ch.from);
+            ch.to == m && from.props.host_visible && s.live(Role::Channel, &ch.kind) && s.live(Role::Memory, &from.kind)
+        })
+        .ok_or_else(|| format!("no channel from a host memory into {}, so no block can reach it", mem.name))?;
+    let ch = s.dcg.channel(c);
+    let from = opener.memory(ch.from).map_err(|e| e.to_string())?;
+    let to = opener.memory(m).map_err(|e| e.to_string())?;
+    let size = Bytes(data.len() as u64);
+    send(opener, c, from.as_ref(), to.as_ref(), DataId(0), size, Arc::new(data)).map_err(|e| format!("carrying a block in over {}: {e}", ch.name))
 }

@@ -5,11 +5,16 @@
 //! - [`Worker`]: one thread per unit, work in submission order, completions reported as
 //!   events (a compute device, a channel);
 //! - [`run_host`]: runs a host kernel, a panic reported as the job's error;
-//! - [`check_options`]: refuses options a backend does not take, naming them.
+//! - [`check_options`]: refuses options a backend does not take, naming them;
+//! - [`DeviceStore`] and [`copy_channel`]: a device memory of buffers, and the channels
+//!   that copy blocks between it and host RAM, for a device that says how
+//!   ([`HostCopies`]); [`device_compute`], a device that runs device kernels.
 
+mod device;
 mod store;
 mod worker;
 
+pub use device::{DeviceStore, HostCopies, Way, copy_channel, device_compute, host_device_way};
 pub use store::HostStore;
 pub use worker::Worker;
 
@@ -31,7 +36,7 @@ pub fn run_host(work: Work) -> (JobCtx, Result<(), String>) {
     (ctx, result)
 }
 
-fn panic_message(p: &Box<dyn std::any::Any + Send>) -> String {
+pub(crate) fn panic_message(p: &Box<dyn std::any::Any + Send>) -> String {
     p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_else(|| "(no message)".into())
 }
 

@@ -77,9 +77,12 @@ impl Gpu {
             None => Ok(()),
         }
     }
+}
 
+impl kairos_backend_sdk::HostCopies for Gpu {
+    type Buffer = GpuBuffer;
     /// A storage buffer holding `bytes`.
-    pub fn upload(&self, bytes: &[u8]) -> Result<GpuBuffer, String> {
+    fn upload(&self, bytes: &[u8]) -> Result<GpuBuffer, String> {
         let size = (bytes.len() as u64).div_ceil(4).max(1) * 4;
         let max = self.device.limits().max_buffer_size;
         if size > max {
@@ -105,19 +108,8 @@ impl Gpu {
         Ok(GpuBuffer { buffer, len: bytes.len() as u64 })
     }
 
-    /// An empty storage buffer of `len` bytes, for a kernel to write.
-    pub fn scratch(&self, len: u64) -> GpuBuffer {
-        let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("kairos output"),
-            size: len.div_ceil(4).max(1) * 4,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        GpuBuffer { buffer, len }
-    }
-
     /// The bytes of `b`, read back through a mappable staging buffer.
-    pub fn download(&self, b: &GpuBuffer) -> Result<Vec<u8>, String> {
+    fn download(&self, b: &GpuBuffer) -> Result<Vec<u8>, String> {
         let size = b.buffer.size();
         let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("kairos download"),
@@ -142,6 +134,19 @@ impl Gpu {
         };
         staging.unmap();
         Ok(bytes)
+    }
+}
+
+impl Gpu {
+    /// An empty storage buffer of `len` bytes, for a kernel to write.
+    pub fn scratch(&self, len: u64) -> GpuBuffer {
+        let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("kairos output"),
+            size: len.div_ceil(4).max(1) * 4,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        GpuBuffer { buffer, len }
     }
 
     /// The compute pipeline of `entry` in WGSL `source`, compiled once per GPU.

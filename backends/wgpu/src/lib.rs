@@ -11,14 +11,12 @@
 //! give a class a device layout upload). Options (`[backend.wgpu]`): `adapter`, a part of
 //! the adapter's name to choose it by; `backends`, `"vulkan"` or `"gl"` (default: both).
 
-mod channel;
-mod compute;
 mod gpu;
-mod memory;
 
 pub use gpu::{Gpu, GpuBuffer, WgpuCtx};
+pub use kairos_backend_sdk::HostCopies;
 
-use kairos_backend_sdk::check_options;
+use kairos_backend_sdk::{DeviceStore, check_options, copy_channel, device_compute};
 use kairos_runtime::backend::{
     Backend, BackendError, ChannelUnit, ComputeUnit, Ends, EventSender, MemoryProps, MemoryStore, NodeBackend, NodeInfo, Offers,
 };
@@ -77,12 +75,12 @@ struct WgpuNode {
 
 impl NodeBackend for WgpuNode {
     fn memory(&mut self, mem: &MemoryDevice) -> Result<Box<dyn MemoryStore>, BackendError> {
-        Ok(Box::new(memory::GpuStore::new(mem, self.gpu.clone())))
+        Ok(Box::new(DeviceStore::<GpuBuffer, Gpu>::new(mem, self.gpu.clone())))
     }
     fn compute(&mut self, dev: &ComputeDevice, events: EventSender) -> Result<Box<dyn ComputeUnit>, BackendError> {
-        compute::open(dev, self.gpu.clone(), events)
+        device_compute(NAME, dev, WgpuCtx { gpu: self.gpu.clone() }, events)
     }
     fn channel(&mut self, ch: &Channel, ends: Ends<'_>, events: EventSender) -> Result<Box<dyn ChannelUnit>, BackendError> {
-        channel::open(ch, &ends, events)
+        copy_channel::<Gpu>(NAME, ch, &ends, events)
     }
 }

@@ -3,7 +3,7 @@
 //! kernel run on the device.
 
 use kairos_backend_conformance::{Suite, checksum};
-use kairos_backend_wgpu::{Gpu, GpuBuffer, WgpuCtx};
+use kairos_backend_wgpu::{Gpu, GpuBuffer, HostCopies, WgpuCtx};
 use kairos_runtime::data::{DataClassId, DataInfo};
 use kairos_runtime::job::JobCtx;
 use kairos_runtime::{Bytes, DeviceKernel, KernelFormat, Registry};
