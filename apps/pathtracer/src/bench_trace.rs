@@ -20,6 +20,17 @@ pub struct TraceBench {
     pub any_rays_per_s: f64,
     pub hit_fraction: f64,
     pub kernel: crate::kernel::Tracer,
+    /// `cpu`, `wgpu` or `opencl`.
+    pub backend: String,
+    /// The GPU device's name; its rates include copying the rays in and the answers out.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub device: Option<String>,
+    /// On a GPU backend: the share of rays whose closest hit (same triangle, `t` within 1e-4)
+    /// and whose any-hit answer are the CPU kernel's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub agree_closest: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub agree_any: Option<f64>,
 }
 
 /// Rays for the benchmark: incoherent (origins uniform in the bounds, directions uniform on
@@ -74,7 +85,84 @@ pub fn run(mesh: &Mesh, n: usize, coherent: bool, threads: usize) -> TraceBench 
         any_rays_per_s: rays.len() as f64 / ta,
         hit_fraction: hits as f64 / rays.len() as f64,
         kernel: block.tracer(),
+        backend: "cpu".into(),
+        device: None,
+        agree_closest: None,
+        agree_any: None,
     }
+}
+
+/// The GPU kernels of `backend` (`wgpu` or `opencl`) on the same block and rays: the block's
+/// device layout is built and uploaded once (in `build_s`); each rate covers one dispatch over
+/// all rays with the copies of rays and answers. Agreement with the CPU kernel is measured on
+/// the same rays.
+pub fn run_device(mesh: &Mesh, n: usize, coherent: bool, backend: &str) -> Result<TraceBench, String> {
+    use crate::device::{agreeing_closest, agreeing_occluded, kernel_rays, layout};
+    let t = Instant::now();
+    let part = partition(mesh, 1).remove(0);
+    let block = Block::build(mesh, &part);
+    let words = layout::words(&block);
+    let rays = rays(mesh, n, coherent);
+    let (closest_in, any_in) = (kernel_rays(&rays, f32::INFINITY), kernel_rays(&rays, f32::INFINITY));
+    let (device, build_s, tc, hits, ta, blocked) = match backend {
+        #[cfg(feature = "wgpu")]
+        "wgpu" => {
+            use crate::device::wgsl;
+            use kairos_backend_wgpu::{Gpu, WgpuCtx, wgpu::Backends};
+            let cx = WgpuCtx { gpu: std::sync::Arc::new(Gpu::open(Backends::VULKAN | Backends::GL, None)?) };
+            let b = wgsl::upload_block(&cx, &words)?;
+            let build_s = t.elapsed().as_secs_f64();
+            // A first dispatch compiles the pipelines.
+            wgsl::closest(&cx, &b, &closest_in[..layout::RAY_WORDS])?;
+            wgsl::occluded(&cx, &b, &any_in[..layout::RAY_WORDS])?;
+            let t = Instant::now();
+            let hits = wgsl::closest(&cx, &b, &closest_in)?;
+            let tc = t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let blocked = wgsl::occluded(&cx, &b, &any_in)?;
+            (cx.gpu.info.name.clone(), build_s, tc, hits, t.elapsed().as_secs_f64(), blocked)
+        }
+        #[cfg(feature = "opencl")]
+        "opencl" => {
+            use crate::device::opencl;
+            use kairos_backend_opencl::{Cl, ClCtx};
+            let mut cx = ClCtx::new(std::sync::Arc::new(Cl::open(None, None)?));
+            let b = opencl::upload_block(&cx, &words)?;
+            let build_s = t.elapsed().as_secs_f64();
+            opencl::closest(&mut cx, &b, &closest_in[..layout::RAY_WORDS])?;
+            opencl::occluded(&mut cx, &b, &any_in[..layout::RAY_WORDS])?;
+            let t = Instant::now();
+            let hits = opencl::closest(&mut cx, &b, &closest_in)?;
+            let tc = t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let blocked = opencl::occluded(&mut cx, &b, &any_in)?;
+            (cx.cl.name.clone(), build_s, tc, hits, t.elapsed().as_secs_f64(), blocked)
+        }
+        other => {
+            return Err(format!(
+                "no `{other}` kernels in this build: use cpu{}{}",
+                if cfg!(feature = "wgpu") { ", wgpu" } else { "" },
+                if cfg!(feature = "opencl") { ", opencl" } else { "" }
+            ));
+        }
+    };
+    let hits = layout::hits(&hits);
+    let found = hits.iter().filter(|h| h.is_some()).count();
+    Ok(TraceBench {
+        triangles: mesh.triangles.len(),
+        rays: rays.len(),
+        threads: 1,
+        coherent,
+        build_s,
+        closest_rays_per_s: rays.len() as f64 / tc,
+        any_rays_per_s: rays.len() as f64 / ta,
+        hit_fraction: found as f64 / rays.len() as f64,
+        kernel: block.tracer(),
+        backend: backend.into(),
+        device: Some(device),
+        agree_closest: Some(agreeing_closest(&block, &rays, &hits) as f64 / rays.len().max(1) as f64),
+        agree_any: Some(agreeing_occluded(&block, &rays, f32::INFINITY, &blocked) as f64 / rays.len().max(1) as f64),
+    })
 }
 
 /// Writes the mesh's triangles and the benchmark's rays for another tracer

@@ -201,9 +201,12 @@ pub enum Command {
 
 #[derive(Subcommand, Debug)]
 pub enum BenchCommand {
-    /// Closest-hit and any-hit rays/s of the CPU kernel on one mesh (.ply, .ply.gz).
+    /// Closest-hit and any-hit rays/s of a ray kernel on one mesh (.ply, .ply.gz).
     Trace {
         mesh: PathBuf,
+        /// Whose kernels: cpu (obvhs or Embree, `--kernel`), wgpu (WGSL) or opencl (OpenCL C).
+        #[arg(long, default_value = "cpu")]
+        backend: String,
         /// A pinhole camera's primary rays instead of random ones.
         #[arg(long, conflicts_with = "incoherent")]
         coherent: bool,
@@ -334,38 +337,55 @@ pub fn main(cli: Cli) -> ExitCode {
                 }
             }
         }
-        Command::Bench { what: BenchCommand::Trace { mesh, coherent, incoherent: _, threads, rays, json, dump } } => match crate::mesh::load(&mesh) {
-            Ok((m, _)) => {
-                if let Some(p) = &dump
-                    && let Err(e) = crate::bench_trace::dump(&m, &crate::bench_trace::rays(&m, rays, coherent), p)
-                {
-                    eprintln!("error: {}: {e}", p.display());
-                    return ExitCode::FAILURE;
+        Command::Bench { what: BenchCommand::Trace { mesh, backend, coherent, incoherent: _, threads, rays, json, dump } } => {
+            match crate::mesh::load(&mesh) {
+                Ok((m, _)) => {
+                    if let Some(p) = &dump
+                        && let Err(e) = crate::bench_trace::dump(&m, &crate::bench_trace::rays(&m, rays, coherent), p)
+                    {
+                        eprintln!("error: {}: {e}", p.display());
+                        return ExitCode::FAILURE;
+                    }
+                    let r = if backend == "cpu" {
+                        crate::bench_trace::run(&m, rays, coherent, threads)
+                    } else {
+                        match crate::bench_trace::run_device(&m, rays, coherent, &backend) {
+                            Ok(r) => r,
+                            Err(e) => {
+                                eprintln!("error: {e}");
+                                return ExitCode::FAILURE;
+                            }
+                        }
+                    };
+                    if json {
+                        say!("{}", serde_json::to_string(&r).expect("serialisable"));
+                    } else {
+                        let on = match &r.device {
+                            Some(d) => format!("{} on {d}", r.backend),
+                            None => format!("{} thread(s), kernel {:?}", r.threads, r.kernel),
+                        };
+                        say!(
+                            "{} triangles, {} {} rays, {on}: build {:.3} s; closest hit {:.2} M rays/s ({:.1}% hit), any hit {:.2} M rays/s",
+                            r.triangles,
+                            r.rays,
+                            if r.coherent { "coherent" } else { "incoherent" },
+                            r.build_s,
+                            r.closest_rays_per_s / 1e6,
+                            100.0 * r.hit_fraction,
+                            r.any_rays_per_s / 1e6
+                        );
+                        if let (Some(c), Some(a)) = (r.agree_closest, r.agree_any) {
+                            say!("agreement with the CPU kernel: closest hit {:.3}%, any hit {:.3}%", 100.0 * c, 100.0 * a);
+                        }
+                    }
+                    ExitCode::SUCCESS
                 }
-                let r = crate::bench_trace::run(&m, rays, coherent, threads);
-                if json {
-                    say!("{}", serde_json::to_string(&r).expect("serialisable"));
-                } else {
-                    say!(
-                        "{} triangles, {} {} rays, {} thread(s), kernel {:?}: build {:.3} s; closest hit {:.2} M rays/s ({:.1}% hit), any hit {:.2} M rays/s",
-                        r.triangles,
-                        r.rays,
-                        if r.coherent { "coherent" } else { "incoherent" },
-                        r.threads,
-                        r.kernel,
-                        r.build_s,
-                        r.closest_rays_per_s / 1e6,
-                        100.0 * r.hit_fraction,
-                        r.any_rays_per_s / 1e6
-                    );
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::FAILURE
                 }
-                ExitCode::SUCCESS
             }
-            Err(e) => {
-                eprintln!("error: {e}");
-                ExitCode::FAILURE
-            }
-        },
+        }
         Command::Experiment { file, out, replot } => {
             if let Err(e) = crate::outputs::check_dir_or_creatable(&out, "--out") {
                 eprintln!("error: {e}");

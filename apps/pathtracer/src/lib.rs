@@ -7,6 +7,7 @@ pub mod block;
 pub mod calibrate;
 pub mod camera;
 pub mod cli;
+pub mod device;
 pub mod experiment;
 pub mod image_io;
 pub mod input_error;
@@ -32,9 +33,17 @@ fn build_registry() -> Result<Registry, kairos_runtime::RegistryError> {
     kairos_backend_cpu::register(&mut r)?;
     kairos_backend_empty::register(&mut r)?;
     kairos_backend_disk::register(&mut r)?;
+    #[cfg(feature = "wgpu")]
+    kairos_backend_wgpu::register(&mut r)?;
+    #[cfg(feature = "opencl")]
+    kairos_backend_opencl::register(&mut r)?;
+    // What a spec may name that this build does not drive: specs of the paper's cluster name
+    // GPU memories `gpu` and PCIe channels `pcie`, simulated on the virtual clock.
+    #[cfg(not(feature = "wgpu"))]
+    r.add_known(Role::Compute, "wgpu", "the wgpu backend (a build with the `wgpu` feature)")?;
+    #[cfg(not(feature = "opencl"))]
+    r.add_known(Role::Compute, "opencl", "the OpenCL backend (a build with the `opencl` feature)")?;
     for (role, name, note) in [
-        (Role::Compute, "wgpu", "the wgpu backend"),
-        (Role::Compute, "opencl", "the OpenCL backend"),
         (Role::Memory, "gpu", "GPU memory of the wgpu or OpenCL backend"),
         (Role::Channel, "pcie", "host<->GPU copies of the wgpu or OpenCL backend"),
         (Role::Channel, "tcp", "the TCP backend"),

@@ -17,6 +17,7 @@ mod cl;
 
 pub use cl::{Cl, ClBuffer, ClCtx};
 pub use kairos_backend_sdk::HostCopies;
+pub use opencl3;
 
 use kairos_backend_sdk::{DeviceStore, check_options, copy_channel, device_compute};
 use kairos_runtime::backend::{

@@ -15,6 +15,7 @@ mod gpu;
 
 pub use gpu::{Gpu, GpuBuffer, WgpuCtx};
 pub use kairos_backend_sdk::HostCopies;
+pub use wgpu;
 
 use kairos_backend_sdk::{DeviceStore, check_options, copy_channel, device_compute};
 use kairos_runtime::backend::{
