@@ -186,6 +186,11 @@ impl Runtime {
         KindId(self.kinds.len() as u16 - 1)
     }
 
+    /// A registered kind, to add kernels to before the run.
+    pub fn kind_mut(&mut self, k: KindId) -> &mut JobKind {
+        &mut self.kinds[k.index()]
+    }
+
     pub fn kind_id(&self, name: &str) -> Option<KindId> {
         self.kinds.iter().position(|k| k.name == name).map(|i| KindId(i as u16))
     }

@@ -133,7 +133,8 @@ impl ClCtx {
         ClCtx { cl, kernels: HashMap::new() }
     }
 
-    /// Runs kernel `entry` of `source` over `global` work items, its arguments the buffers
+    /// Runs kernel `entry` of `source` over `global` work items (rounded up to a multiple of 64,
+    /// so the kernel must ignore items past its work), its arguments the buffers
     /// in order and then the `u32`s, and waits for it.
     pub fn dispatch(&mut self, source: &str, entry: &str, buffers: &[&Buffer<u8>], scalars: &[u32], global: usize) -> Result<(), String> {
         let key = (source.to_string(), entry.to_string());
@@ -153,7 +154,9 @@ impl ClCtx {
             // SAFETY: as above, a `uint` argument.
             unsafe { run.set_arg(s) };
         }
-        run.set_global_work_size(global.max(1));
+        // Work-groups of 64: left to the driver, PoCL makes groups of one item, which runs
+        // the kernel one item at a time. The kernel ignores items past its work.
+        run.set_global_work_size(global.max(1).div_ceil(64) * 64).set_local_work_size(64);
         // SAFETY: every argument is set and lives until `finish` returns below.
         unsafe { run.enqueue_nd_range(&self.cl.queue) }.map_err(|e| format!("running `{entry}` on {}: {e}", self.cl.name))?;
         self.cl.queue.finish().map_err(|e| format!("running `{entry}` on {}: {e}", self.cl.name))

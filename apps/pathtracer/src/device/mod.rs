@@ -6,6 +6,7 @@
 pub mod layout;
 #[cfg(feature = "opencl")]
 pub mod opencl;
+pub mod tracer;
 #[cfg(feature = "wgpu")]
 pub mod wgsl;
 

@@ -144,6 +144,8 @@ pub struct Shared {
     pub stats: parking_lot::Mutex<StreamStats>,
     /// Compute devices in the cluster.
     pub devices: usize,
+    /// Blocks on GPU devices, for their kernels.
+    pub device_blocks: crate::device::tracer::DeviceBlocks,
 }
 
 impl std::fmt::Debug for Shared {

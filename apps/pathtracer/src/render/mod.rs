@@ -19,6 +19,7 @@ pub use kernels::RAY_BYTES;
 
 use crate::block::SceneBlock;
 use crate::camera::Camera;
+use crate::device::tracer::Tracer;
 use crate::partition::partition;
 use crate::scene::{Lights, Material, Scene};
 use crate::store::Manifest;
@@ -384,6 +385,7 @@ pub fn render_requests(
         request_class,
         stats: Default::default(),
         devices: dcg.computes().len(),
+        device_blocks: Default::default(),
     });
     let mut block_ids = Vec::new();
     let mut block_bytes = Vec::new();
@@ -419,6 +421,16 @@ pub fn render_requests(
             cost: ExecParams::linear(Seconds(setup), per_byte),
         })
     };
+    // The GPU backends' devices run whole-path jobs, tracing on the device.
+    let traced_on_device = |rt: &mut Runtime, k: KindId, f: fn(&Shared, &mut JobCtx, &mut dyn Tracer) -> Result<(), String>| {
+        let s = shared.clone();
+        let on: DeviceKernel =
+            Arc::new(move |c: &mut JobCtx, dev: &mut dyn std::any::Any| f(&s, c, crate::device::tracer::for_device(dev, &s.device_blocks)?.as_mut()));
+        let kernels = &mut rt.kind_mut(k).kernels;
+        for format in [KernelFormat::WGSL, KernelFormat::OPENCL_C] {
+            *kernels = std::mem::take(kernels).with(format, on.clone());
+        }
+    };
     let kinds = Kinds {
         image_request: kind(&mut rt, "image-request", Shared::image_request, 1e-5, vec![0.0]),
         generate: kind(&mut rt, "generate", Shared::generate, 2e-5, vec![1e-6]),
@@ -431,6 +443,7 @@ pub fn render_requests(
         flush: kind(&mut rt, "flush", Shared::flush, 1e-5, vec![1e-9]),
         compose: kind(&mut rt, "compose", Shared::compose, 1e-5, vec![1e-10, 1e-9]),
     };
+    traced_on_device(&mut rt, kinds.path, Shared::paths_on);
     let _ = shared.kinds.set(kinds);
     for c in 0..requests.len() {
         let info = DataInfo { name: format!("request{c}"), class: request_class, size: kernels::REQUEST_BYTES, merge_key: 0, tag: None };
