@@ -11,6 +11,8 @@ pub struct DeviceReport {
     pub class: String,
     pub backend: String,
     pub jobs: u64,
+    /// E-jobs run, by kind, each with the kernel format it ran in (`intersect (wgsl)`).
+    pub jobs_by_kind: BTreeMap<String, u64>,
     /// Running E-jobs.
     pub busy_s: f64,
     /// Waiting with planned work whose inputs had not arrived.

@@ -1,25 +1,26 @@
 //! The default scene rendered with GPU devices (wgpu on lavapipe, OpenCL on PoCL where there
-//! is no GPU) is the CPU's image: path jobs run on the GPU device, trace there, and give the
-//! same pixels to float error.
+//! is no GPU) is the CPU's image: whole-path jobs (one block) and intersect and shadow jobs
+//! (four blocks) run on the GPU device, trace there, and give the same pixels to float error.
 
 use kairos_pathtracer::render::{Image, RenderSettings, render};
 use kairos_pathtracer::scene::default_scene;
 use kairos_runtime::{ClockKind, ClusterSpec, Report, RunOptions};
 use std::path::PathBuf;
 
-fn render_on(cluster: &str) -> Result<(Image, Report), String> {
+fn render_on(cluster: &str, blocks: usize) -> Result<(Image, Report), String> {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../specs/clusters").join(cluster);
     let spec = ClusterSpec::load(&p, &kairos_pathtracer::registry()).map_err(|e| e.to_string())?;
-    let settings = RenderSettings { spp: 16, blocks: 1, ..RenderSettings::default() };
+    let settings = RenderSettings { spp: 16, blocks, ..RenderSettings::default() };
     let opts = RunOptions { clock: ClockKind::Real, validate: true, ..RunOptions::default() };
     let mut r = render(default_scene(32, 32).unwrap(), settings, &spec, &kairos_pathtracer::registry(), &opts).map_err(|e| e.to_string())?;
     assert_eq!(r.report.app["samples_accumulated"], r.report.app["samples_requested"], "{cluster}");
     Ok((r.images.swap_remove(0), r.report))
 }
 
-fn same_image_with(cluster: &str, device: &str) {
-    let (reference, _) = render_on("single-core.toml").unwrap();
-    let (img, report) = match render_on(cluster) {
+/// With one block the device runs whole-path jobs; with four, intersect and shadow jobs.
+fn same_image_with(cluster: &str, device: &str, blocks: usize, format: &str) {
+    let (reference, _) = render_on("single-core.toml", 1).unwrap();
+    let (img, report) = match render_on(cluster, blocks) {
         Ok(x) => x,
         Err(e) if e.contains("no GPU adapter") || e.contains("no OpenCL") => {
             assert!(std::env::var("CI").as_deref() != Ok("true"), "no device for {cluster} in CI: {e}");
@@ -29,7 +30,11 @@ fn same_image_with(cluster: &str, device: &str) {
         Err(e) => panic!("{cluster}: {e}"),
     };
     let on_device = report.devices.iter().find(|d| d.name == device).unwrap_or_else(|| panic!("no device {device}"));
-    assert!(on_device.jobs > 0, "{cluster}: the GPU device ran no job: {:?}", report.devices.iter().map(|d| (&d.name, d.jobs)).collect::<Vec<_>>());
+    let kinds: &[&str] = if blocks == 1 { &["path"] } else { &["intersect", "shadow"] };
+    for k in kinds {
+        let n = on_device.jobs_by_kind.get(&format!("{k} ({format})")).copied().unwrap_or(0);
+        assert!(n > 0, "{cluster}, {blocks} blocks: the GPU device ran no {k} job in {format}: {:?}", on_device.jobs_by_kind);
+    }
     let mut worst = 0.0f32;
     for (p, q) in reference.rgb.iter().zip(&img.rgb) {
         for k in 0..3 {
@@ -44,11 +49,13 @@ fn same_image_with(cluster: &str, device: &str) {
 #[cfg(feature = "wgpu")]
 #[test]
 fn the_default_scene_on_a_wgpu_device_is_the_cpu_image() {
-    same_image_with("workstation-wgpu.toml", "local.gpu");
+    same_image_with("workstation-wgpu.toml", "local.gpu", 1, "wgsl");
+    same_image_with("workstation-wgpu.toml", "local.gpu", 4, "wgsl");
 }
 
 #[cfg(feature = "opencl")]
 #[test]
 fn the_default_scene_on_an_opencl_device_is_the_cpu_image() {
-    same_image_with("workstation-opencl.toml", "local.gpu");
+    same_image_with("workstation-opencl.toml", "local.gpu", 1, "opencl-c");
+    same_image_with("workstation-opencl.toml", "local.gpu", 4, "opencl-c");
 }

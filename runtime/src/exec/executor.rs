@@ -784,6 +784,8 @@ impl<'a> Executor<'a> {
         self.devs[d.index()].busy_s += dur.0;
         self.devs[d.index()].setup_s += setup.0.min(dur.0);
         self.devs[d.index()].jobs += 1;
+        let format = self.kernels[ex.kind.index()][d.index()].as_ref().map_or("none", |f| f.name());
+        *self.devs[d.index()].jobs_by_kind.entry(format!("{} ({format})", self.kinds[ex.kind.index()].name)).or_default() += 1;
         let block = self.data.block_of(&ex.inputs);
         self.model.observe_exec_on(d, dev.class, ex.kind, block, &ex.sizes, dur);
 

@@ -22,6 +22,7 @@ use super::sampling::{Draws, cosine_dir, power_heuristic};
 use super::top::TopLevel;
 use super::{Film, Frame, RenderSettings, Request};
 use crate::block::SceneBlock;
+use crate::device::tracer::{BatchRay, Tracer};
 use crate::scene::{Lights, Material};
 use glam::Vec3;
 use kairos_runtime::*;
@@ -425,24 +426,43 @@ impl Shared {
     /// go on to the next block along them, final hits to shading, misses end.
     pub fn intersect(&self, ctx: &mut JobCtx) -> Result<(), String> {
         let block = ctx.input::<SceneBlock>(0);
+        let q = ctx.input::<Rays>(1);
+        let hits = (0..q.len()).map(|i| block.kernel.closest(q.origin[i], q.dir[i], EPS, q.hit_t[i]).map(|h| (h.t, h.local))).collect();
+        self.intersected(ctx, hits)
+    }
+
+    /// RayIntersect(block) on a device that traces batches (a GPU): the queue's rays as one
+    /// batch, then as [`Shared::intersect`].
+    pub fn intersect_on(&self, ctx: &mut JobCtx, tracer: &mut dyn Tracer) -> Result<(), String> {
+        let block = ctx.input::<SceneBlock>(0);
+        let q = ctx.input::<Rays>(1);
+        let batch: Vec<BatchRay> = (0..q.len()).map(|i| (q.origin[i], q.dir[i], EPS, q.hit_t[i])).collect();
+        let hits = tracer.closest(block, &batch)?;
+        self.intersected(ctx, hits)
+    }
+
+    /// The rest of RayIntersect, given each queued ray's nearest hit in the block (`(t,
+    /// local triangle)`, nearer than its hit so far).
+    fn intersected(&self, ctx: &mut JobCtx, hits: Vec<Option<(f32, u32)>>) -> Result<(), String> {
+        let block = ctx.input::<SceneBlock>(0);
         // The queue with its hits and positions brought up to date, then split by gathering.
         let mut q = ctx.input::<Rays>(1).clone();
         let mut splats = SplatSet::new(self.requests.len());
-        let (mut going, mut hits) = (vec![false; q.len()], Vec::new());
-        for i in 0..q.len() {
+        let (mut going, mut final_hits) = (vec![false; q.len()], Vec::new());
+        for (i, h) in hits.into_iter().enumerate() {
             debug_assert_eq!(q.at_block[i] as usize, block.index);
             let (o, d) = (q.origin[i], q.dir[i]);
-            if let Some(h) = block.kernel.closest(o, d, EPS, q.hit_t[i]) {
-                q.hit_t[i] = h.t;
-                q.hit_normal[i] = block.normal(h.local as usize);
-                q.hit_material[i] = block.material[h.local as usize];
+            if let Some((t, local)) = h {
+                q.hit_t[i] = t;
+                q.hit_normal[i] = block.normal(local as usize);
+                q.hit_material[i] = block.material[local as usize];
             }
             let t = q.hit_t[i];
             if let Some((e, b)) = self.top.next(o, d, t, Some((q.at_entry[i], q.at_block[i]))).filter(|n| n.0 < t) {
                 (q.at_entry[i], q.at_block[i]) = (e, b);
                 going[i] = true;
             } else if t.is_finite() {
-                hits.push(i as u32);
+                final_hits.push(i as u32);
             } else {
                 let s = splats.of(q.client[i]);
                 if let Some(e) = self.escaped(q.throughput[i], q.depth[i], q.bsdf_pdf[i]) {
@@ -456,7 +476,7 @@ impl Shared {
         self.traced(ctx, going.iter().filter(|g| !**g).count());
         let lists = self.by_block(&q.at_block, |i| going[i]);
         self.emit_rays(ctx, &q, lists);
-        self.emit_hits(ctx, q.gather(&hits));
+        self.emit_hits(ctx, q.gather(&final_hits));
         self.emit_splats(ctx, splats);
         Ok(())
     }
@@ -638,17 +658,33 @@ impl Shared {
     /// contribution once past the last block.
     pub fn shadow(&self, ctx: &mut JobCtx) -> Result<(), String> {
         let block = ctx.input::<SceneBlock>(0);
+        let q = ctx.input::<Shadows>(1);
+        let blocked = (0..q.len()).map(|i| block.kernel.occluded(q.origin[i], q.dir[i], 0.0, q.tmax[i])).collect();
+        self.shadowed(ctx, blocked)
+    }
+
+    /// ShadowIntersect(block) on a device that traces batches: the queue as one batch, then
+    /// as [`Shared::shadow`].
+    pub fn shadow_on(&self, ctx: &mut JobCtx, tracer: &mut dyn Tracer) -> Result<(), String> {
+        let block = ctx.input::<SceneBlock>(0);
+        let q = ctx.input::<Shadows>(1);
+        let batch: Vec<BatchRay> = (0..q.len()).map(|i| (q.origin[i], q.dir[i], 0.0, q.tmax[i])).collect();
+        let blocked = tracer.occluded(block, &batch)?;
+        self.shadowed(ctx, blocked)
+    }
+
+    /// The rest of ShadowIntersect, given whether the block blocks each queued ray.
+    fn shadowed(&self, ctx: &mut JobCtx, blocked: Vec<bool>) -> Result<(), String> {
         let mut q = ctx.input::<Shadows>(1).clone();
         let mut splats = SplatSet::new(self.requests.len());
         let mut going = vec![false; q.len()];
-        for i in 0..q.len() {
+        for (i, b) in blocked.into_iter().enumerate() {
             let s = splats.of(q.client[i]);
-            let (o, d, tmax) = (q.origin[i], q.dir[i], q.tmax[i]);
-            if block.kernel.occluded(o, d, 0.0, tmax) {
+            if b {
                 s.closed += q.tokens[i] as u128;
                 continue;
             }
-            match self.top.next(o, d, tmax, Some((q.at_entry[i], q.at_block[i]))) {
+            match self.top.next(q.origin[i], q.dir[i], q.tmax[i], Some((q.at_entry[i], q.at_block[i]))) {
                 Some((e, b)) => {
                     (q.at_entry[i], q.at_block[i]) = (e, b);
                     going[i] = true;

@@ -421,7 +421,7 @@ pub fn render_requests(
             cost: ExecParams::linear(Seconds(setup), per_byte),
         })
     };
-    // The GPU backends' devices run whole-path jobs, tracing on the device.
+    // The GPU backends' devices run the jobs that trace: whole paths, intersect and shadow.
     let traced_on_device = |rt: &mut Runtime, k: KindId, f: fn(&Shared, &mut JobCtx, &mut dyn Tracer) -> Result<(), String>| {
         let s = shared.clone();
         let on: DeviceKernel =
@@ -444,6 +444,8 @@ pub fn render_requests(
         compose: kind(&mut rt, "compose", Shared::compose, 1e-5, vec![1e-10, 1e-9]),
     };
     traced_on_device(&mut rt, kinds.path, Shared::paths_on);
+    traced_on_device(&mut rt, kinds.intersect, Shared::intersect_on);
+    traced_on_device(&mut rt, kinds.shadow, Shared::shadow_on);
     let _ = shared.kinds.set(kinds);
     for c in 0..requests.len() {
         let info = DataInfo { name: format!("request{c}"), class: request_class, size: kernels::REQUEST_BYTES, merge_key: 0, tag: None };
