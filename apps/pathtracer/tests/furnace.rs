@@ -8,7 +8,7 @@ use glam::Vec3;
 use kairos_pathtracer::camera::{Camera, FovAxis};
 use kairos_pathtracer::render::{RenderSettings, render};
 use kairos_pathtracer::scene::{Material, Scene};
-use kairos_runtime::{ClockKind, ClusterSpec, RunOptions};
+use kairos_runtime::{ClockKind, ClusterSpec, Report, RunOptions};
 use std::path::PathBuf;
 
 /// A unit cube of emitting, reflecting walls, every triangle wound to face inwards: the
@@ -27,14 +27,22 @@ fn furnace(albedo: f32) -> Scene {
 }
 
 fn rendered(scene: Scene, max_depth: i32, spp: u32, blocks: usize) -> kairos_pathtracer::render::Image {
-    let spec =
-        ClusterSpec::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../specs/clusters/workstation.toml"), &kairos_pathtracer::registry())
-            .unwrap();
+    rendered_on("workstation.toml", scene, max_depth, spp, blocks).unwrap().0
+}
+
+/// On the cluster `spec` (a file of specs/clusters); an error where it cannot be opened.
+fn rendered_on(spec: &str, scene: Scene, max_depth: i32, spp: u32, blocks: usize) -> Result<(kairos_pathtracer::render::Image, Report), String> {
+    let spec = ClusterSpec::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../specs/clusters").join(spec), &kairos_pathtracer::registry())
+        .map_err(|e| e.to_string())?;
     let settings = RenderSettings { spp, max_depth, blocks, seed: 3, ..RenderSettings::default() };
     let opts = RunOptions { clock: ClockKind::Real, validate: true, ..RunOptions::default() };
-    let r = render(scene, settings, &spec, &kairos_pathtracer::registry(), &opts).unwrap();
+    let r = render(scene, settings, &spec, &kairos_pathtracer::registry(), &opts).map_err(|e| e.to_string())?;
     assert_eq!(r.report.app["samples_accumulated"], r.report.app["samples_requested"]);
-    r.image().clone()
+    Ok((r.image().clone(), r.report))
+}
+
+fn mean(img: &kairos_pathtracer::render::Image) -> f64 {
+    img.rgb.iter().map(|p| (p[0] + p[1] + p[2]) as f64 / 3.0).sum::<f64>() / img.rgb.len() as f64
 }
 
 fn mean_radiance(albedo: f32, max_depth: i32, spp: u32, blocks: usize) -> f64 {
@@ -103,4 +111,38 @@ fn russian_roulette_leaves_the_full_solution_unbiased() {
     let got = mean_radiance(0.5, -1, 128, 2);
     eprintln!("unlimited: {got} (expected 2)");
     assert!((got / 2.0 - 1.0).abs() < 0.006, "{got} instead of 2");
+}
+
+/// The known answers with GPU devices tracing (wgpu on lavapipe, OpenCL on PoCL where there
+/// is no GPU): the truncated series in a closed furnace, whole paths in one block and as
+/// wavefronts in four, and the sky furnace's exact albedo; the GPU device must have traced.
+#[test]
+fn the_known_answers_hold_on_each_gpu_backend() {
+    'spec: for (spec, enabled) in [("workstation-wgpu.toml", cfg!(feature = "wgpu")), ("workstation-opencl.toml", cfg!(feature = "opencl"))] {
+        if !enabled {
+            continue;
+        }
+        for blocks in [1, 4] {
+            let (img, report) = match rendered_on(spec, furnace(0.5), 2, 32, blocks) {
+                Ok(x) => x,
+                Err(e) if e.contains("no GPU adapter") || e.contains("no OpenCL") => {
+                    assert!(std::env::var("CI").as_deref() != Ok("true"), "no device for {spec} in CI: {e}");
+                    eprintln!("skipped: {e}");
+                    continue 'spec;
+                }
+                Err(e) => panic!("{spec}: {e}"),
+            };
+            let got = mean(&img);
+            assert!((got / 1.5 - 1.0).abs() < 0.01, "{spec}, {blocks} blocks: {got} instead of 1.5");
+            let gpu = report.devices.iter().find(|d| d.name == "local.gpu").expect("the spec's GPU device");
+            assert!(gpu.jobs_by_kind.iter().any(|(k, n)| !k.ends_with("(host)") && *n > 0), "{spec}: the GPU traced nothing: {:?}", gpu.jobs_by_kind);
+        }
+        let (scene, covered) = sky_furnace(0.8);
+        let (img, _) = rendered_on(spec, scene, 5, 16, 3).unwrap_or_else(|e| panic!("{spec}: {e}"));
+        for (p, (rgb, on)) in img.rgb.iter().zip(&covered).enumerate() {
+            if *on {
+                assert!(rgb.iter().all(|c| (c - 0.8).abs() < 1e-4), "{spec}, pixel {p}: {rgb:?}, want 0.8");
+            }
+        }
+    }
 }

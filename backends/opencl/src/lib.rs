@@ -61,7 +61,7 @@ impl Backend for OpenCl {
                 Some(v) => Err(BackendError::new(NAME, format!("[backend.opencl] {k} = {v} should be a string"))),
             }
         };
-        let cl = Cl::open(text("platform")?, text("device")?).map_err(|e| BackendError::new(format!("{NAME} on node {}", node.name), e))?;
+        let cl = Cl::open(text("platform")?, text("device")?).map_err(|e| BackendError::new(NAME, e))?;
         Ok(Box::new(ClNode { cl: Arc::new(cl) }))
     }
 }

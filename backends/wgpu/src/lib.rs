@@ -65,7 +65,7 @@ impl Backend for Wgpu {
             Some("gl") => wgpu::Backends::GL,
             Some(o) => return Err(BackendError::new(NAME, format!("[backend.wgpu] backends = \"{o}\": use \"vulkan\" or \"gl\""))),
         };
-        let gpu = Gpu::open(backends, text("adapter")?).map_err(|e| BackendError::new(format!("{NAME} on node {}", node.name), e))?;
+        let gpu = Gpu::open(backends, text("adapter")?).map_err(|e| BackendError::new(NAME, e))?;
         Ok(Box::new(WgpuNode { gpu: Arc::new(gpu) }))
     }
 }
