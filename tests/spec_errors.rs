@@ -26,7 +26,17 @@ fn check(text: &str, expect_line: usize, expect_words: &[&str]) {
 #[test]
 fn the_shipped_specs_are_valid() {
     let reg = kairos_pathtracer::registry();
-    for f in ["hpg17-fig7.toml", "hpg17-fig9.toml", "workstation.toml", "single-core.toml", "two-memories.toml"] {
+    for f in [
+        "hpg17-fig7.toml",
+        "hpg17-fig9.toml",
+        "workstation.toml",
+        "workstation-disk.toml",
+        "workstation-wgpu.toml",
+        "workstation-opencl.toml",
+        "workstation-hetero.toml",
+        "single-core.toml",
+        "two-memories.toml",
+    ] {
         let s = ClusterSpec::load(&cluster(f), &reg).unwrap_or_else(|e| panic!("{f}: {e}"));
         assert!(!s.computes.is_empty());
     }
@@ -90,4 +100,19 @@ fn malformed_toml_and_bad_units() {
 fn a_missing_file_says_so() {
     let e = ClusterSpec::load("no/such/spec.toml".as_ref(), &kairos_pathtracer::registry()).unwrap_err().to_string();
     assert!(e.contains("no/such/spec.toml") && e.contains("cannot read"), "{e}");
+}
+
+/// Backend options are checked as the spec loads: an unknown backend, an option its backend
+/// does not take, or a value it cannot use, each at its line.
+#[test]
+fn bad_backend_options_are_refused_at_their_line() {
+    let base = std::fs::read_to_string(cluster("workstation.toml")).unwrap();
+    let text = format!("{base}\n[backend.wgpo]\nadapter = \"x\"\n");
+    check(&text, line_of(&text, "[backend.wgpo]"), &["unknown backend `wgpo`", "wgpu"]);
+    let text = format!("{base}\n[backend.cpu]\nthreads = 4\n");
+    check(&text, line_of(&text, "[backend.cpu]"), &["unknown option `threads`", "takes no options"]);
+    let text = format!("{base}\n[backend.wgpu]\nbackends = \"metal\"\n");
+    if kairos_pathtracer::registry().backend("wgpu").is_some() {
+        check(&text, line_of(&text, "[backend.wgpu]"), &["\"metal\"", "vulkan"]);
+    }
 }

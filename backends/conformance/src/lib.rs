@@ -17,7 +17,8 @@
 //! - **compute**: every job submitted comes back once, in order, with its context; where the
 //!   backend runs kernels ([`Suite::runs_kernels`]), a kernel's output is right, its error is
 //!   reported as the job's, a panic is reported and the device runs the next job;
-//! - **options**: an option the backend does not take is refused, naming it.
+//! - **options**: an option the backend does not take is refused, naming it, both when a
+//!   spec is checked and when the backend is opened.
 
 mod compute;
 mod memory;
@@ -144,6 +145,11 @@ impl Suite {
 fn refuses_unknown_option(b: &dyn Backend) -> Result<(), String> {
     let mut options = toml::Table::new();
     options.insert("no-such-option".into(), toml::Value::Integer(1));
+    match b.check_options(&options) {
+        Ok(()) => return Err("its check of a spec's options took an option it does not take".into()),
+        Err(e) if !e.contains("no-such-option") => return Err(format!("its check of the options refused, but does not name the option: {e}")),
+        Err(_) => {}
+    }
     match b.open(&NodeInfo { name: "conformance", index: 0, options: &options }) {
         Ok(_) => Err("opened with an option it does not take".into()),
         Err(e) if e.to_string().contains("no-such-option") => Ok(()),

@@ -37,6 +37,9 @@ impl Backend for Empty {
             channels: vec![NAME.into()],
         }
     }
+    fn check_options(&self, options: &toml::Table) -> Result<(), String> {
+        check_options(NAME, options, &[]).map_err(|e| e.message)
+    }
     fn open(&self, node: &NodeInfo<'_>) -> Result<Box<dyn NodeBackend>, BackendError> {
         check_options(NAME, node.options, &[])?;
         Ok(Box::new(EmptyNode))

@@ -52,18 +52,27 @@ impl Backend for OpenCl {
             channels: vec![NAME.into()],
         }
     }
+    fn check_options(&self, options: &toml::Table) -> Result<(), String> {
+        options_of(options).map(|_| ())
+    }
     fn open(&self, node: &NodeInfo<'_>) -> Result<Box<dyn NodeBackend>, BackendError> {
-        check_options(NAME, node.options, &["platform", "device"])?;
-        let text = |k: &str| -> Result<Option<&str>, BackendError> {
-            match node.options.get(k) {
-                None => Ok(None),
-                Some(toml::Value::String(s)) => Ok(Some(s.as_str())),
-                Some(v) => Err(BackendError::new(NAME, format!("[backend.opencl] {k} = {v} should be a string"))),
-            }
-        };
-        let cl = Cl::open(text("platform")?, text("device")?).map_err(|e| BackendError::new(NAME, e))?;
+        let (platform, device) = options_of(node.options).map_err(|e| BackendError::new(NAME, e))?;
+        let cl = Cl::open(platform, device).map_err(|e| BackendError::new(NAME, e))?;
         Ok(Box::new(ClNode { cl: Arc::new(cl) }))
     }
+}
+
+/// The `[backend.opencl]` options: parts of the platform's and the device's names.
+fn options_of(options: &toml::Table) -> Result<(Option<&str>, Option<&str>), String> {
+    check_options(NAME, options, &["platform", "device"]).map_err(|e| e.message)?;
+    let text = |k: &str| -> Result<Option<&str>, String> {
+        match options.get(k) {
+            None => Ok(None),
+            Some(toml::Value::String(s)) => Ok(Some(s.as_str())),
+            Some(v) => Err(format!("[backend.opencl] {k} = {v} should be a string")),
+        }
+    };
+    Ok((text("platform")?, text("device")?))
 }
 
 struct ClNode {

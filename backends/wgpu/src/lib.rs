@@ -50,24 +50,33 @@ impl Backend for Wgpu {
             channels: vec![NAME.into()],
         }
     }
+    fn check_options(&self, options: &toml::Table) -> Result<(), String> {
+        options_of(options).map(|_| ())
+    }
     fn open(&self, node: &NodeInfo<'_>) -> Result<Box<dyn NodeBackend>, BackendError> {
-        check_options(NAME, node.options, &["adapter", "backends"])?;
-        let text = |k: &str| -> Result<Option<&str>, BackendError> {
-            match node.options.get(k) {
-                None => Ok(None),
-                Some(toml::Value::String(s)) => Ok(Some(s.as_str())),
-                Some(v) => Err(BackendError::new(NAME, format!("[backend.wgpu] {k} = {v} should be a string"))),
-            }
-        };
-        let backends = match text("backends")? {
-            None => wgpu::Backends::VULKAN | wgpu::Backends::GL,
-            Some("vulkan") => wgpu::Backends::VULKAN,
-            Some("gl") => wgpu::Backends::GL,
-            Some(o) => return Err(BackendError::new(NAME, format!("[backend.wgpu] backends = \"{o}\": use \"vulkan\" or \"gl\""))),
-        };
-        let gpu = Gpu::open(backends, text("adapter")?).map_err(|e| BackendError::new(NAME, e))?;
+        let (backends, adapter) = options_of(node.options).map_err(|e| BackendError::new(NAME, e))?;
+        let gpu = Gpu::open(backends, adapter).map_err(|e| BackendError::new(NAME, e))?;
         Ok(Box::new(WgpuNode { gpu: Arc::new(gpu) }))
     }
+}
+
+/// The `[backend.wgpu]` options: which backends to look on, and a part of the adapter's name.
+fn options_of(options: &toml::Table) -> Result<(wgpu::Backends, Option<&str>), String> {
+    check_options(NAME, options, &["adapter", "backends"]).map_err(|e| e.message)?;
+    let text = |k: &str| -> Result<Option<&str>, String> {
+        match options.get(k) {
+            None => Ok(None),
+            Some(toml::Value::String(s)) => Ok(Some(s.as_str())),
+            Some(v) => Err(format!("[backend.wgpu] {k} = {v} should be a string")),
+        }
+    };
+    let backends = match text("backends")? {
+        None => wgpu::Backends::VULKAN | wgpu::Backends::GL,
+        Some("vulkan") => wgpu::Backends::VULKAN,
+        Some("gl") => wgpu::Backends::GL,
+        Some(o) => return Err(format!("[backend.wgpu] backends = \"{o}\": use \"vulkan\" or \"gl\"")),
+    };
+    Ok((backends, text("adapter")?))
 }
 
 struct WgpuNode {

@@ -146,6 +146,13 @@ pub trait Backend: Send + Sync {
     fn name(&self) -> &str;
     fn describe(&self) -> &str;
     fn offers(&self) -> Offers;
+    /// Checks a spec's `[backend.NAME]` table without opening anything, so a spec's load
+    /// reports a bad option at its line: the error names the option and the fix. The
+    /// default takes any.
+    fn check_options(&self, options: &toml::Table) -> Result<(), String> {
+        let _ = options;
+        Ok(())
+    }
     /// Opens the backend on one node (once), before any of that node's units. Bad options
     /// are an error naming the option and the fix.
     fn open(&self, node: &NodeInfo<'_>) -> Result<Box<dyn NodeBackend>, BackendError>;

@@ -326,6 +326,9 @@ pub(super) fn resolve(raw: RawSpec, source: SpecSource, registry: &Registry) -> 
                 format!("use one of: {}", registry.option_names().join(", ")),
             ));
         }
+        if let Some(b) = registry.backend(name.get_ref()) {
+            b.check_options(&table).map_err(|e| cx.err(&name.span(), e, format!("fix the [backend.{}] table", name.get_ref())))?;
+        }
         backend_options.insert(name.into_inner(), table);
     }
 
