@@ -102,3 +102,43 @@ fn report_and_trace_carry_the_documented_fields() {
     assert_eq!(actual as u64, out.report.jobs_run + out.report.transfers);
     assert!(planned >= actual);
 }
+
+const KEPT_OFF: &str = r#"name = "kept-off"
+[[node]]
+name = "local"
+memory = [{ name = "ram", kind = "host", capacity = "16 GiB", holds = ["scene"] }]
+compute = [
+    { name = "a", backend = "cpu", class = "core", memory = "ram", FILTER },
+    { name = "b", backend = "cpu", class = "core", memory = "ram" },
+]
+"#;
+
+fn kept_off(filter: &str, clock: ClockKind) -> Result<Report, RunError> {
+    let reg = kairos_pathtracer::registry();
+    let spec = ClusterSpec::parse(&KEPT_OFF.replace("FILTER", filter), "kept-off.toml".as_ref(), &reg).unwrap();
+    let mut rt = Runtime::new(&spec);
+    let home = rt.dcg().holders("scene")[0];
+    let w = ray_workload(&mut rt, &[2_000_000; 4], &[home; 4], 2000, 7);
+    let out = rt.run(&reg, &RunOptions { clock, validate: true, ..Default::default() })?;
+    w.check().unwrap();
+    Ok(out.report)
+}
+
+#[test]
+fn a_compute_entry_keeps_the_kinds_it_names_off_its_devices() {
+    for clock in [ClockKind::Virtual, ClockKind::Real] {
+        let r = kept_off(r#"not_kinds = ["trace"]"#, clock).unwrap();
+        let a = r.devices.iter().find(|d| d.name == "local.a").unwrap();
+        let b = r.devices.iter().find(|d| d.name == "local.b").unwrap();
+        assert_eq!(a.jobs, 0, "{clock:?}: local.a ran {:?}", a.jobs_by_kind);
+        assert!(b.jobs > 0, "{clock:?}");
+        let r = kept_off(r#"kinds = ["trace"]"#, clock).unwrap();
+        assert!(r.devices.iter().all(|d| d.jobs > 0), "{clock:?}: with `kinds` naming its only kind both devices run: {:?}", r.devices);
+    }
+}
+
+#[test]
+fn a_kind_the_application_lacks_is_an_error_at_its_line() {
+    let e = kept_off(r#"kinds = ["tracee"]"#, ClockKind::Virtual).unwrap_err().to_string();
+    assert!(e.contains("kept-off.toml:6:") && e.contains("job kind `tracee`") && e.contains("its kinds: trace"), "{e}");
+}

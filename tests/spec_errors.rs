@@ -116,3 +116,10 @@ fn bad_backend_options_are_refused_at_their_line() {
         check(&text, line_of(&text, "[backend.wgpu]"), &["\"metal\"", "vulkan"]);
     }
 }
+
+#[test]
+fn kinds_and_not_kinds_together() {
+    let t =
+        fig7().replacen(r#"class = "gtx-titan-x", memory = "gpu""#, r#"class = "gtx-titan-x", memory = "gpu", kinds = ["a"], not_kinds = ["b"]"#, 1);
+    check(&t, line_of(&t, r#"not_kinds"#), &["both `kinds` and `not_kinds`", "keep one"]);
+}

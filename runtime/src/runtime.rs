@@ -245,7 +245,10 @@ impl Runtime {
                 opts.stand_in.join(", ")
             )));
         }
-        let kernels = choose_kernels(&dcg, registry, &kinds, opts);
+        let mut kernels = choose_kernels(&dcg, registry, &kinds, opts);
+        if let Some(spec) = &spec {
+            apply_kind_filters(spec, &kinds, &mut kernels)?;
+        }
         let mut model = planning_model(&dcg, spec.as_ref(), &kinds);
         if opts.model_scale != 1.0 {
             model = model.scaled(opts.model_scale);
@@ -331,6 +334,33 @@ fn choose_kernels(dcg: &Dcg, registry: &Registry, kinds: &[JobKind], opts: &RunO
                 .collect()
         })
         .collect()
+}
+
+/// Takes away the kernels of the kinds a spec's compute entry keeps off its devices
+/// (`kinds`, `not_kinds`); a name the application has no kind for is an error at its line.
+fn apply_kind_filters(spec: &ClusterSpec, kinds: &[JobKind], kernels: &mut [Vec<Option<KernelFormat>>]) -> Result<(), RunError> {
+    for (d, c) in spec.computes.iter().enumerate() {
+        if let Some((names, span)) = c.kinds.named()
+            && let Some(bad) = names.iter().find(|n| !kinds.iter().any(|k| &k.name == *n))
+        {
+            let all: Vec<&str> = kinds.iter().map(|k| k.name.as_str()).collect();
+            return Err(RunError::Setup(
+                spec.source
+                    .error(
+                        span,
+                        format!("compute device `{}` names job kind `{bad}`, which this application does not have", c.name),
+                        format!("its kinds: {}", all.join(", ")),
+                    )
+                    .to_string(),
+            ));
+        }
+        for (k, row) in kinds.iter().zip(kernels.iter_mut()) {
+            if !c.kinds.allows(&k.name) {
+                row[d] = None;
+            }
+        }
+    }
+    Ok(())
 }
 
 fn planning_model(dcg: &Dcg, spec: Option<&ClusterSpec>, kinds: &[JobKind]) -> TimingModel {

@@ -153,7 +153,7 @@ fn parse_define(s: &str) -> Result<(String, String), String> {
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// Render a scene (the embedded default scene when none is given).
-    Render(RenderArgs),
+    Render(Box<RenderArgs>),
     /// Compare two images (EXR or PFM): relMSE, MAE and per-channel means, B against reference A.
     Compare {
         a: PathBuf,
@@ -306,7 +306,7 @@ pub fn main(cli: Cli) -> ExitCode {
     }
     let registry = crate::registry();
     let default = RenderArgs::parse_from_default();
-    match cli.command.unwrap_or(Command::Render(default)) {
+    match cli.command.unwrap_or(Command::Render(Box::new(default))) {
         Command::Render(a) if a.scheduler == "help" => {
             say_raw!("schedulers:\n{}", registry.scheduler_help());
             ExitCode::SUCCESS
@@ -635,7 +635,7 @@ fn run_render(a: &RenderArgs, registry: &kairos_runtime::Registry) -> Result<(),
         r.report.jobs_run,
         t.elapsed().as_secs_f64()
     );
-    for line in io_summary(&r.report) {
+    for line in io_summary(&r.report).into_iter().chain(device_shares(&r.report)) {
         eprintln!("{line}");
     }
     if let Some(steady) = r.report.app.get("steady_rays_per_s").and_then(|v| v.as_f64()) {
@@ -659,6 +659,45 @@ fn write_new(path: &std::path::Path, text: &str) -> Result<(), String> {
     let tmp = path.with_extension("kairos-partial");
     std::fs::write(&tmp, text).map_err(|e| format!("{}: cannot write: {e}", tmp.display()))?;
     std::fs::rename(&tmp, path).map_err(|e| format!("{}: cannot write: {e}", path.display()))
+}
+
+/// Where each job kind ran, for the kinds some device ran in a kernel format other than the
+/// host's (a GPU backend's): `path jobs: local.gpu 64 in wgsl (100%)`.
+fn device_shares(r: &kairos_runtime::Report) -> Vec<String> {
+    let split = |key: &str| key.rsplit_once(" (").map(|(k, f)| (k.to_string(), f.trim_end_matches(')').to_string()));
+    let mut kinds: Vec<String> = Vec::new();
+    for d in &r.devices {
+        for (kind, fmt) in d.jobs_by_kind.keys().filter_map(|k| split(k)) {
+            if fmt != kairos_runtime::KernelFormat::HOST.name() && !kinds.contains(&kind) {
+                kinds.push(kind);
+            }
+        }
+    }
+    kinds.sort();
+    kinds
+        .iter()
+        .map(|kind| {
+            let mut parts = Vec::new();
+            for d in &r.devices {
+                for (key, &n) in &d.jobs_by_kind {
+                    if let Some((k, fmt)) = split(key)
+                        && &k == kind
+                    {
+                        parts.push((d.name.clone(), fmt, n));
+                    }
+                }
+            }
+            let total: u64 = parts.iter().map(|p| p.2).sum();
+            let parts: Vec<String> = parts
+                .iter()
+                .map(|(dev, fmt, n)| {
+                    let how = if fmt == kairos_runtime::KernelFormat::HOST.name() { String::new() } else { format!(" in {fmt}") };
+                    format!("{dev} {n}{how} ({:.0}%)", 100.0 * *n as f64 / total.max(1) as f64)
+                })
+                .collect();
+            format!("{kind} jobs: {}", parts.join(", "))
+        })
+        .collect()
 }
 
 /// What a run read and how its memories did as caches, for runs that read a disk.

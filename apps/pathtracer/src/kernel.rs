@@ -203,7 +203,7 @@ impl Block {
             let t = tris[i].intersect(r);
             if t > tmin { t } else { f32::INFINITY }
         });
-        found.then(|| Hit { t: hit.t, local: hit.primitive_id })
+        found.then_some(Hit { t: hit.t, local: hit.primitive_id })
     }
 
     /// Whether anything lies with `tmin < t < tmax` (shadow rays).

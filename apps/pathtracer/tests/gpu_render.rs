@@ -1,6 +1,7 @@
 //! The default scene rendered with GPU devices (wgpu on lavapipe, OpenCL on PoCL where there
 //! is no GPU) is the CPU's image: whole-path jobs (one block) and intersect and shadow jobs
-//! (four blocks) run on the GPU device, trace there, and give the same pixels to float error.
+//! (four blocks) run on the GPU device, and only there, trace there, and give the same pixels
+//! to float error.
 
 use kairos_pathtracer::render::{Image, RenderSettings, render};
 use kairos_pathtracer::scene::default_scene;
@@ -34,6 +35,17 @@ fn same_image_with(cluster: &str, device: &str, blocks: usize, format: &str) {
     for k in kinds {
         let n = on_device.jobs_by_kind.get(&format!("{k} ({format})")).copied().unwrap_or(0);
         assert!(n > 0, "{cluster}, {blocks} blocks: the GPU device ran no {k} job in {format}: {:?}", on_device.jobs_by_kind);
+    }
+    // The spec keeps the CPU off the jobs that trace: every one ran on the GPU device.
+    for d in report.devices.iter().filter(|d| d.name != device) {
+        for k in ["path", "intersect", "shadow"] {
+            assert!(
+                !d.jobs_by_kind.keys().any(|key| key.starts_with(&format!("{k} ("))),
+                "{cluster}, {blocks} blocks: {} ran {k} jobs: {:?}",
+                d.name,
+                d.jobs_by_kind
+            );
+        }
     }
     let mut worst = 0.0f32;
     for (p, q) in reference.rgb.iter().zip(&img.rgb) {

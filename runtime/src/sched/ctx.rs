@@ -174,6 +174,11 @@ impl<'a> PlanCtx<'a> {
         self.runnable[k.index()][d.index()]
     }
 
+    /// Whether devices `d` and `o` run the same job kinds.
+    pub fn runs_as(&self, d: DevId, o: DevId) -> bool {
+        self.runnable.iter().all(|row| row[d.index()] == row[o.index()])
+    }
+
     /// When device `d` is free for new work: for real work, where its real work ends
     /// (predicted E-jobs after it give way).
     pub fn device_free(&self, d: DevId) -> Seconds {

@@ -82,6 +82,36 @@ pub struct ComputeSpec {
     /// Index into [`ClusterSpec::memories`].
     pub memory: usize,
     pub span: Range<usize>,
+    /// Which job kinds may run here, as the spec restricts them.
+    pub kinds: KindFilter,
+}
+
+/// A compute entry's `kinds` or `not_kinds`: the job kinds a device may run beyond its
+/// backend's kernel formats. Kind names are the application's, checked when it runs.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub enum KindFilter {
+    #[default]
+    All,
+    Only(Vec<String>, Range<usize>),
+    Not(Vec<String>, Range<usize>),
+}
+
+impl KindFilter {
+    pub fn allows(&self, kind: &str) -> bool {
+        match self {
+            KindFilter::All => true,
+            KindFilter::Only(k, _) => k.iter().any(|n| n == kind),
+            KindFilter::Not(k, _) => !k.iter().any(|n| n == kind),
+        }
+    }
+
+    /// The names the filter lists, with where the list stands in the spec.
+    pub fn named(&self) -> Option<(&[String], &Range<usize>)> {
+        match self {
+            KindFilter::All => None,
+            KindFilter::Only(k, s) | KindFilter::Not(k, s) => Some((k, s)),
+        }
+    }
 }
 
 #[derive(Debug, Clone)]

@@ -78,6 +78,12 @@ pub(super) struct RawCompute {
     #[serde(default = "one")]
     pub count: Spanned<u32>,
     pub memory: Spanned<String>,
+    /// Only these job kinds run here (default: every kind the backend has a kernel for).
+    #[serde(default)]
+    pub kinds: Option<Spanned<Vec<String>>>,
+    /// These job kinds never run here.
+    #[serde(default)]
+    pub not_kinds: Option<Spanned<Vec<String>>>,
 }
 
 fn one() -> Spanned<u32> {

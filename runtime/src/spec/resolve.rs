@@ -152,6 +152,18 @@ pub(super) fn resolve(raw: RawSpec, source: SpecSource, registry: &Registry) -> 
                     "describe so many devices as several node types or nodes",
                 ));
             }
+            let kinds = match (&c.kinds, &c.not_kinds) {
+                (Some(_), Some(n)) => {
+                    return Err(cx.err(
+                        &n.span(),
+                        format!("compute entry `{name}.{cname}` has both `kinds` and `not_kinds`"),
+                        "keep one: `kinds` lists the job kinds it runs, `not_kinds` those it never runs",
+                    ));
+                }
+                (Some(k), None) => KindFilter::Only(k.get_ref().clone(), k.span()),
+                (None, Some(n)) => KindFilter::Not(n.get_ref().clone(), n.span()),
+                (None, None) => KindFilter::All,
+            };
             for i in 0..count {
                 let dname = if count == 1 { format!("{name}.{cname}") } else { format!("{name}.{cname}{i}") };
                 computes.push(ComputeSpec {
@@ -161,6 +173,7 @@ pub(super) fn resolve(raw: RawSpec, source: SpecSource, registry: &Registry) -> 
                     class: c.class.clone(),
                     memory: mi,
                     span: cspan.clone(),
+                    kinds: kinds.clone(),
                 });
             }
         }

@@ -153,12 +153,12 @@ fn weighted_ls(samples: &[Sample], w: &[f64], active: &[bool]) -> Option<Vec<f64
             continue;
         }
         total_w += wi;
-        for r in 0..m {
+        for (r, row) in a.iter_mut().enumerate() {
             let xr = reg(s, r);
-            for c in 0..m {
-                a[r][c] += wi * xr * reg(s, c);
+            for (c, cell) in row.iter_mut().take(m).enumerate() {
+                *cell += wi * xr * reg(s, c);
             }
-            a[r][m] += wi * xr * s.y;
+            row[m] += wi * xr * s.y;
         }
     }
     if total_w == 0.0 {
@@ -182,12 +182,13 @@ fn solve(mut a: Vec<Vec<f64>>) -> Option<Vec<f64>> {
             return None;
         }
         a.swap(col, piv);
-        for r in 0..m {
+        let pivot = a[col].clone();
+        for (r, row) in a.iter_mut().enumerate() {
             if r != col {
-                let f = a[r][col] / a[col][col];
+                let f = row[col] / pivot[col];
                 if f != 0.0 {
-                    for c in col..=m {
-                        a[r][c] -= f * a[col][c];
+                    for (x, p) in row[col..].iter_mut().zip(&pivot[col..]) {
+                        *x -= f * p;
                     }
                 }
             }

@@ -7,7 +7,7 @@ use crate::render::Flow;
 /// scaled so that their total is the `rays` the films counted (rays shot), so the series is
 /// in the unit of `rays_per_s`; the last, partial bin is dropped unless it is the only one.
 pub fn throughput_series(flow: &Flow, rays: u64, makespan: f64, bin: f64) -> Vec<[f64; 2]> {
-    if !(bin > 0.0) || makespan <= 0.0 {
+    if bin.is_nan() || bin <= 0.0 || makespan <= 0.0 {
         return Vec::new();
     }
     let total: f64 = flow.traversals.iter().map(|t| t.1).sum();

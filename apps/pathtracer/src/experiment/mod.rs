@@ -310,7 +310,7 @@ pub fn load(path: &Path) -> Result<ExperimentSpec, String> {
     {
         return Err(err(path, "`stream` is a positive number of seconds and `warmup` is shorter than it"));
     }
-    if spec.peak_clients.len() > 0 && param == "clients" {
+    if !spec.peak_clients.is_empty() && param == "clients" {
         return Err(err(path, "a sweep over clients has no `peak_clients`"));
     }
     let no_values = spec.sweep.values.is_empty() && spec.sweep.node_sets.is_empty() && spec.conditions.is_empty();

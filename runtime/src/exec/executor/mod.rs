@@ -474,9 +474,10 @@ impl<'a> Executor<'a> {
     }
 
     /// Device `d` ran dry while a device of its class in its memory has planned work it has
-    /// not started: `d` takes the last of it, whose inputs are there already. Plans are only
-    /// as good as the model; where it underestimated one device's work, the twin that ran
-    /// dry would otherwise idle until the next round while the other's backlog runs late.
+    /// not started: `d` takes the last of it that it has a kernel for, whose inputs are there
+    /// already. Plans are only as good as the model; where it underestimated one device's
+    /// work, the twin that ran dry would otherwise idle until the next round while the
+    /// other's backlog runs late.
     fn steal_for(&mut self, d: usize, now: Seconds) {
         let dev = &self.dcg.computes()[d];
         let (m, class) = (dev.memory, dev.class);
@@ -504,8 +505,8 @@ impl<'a> Executor<'a> {
                     let movable = ex.state == TaskState::Planned
                         && !ex.predicted
                         && self.deps_done(&ex.deps)
-                        && !self.not_before.get(&t).is_some_and(|&w| w > now)
-                        && kernels_ok(ex.kind, DevId(o as u32))
+                        && self.not_before.get(&t).is_none_or(|&w| w <= now)
+                        && kernels_ok(ex.kind, DevId(d as u32))
                         && !waited_on(e);
                     movable.then_some((at.end, e))
                 });

@@ -84,7 +84,7 @@ impl Executor<'_> {
         let ready = pending.iter().position(|&(_, t)| {
             let Task::Exec(e) = t else { return false };
             let ex = &self.sched.execs[e as usize];
-            !ex.predicted && ex.state == TaskState::Planned && self.deps_done(&ex.deps) && !self.not_before.get(&t).is_some_and(|&w| w > now)
+            !ex.predicted && ex.state == TaskState::Planned && self.deps_done(&ex.deps) && self.not_before.get(&t).is_none_or(|&w| w <= now)
         });
         let Some(ready) = ready else { return };
         let ahead: Vec<JobId> = pending[..ready]

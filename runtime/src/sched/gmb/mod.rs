@@ -56,7 +56,8 @@ impl Default for GmbConfig {
     }
 }
 
-/// Compute devices grouped by (memory, class): the places a job could run, each with its
+/// Compute devices grouped by what makes them interchangeable to the planner (one memory, one
+/// device class, the same job kinds runnable): the places a job could run, each with its
 /// devices, for the finish guard.
 #[derive(Debug)]
 struct Places {
@@ -71,7 +72,7 @@ impl Places {
         let mut of = Vec::new();
         for d in ctx.dcg.dev_ids() {
             let c = ctx.dcg.compute(d);
-            match list.iter().position(|p| p.0 == c.memory && p.1 == c.class) {
+            match list.iter().position(|p| p.0 == c.memory && p.1 == c.class && ctx.runs_as(p.2[0], d)) {
                 Some(i) => {
                     list[i].2.push(d);
                     of.push(i);
@@ -89,9 +90,9 @@ impl Places {
     fn matches(&self, ctx: &PlanCtx<'_>) -> bool {
         self.of.len() == ctx.dcg.computes().len()
             && ctx.dcg.dev_ids().all(|d| {
-                let (m, class, _) = &self.list[self.of[d.index()]];
+                let (m, class, devs) = &self.list[self.of[d.index()]];
                 let c = ctx.dcg.compute(d);
-                *m == c.memory && *class == c.class
+                *m == c.memory && *class == c.class && ctx.runs_as(devs[0], d)
             })
     }
 }
