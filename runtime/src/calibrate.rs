@@ -6,11 +6,12 @@
 //! are probed directly ([`probe_channels`]): blocks of several sizes moved over each opened
 //! channel, the ones out of a file-backed memory as extents of a scratch file.
 
-use crate::backend::{Event, Registry, Role, TransferWork};
+use crate::backend::{Event, Role, TransferWork};
 use crate::data::{DataId, Payload};
 use crate::dcg::Dcg;
 use crate::exec::open::Opener;
 use crate::ondisk::{LoadFn, OnDisk};
+use crate::registry::Registry;
 use crate::schedule::Schedule;
 use crate::timing::fit::{self, Sample, Weighting};
 use crate::timing::{ChannelParams, ExecParams, Terms};
@@ -135,7 +136,7 @@ fn log_loss(samples: &[Sample], coef: &[f64]) -> f64 {
 }
 
 /// The exec fit of one (class, kind). Residuals in seconds, over the square root of each
-/// job's time or relative to it, whichever explains the samples better (by [`log_loss`]);
+/// job's time or relative to it, whichever explains the samples better (by `log_loss`);
 /// Eq. 2's line, or the line with square-root terms where those cut the loss by a tenth.
 pub fn fit_exec(v: &[Sample]) -> Option<Fit<ExecParams>> {
     let dims = v.iter().map(|x| x.x.len()).max().unwrap_or(0);

@@ -5,19 +5,11 @@
 //! - *mergeable*: like movable, and two blocks of the same class and merge key that meet in
 //!   one memory before a job reads them become one (ray queues for the same scene block).
 
-use crate::dcg::id;
 use crate::units::Bytes;
 use std::any::Any;
 use std::sync::Arc;
 
-id!(
-    /// A data block.
-    DataId, u32
-);
-id!(
-    /// A class of data registered by the app.
-    DataClassId, u16
-);
+pub use crate::ids::{DataClassId, DataId};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Semantics {
@@ -25,7 +17,7 @@ pub enum Semantics {
     Movable,
     Mergeable,
     /// Movable, and it stays in the memory it is in: a job reading it runs there, unless its
-    /// kind [`gathers`](crate::job::JobKind::gathers). Per-node framebuffers are anchored
+    /// kind gathers (`JobKind::gathers`). Per-node framebuffers are anchored
     /// (Sec. 5.1: "framebuffers are only allowed to be moved for AdditiveCompose").
     Anchored,
 }

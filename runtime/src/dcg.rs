@@ -3,45 +3,23 @@
 //! Storage is index-based (`MemId`, `ChanId`, `DevId` index parallel `Vec`s); the edge
 //! structure is a `petgraph` graph whose node and edge indices equal those ids.
 
-use crate::spec::ClusterSpec;
-use crate::timing::ChannelParams;
 use crate::units::{Bytes, BytesPerSec, Seconds};
 use petgraph::graph::{DiGraph, EdgeIndex, NodeIndex};
 
-macro_rules! id {
-    ($(#[$m:meta])* $name:ident, $ty:ty) => {
-        $(#[$m])*
-        #[derive(Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Debug, Default)]
-        pub struct $name(pub $ty);
-        impl $name {
-            pub fn index(self) -> usize {
-                self.0 as usize
-            }
-        }
-    };
-}
-pub(crate) use id;
+pub use crate::ids::{ChanId, ClassId, DevId, LinkId, MemId};
 
-id!(
-    /// A memory device.
-    MemId, u32
-);
-id!(
-    /// A channel (directed edge of the DCG).
-    ChanId, u32
-);
-id!(
-    /// A compute device.
-    DevId, u32
-);
-id!(
-    /// A resource shared by several channels (one direction of a NIC).
-    LinkId, u32
-);
-id!(
-    /// A device class: devices of one class share timing constants.
-    ClassId, u16
-);
+/// `T_trans = latency + size / bandwidth`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChannelParams {
+    pub latency: Seconds,
+    pub bandwidth: BytesPerSec,
+}
+
+impl ChannelParams {
+    pub fn time(&self, size: Bytes) -> Seconds {
+        self.latency + size / self.bandwidth
+    }
+}
 
 /// What a memory is, as far as the runtime and schedulers care: properties, never a name.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -112,28 +90,6 @@ pub struct Dcg {
 }
 
 impl Dcg {
-    pub fn from_spec(spec: &ClusterSpec) -> Dcg {
-        let mut b = DcgBuilder::default();
-        for n in &spec.nodes {
-            b.nodes.push(n.name.clone());
-        }
-        for m in &spec.memories {
-            let id = b.memory_on(m.node, &m.name, &m.kind, m.capacity, m.holds.clone());
-            b.set_props(id, m.props);
-        }
-        for l in &spec.links {
-            b.links.push(Link { name: l.name.clone(), bandwidth: l.bandwidth });
-        }
-        for c in &spec.channels {
-            let links = c.links.iter().map(|&l| LinkId(l as u32)).collect();
-            b.channel_full(MemId(c.from as u32), MemId(c.to as u32), &c.kind, c.latency, c.bandwidth, links);
-        }
-        for c in &spec.computes {
-            b.compute_on(c.node, &c.name, &c.backend, &c.class, MemId(c.memory as u32));
-        }
-        b.build()
-    }
-
     pub fn memories(&self) -> &[MemoryDevice] {
         &self.memories
     }

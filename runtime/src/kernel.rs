@@ -2,11 +2,16 @@
 //! do per processor kind. A compute backend declares the formats its devices run, in its
 //! order of preference; a device runs a kind when the kind has a kernel in one of them.
 
-use crate::job::{HostKernel, JobCtx};
+use crate::job_ctx::JobCtx;
 use std::any::Any;
 use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::sync::Arc;
+
+/// The host implementation of a job kind: what the CPU backend and the virtual clock run.
+/// (Kernels in other formats are [`DeviceKernel`]s.) An `Err` fails the run with the job
+/// named.
+pub type HostKernel = Arc<dyn Fn(&mut JobCtx) -> Result<(), String> + Send + Sync>;
 
 /// A kernel format: `host` (a Rust function run on this process's CPU), `wgsl`,
 /// `opencl-c`, or any name a backend and an app agree on.

@@ -1,21 +1,24 @@
 //! The embedding API: describe data and jobs on a DCG, then run them.
 
-use crate::backend::{MemoryStore, Registry};
+use crate::backend::MemoryStore;
 use crate::data::{DataClass, DataClassId, DataId, DataInfo, DataTable, Payload};
 use crate::dcg::{Dcg, MemId};
+pub use crate::error::RunError;
 use crate::exec::clock::{Clock, RealClock, VirtualClock};
 use crate::exec::executor::Executor;
 use crate::exec::store::HeapStore;
+pub use crate::exec::truth::Fault;
 use crate::exec::truth::Truth;
 use crate::job::{JobId, JobKind, JobSpec, JobTable, KindId};
 use crate::kernel::KernelFormat;
 use crate::predict::Predictor;
+use crate::registry::Registry;
 use crate::report::Report;
-use crate::sched::{PlaceError, SchedOptions};
-use crate::schedule::{Schedule, Violation};
+use crate::sched::SchedOptions;
+use crate::schedule::Schedule;
 use crate::spec::ClusterSpec;
 use crate::timing::TimingModel;
-use crate::units::{Bytes, Seconds};
+use crate::units::Seconds;
 use std::time::Instant;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -33,15 +36,6 @@ impl std::str::FromStr for ClockKind {
             _ => Err(format!("unknown clock `{s}`: use `real` or `virtual`")),
         }
     }
-}
-
-/// A change to the ground truth at a moment of a virtual-clock run.
-#[derive(Clone, Debug)]
-pub enum Fault {
-    /// Devices whose name starts with `prefix` take `factor` times as long from then on.
-    SlowDevice { prefix: String, factor: f64 },
-    /// Channels whose name starts with `prefix` take `factor` times as long from then on.
-    SlowChannel { prefix: String, factor: f64 },
 }
 
 #[derive(Clone, Debug)]
@@ -83,31 +77,6 @@ impl Default for RunOptions {
             stand_in: Vec::new(),
         }
     }
-}
-
-#[derive(Debug, thiserror::Error)]
-#[non_exhaustive]
-pub enum RunError {
-    #[error("unknown scheduler `{0}`; `--scheduler help` lists them")]
-    UnknownScheduler(String),
-    #[error("cannot plan: {0}")]
-    Place(#[from] PlaceError),
-    #[error("job {job:?} ({kind}) failed on {device}: {message}")]
-    Kernel { job: JobId, kind: String, device: String, message: String },
-    #[error("{memory} would exceed its capacity by {over}: {what}")]
-    Capacity { memory: String, over: Bytes, what: String },
-    #[error("backend: {message}")]
-    Backend { message: String },
-    #[error("the {backend} backend for {what} is not in this build; use the virtual clock or a build with it")]
-    NotBuilt { backend: String, what: String },
-    #[error("the run stalled: {detail}")]
-    Stalled { detail: String },
-    #[error("schedule invariant broken: {0}")]
-    Invalid(Violation),
-    #[error("{0}")]
-    Setup(String),
-    #[error("internal error (a bug): {0}")]
-    Internal(String),
 }
 
 /// What a run leaves: the report, the schedule as it ran, and the blocks where they ended.

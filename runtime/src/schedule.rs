@@ -1,7 +1,7 @@
 //! The schedule: E-jobs on compute-device timelines, T-jobs on channel (and link)
 //! timelines, with their dependencies, and residency over time per memory device.
 //!
-//! Who changes it: schedulers add tasks through [`PlanCtx`](crate::sched::PlanCtx); the
+//! Who changes it: schedulers add tasks through their planning context (`sched::PlanCtx`); the
 //! executor marks tasks running and finished and cancels mispredicted ones. Nothing else.
 
 use crate::data::{DataId, DataTable, Semantics};

@@ -34,6 +34,7 @@ fn cluster(n: usize, devs: &[usize], chords: &[(usize, usize)], cap: u64) -> Dcg
     b.build()
 }
 
+#[allow(clippy::too_many_arguments)]
 fn run_case(
     sched: &str,
     n: usize,

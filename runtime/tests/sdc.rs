@@ -26,6 +26,7 @@ impl ChannelState for Snapshot {
 
 /// Earliest arrival over every simple path from every source, by enumeration.
 fn brute_force(dcg: &Dcg, s: &Snapshot, size: Bytes, sources: &[(MemId, Seconds)], target: MemId, now: Seconds) -> Option<Seconds> {
+    #[allow(clippy::too_many_arguments)]
     fn dfs(dcg: &Dcg, s: &Snapshot, size: Bytes, at: MemId, t: Seconds, target: MemId, seen: &mut Vec<bool>, best: &mut Option<Seconds>) {
         if at == target {
             if best.is_none_or(|b| t < b) {

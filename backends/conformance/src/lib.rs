@@ -25,7 +25,8 @@ mod memory;
 mod payload;
 mod transfer;
 
-use kairos_runtime::backend::{Backend, NodeInfo, Registry, Role};
+use kairos_runtime::Registry;
+use kairos_runtime::backend::{Backend, NodeInfo, Role};
 use kairos_runtime::exec::open::Opener;
 use kairos_runtime::kernel::{DeviceKernel, KernelFormat};
 use kairos_runtime::{ClusterSpec, Dcg};

@@ -1,5 +1,5 @@
 //! The backend API: what a plugin implements to give the runtime memories, compute devices
-//! and channels, and the [`Registry`] that specs choose backends from by name.
+//! and channels. Specs choose backends by name from the registry (`Registry`), which holds each backend with its origin.
 //!
 //! In the style of wgpu-hal: a [`Backend`] says what it offers (memory kinds with their
 //! [`MemoryProps`], compute backends with the [kernel formats](KernelFormat) they run,
@@ -13,14 +13,10 @@
 //! The runtime never names a backend: it reads a memory's properties, a device's formats,
 //! and calls through these traits.
 
-mod registry;
-
-pub use registry::{Registry, RegistryError};
-
 use crate::data::{DataId, Payload};
 pub use crate::dcg::MemoryProps;
 use crate::dcg::{Channel, ComputeDevice, MemoryDevice};
-use crate::job::JobCtx;
+use crate::job_ctx::JobCtx;
 use crate::kernel::{Kernel, KernelFormat};
 use crate::units::Bytes;
 use crossbeam::channel::Sender;

@@ -10,7 +10,7 @@ use super::truth::{Fluid, Truth};
 use crate::backend::{ChannelUnit, ComputeUnit, Event, TransferWork, Work};
 use crate::data::Payload;
 use crate::dcg::{ChanId, Dcg, DevId};
-use crate::job::JobCtx;
+use crate::job_ctx::JobCtx;
 use crate::units::{Bytes, Seconds};
 use crossbeam::channel::Receiver;
 use std::cmp::Reverse;
@@ -59,7 +59,7 @@ pub trait Clock {
     }
     fn name(&self) -> &'static str;
     /// Applies a fault to the ground truth. Only the virtual clock can.
-    fn inject(&mut self, _dcg: &Dcg, _fault: &crate::runtime::Fault) {}
+    fn inject(&mut self, _dcg: &Dcg, _fault: &crate::exec::truth::Fault) {}
 }
 
 pub struct RealClock {
@@ -249,8 +249,8 @@ impl Clock for VirtualClock {
     fn name(&self) -> &'static str {
         "virtual"
     }
-    fn inject(&mut self, dcg: &Dcg, fault: &crate::runtime::Fault) {
-        use crate::runtime::Fault;
+    fn inject(&mut self, dcg: &Dcg, fault: &crate::exec::truth::Fault) {
+        use crate::exec::truth::Fault;
         match fault {
             Fault::SlowDevice { prefix, factor } => {
                 for d in dcg.dev_ids().filter(|&d| dcg.compute(d).name.starts_with(prefix.as_str())) {

@@ -5,9 +5,10 @@
 //! A [`NodeBackend`] is dropped once its node's units are open: what the units share (a
 //! device, a queue) they hold themselves.
 
-use crate::backend::{ChannelUnit, ComputeUnit, Endpoint, Ends, EventSender, MemoryStore, NodeBackend, NodeInfo, Registry, Role};
+use crate::backend::{ChannelUnit, ComputeUnit, Endpoint, Ends, EventSender, MemoryStore, NodeBackend, NodeInfo, Role};
 use crate::dcg::{ChanId, Dcg, DevId, MemId};
-use crate::runtime::RunError;
+use crate::error::RunError;
+use crate::registry::Registry;
 use std::collections::BTreeMap;
 
 /// Opens units one at a time, each backend once per node.

@@ -15,6 +15,15 @@ use crate::timing::ExecParams;
 use crate::units::{Bytes, Seconds};
 use std::collections::HashMap;
 
+/// A change to the ground truth at a moment of a virtual-clock run.
+#[derive(Clone, Debug)]
+pub enum Fault {
+    /// Devices whose name starts with `prefix` take `factor` times as long from then on.
+    SlowDevice { prefix: String, factor: f64 },
+    /// Channels whose name starts with `prefix` take `factor` times as long from then on.
+    SlowChannel { prefix: String, factor: f64 },
+}
+
 #[derive(Debug, Clone)]
 pub struct Truth {
     exec: HashMap<(ClassId, KindId), ExecParams>,

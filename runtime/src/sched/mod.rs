@@ -101,23 +101,17 @@ impl Default for SchedOptions {
 /// Builds a scheduler by name.
 pub type SchedulerFactory = fn(&SchedOptions) -> Box<dyn Scheduler>;
 
-/// Registers the schedulers of this crate.
-pub fn register(r: &mut crate::backend::Registry) -> Result<(), crate::backend::RegistryError> {
-    const ORIGIN: &str = "kairos-runtime";
-    r.add_scheduler(
-        ORIGIN,
-        "gmb",
-        "Greedy Makespan Balancing with SDC routing (Son & Yoon, HPG 2017), each chosen job on the device that finishes it first",
-        |o| Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: o.batch, ..GmbConfig::default() })),
-    )?;
-    r.add_scheduler(ORIGIN, "gmb-unbatched", "gmb without the batch rule: every fetch is planned when its job is", |o| {
-        Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: 0.0, ..GmbConfig::default() }))
-    })?;
-    r.add_scheduler(
-        ORIGIN,
-        "gmb-paper",
-        "GMB as Sec. 4.2-4.3 write it: the first free device takes the job that starts first, no batch rule",
-        |o| {
+/// This crate's schedulers: name, description and factory of each, in the order
+/// `--scheduler help` lists them.
+pub fn builtins() -> Vec<(&'static str, &'static str, SchedulerFactory)> {
+    vec![
+        ("gmb", "Greedy Makespan Balancing with SDC routing (Son & Yoon, HPG 2017), each chosen job on the device that finishes it first", |o| {
+            Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: o.batch, ..GmbConfig::default() }))
+        }),
+        ("gmb-unbatched", "gmb without the batch rule: every fetch is planned when its job is", |o| {
+            Box::new(Gmb::new(GmbConfig { horizon: o.horizon, batch: 0.0, ..GmbConfig::default() }))
+        }),
+        ("gmb-paper", "GMB as Sec. 4.2-4.3 write it: the first free device takes the job that starts first, no batch rule", |o| {
             Box::new(Gmb::new(GmbConfig {
                 horizon: o.horizon,
                 batch: 0.0,
@@ -126,24 +120,18 @@ pub fn register(r: &mut crate::backend::Registry) -> Result<(), crate::backend::
                 merge_planned: false,
                 ..GmbConfig::default()
             }))
-        },
-    )?;
-    r.add_scheduler(ORIGIN, "budge", "image-space decomposition over nodes, queue priority by fill and residency (Budge et al., CGF 2009)", |o| {
-        Box::new(Budge::new(o.horizon))
-    })?;
-    r.add_scheduler(ORIGIN, "heft", "HEFT list scheduling by upward rank, earliest finish time (Topcuoglu et al., TPDS 2002)", |o| {
-        Box::new(Heft::new(o.horizon))
-    })?;
-    r.add_scheduler(
-        ORIGIN,
-        "navratil-loadanyonce",
-        "bulk-synchronous rounds, each device the next most demanded domain (Navratil et al., TVCG 2014)",
-        |_| Box::new(Navratil::new(Reload::Any)),
-    )?;
-    r.add_scheduler(ORIGIN, "navratil-loadonce", "as navratil-loadanyonce, loaded domains stay where they are (Navratil et al., TVCG 2014)", |_| {
-        Box::new(Navratil::new(Reload::Once))
-    })?;
-    r.add_scheduler(ORIGIN, "round-robin", "floor: jobs to devices in turn, direct fetches", |_| Box::new(RoundRobin::default()))?;
-    r.add_scheduler(ORIGIN, "random", "floor: jobs to random devices, direct fetches", |o| Box::new(RandomAssign::new(o.seed)))?;
-    Ok(())
+        }),
+        ("budge", "image-space decomposition over nodes, queue priority by fill and residency (Budge et al., CGF 2009)", |o| {
+            Box::new(Budge::new(o.horizon))
+        }),
+        ("heft", "HEFT list scheduling by upward rank, earliest finish time (Topcuoglu et al., TPDS 2002)", |o| Box::new(Heft::new(o.horizon))),
+        ("navratil-loadanyonce", "bulk-synchronous rounds, each device the next most demanded domain (Navratil et al., TVCG 2014)", |_| {
+            Box::new(Navratil::new(Reload::Any))
+        }),
+        ("navratil-loadonce", "as navratil-loadanyonce, loaded domains stay where they are (Navratil et al., TVCG 2014)", |_| {
+            Box::new(Navratil::new(Reload::Once))
+        }),
+        ("round-robin", "floor: jobs to devices in turn, direct fetches", |_| Box::new(RoundRobin::default())),
+        ("random", "floor: jobs to random devices, direct fetches", |o| Box::new(RandomAssign::new(o.seed))),
+    ]
 }

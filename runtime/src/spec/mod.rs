@@ -13,7 +13,7 @@ mod raw;
 mod resolve;
 mod subset;
 
-use crate::backend::Registry;
+use crate::registry::Registry;
 use crate::timing::ExecParams;
 use crate::units::{Bytes, BytesPerSec, Seconds};
 use std::ops::Range;
@@ -177,6 +177,37 @@ pub struct ClusterSpec {
     /// The `[backend.NAME]` tables, handed to each backend as it is opened.
     pub backend_options: std::collections::BTreeMap<String, toml::Table>,
     pub source: SpecSource,
+}
+
+// Here, not in `dcg`, so that the graph does not depend on the spec format it may be read from.
+impl crate::dcg::Dcg {
+    /// The DCG a spec describes, its ids in the spec's order.
+    pub fn from_spec(spec: &ClusterSpec) -> crate::dcg::Dcg {
+        use crate::ids::{LinkId, MemId};
+        let mut b = crate::dcg::DcgBuilder::default();
+        for n in &spec.nodes {
+            b.node(&n.name);
+        }
+        for m in &spec.memories {
+            let id = b.memory_at(m.node, &m.name, &m.kind, m.capacity);
+            b.set_props(id, m.props);
+            for tag in &m.holds {
+                b.hold(id, tag);
+            }
+        }
+        for l in &spec.links {
+            b.link(&l.name, l.bandwidth);
+        }
+        for c in &spec.channels {
+            let links = c.links.iter().map(|&l| LinkId(l as u32)).collect();
+            b.channel_full(MemId(c.from as u32), MemId(c.to as u32), &c.kind, c.latency, c.bandwidth, links);
+        }
+        for c in &spec.computes {
+            // On its memory's node, `c.node`, as the spec resolved it.
+            b.compute(&c.name, &c.backend, &c.class, MemId(c.memory as u32));
+        }
+        b.build()
+    }
 }
 
 impl ClusterSpec {

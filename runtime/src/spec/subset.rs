@@ -61,7 +61,7 @@ impl ClusterSpec {
 
 #[cfg(test)]
 mod tests {
-    use crate::backend::Registry;
+    use crate::registry::Registry;
     use crate::spec::ClusterSpec;
     use std::path::PathBuf;
 

@@ -11,9 +11,9 @@
 
 pub mod fit;
 
-use crate::data::DataId;
-use crate::dcg::{ChanId, ClassId, Dcg, DevId};
-use crate::job::KindId;
+pub use crate::dcg::ChannelParams;
+use crate::dcg::Dcg;
+use crate::ids::{ChanId, ClassId, DataId, DevId, KindId};
 use crate::units::{Bytes, BytesPerSec, Seconds};
 use fit::Sample;
 use serde::Serialize;
@@ -96,19 +96,6 @@ impl Terms {
 
     pub(crate) fn of(p: &ExecParams) -> Terms {
         if p.is_linear() { Terms::Linear } else { Terms::WithSqrt }
-    }
-}
-
-/// `T_trans = latency + size / bandwidth`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ChannelParams {
-    pub latency: Seconds,
-    pub bandwidth: BytesPerSec,
-}
-
-impl ChannelParams {
-    pub fn time(&self, size: Bytes) -> Seconds {
-        self.latency + size / self.bandwidth
     }
 }
 

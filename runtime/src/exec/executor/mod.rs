@@ -12,11 +12,11 @@ use super::clock::{Clock, Done};
 use crate::backend::{MemoryStore, TransferWork, Work};
 use crate::data::{DataId, DataTable, Payload, Semantics};
 use crate::dcg::{Dcg, DevId, MemId};
+use crate::error::RunError;
 use crate::job::{DataRef, JobCtx, JobId, JobKind, JobSpec, JobState, JobTable, KindId};
 use crate::kernel::KernelFormat;
 use crate::predict::{Prediction, Predictor, Spawned};
 use crate::report::{ChannelReport, DeviceReport, LinkReport, MemoryReport, PredictionReport, Report};
-use crate::runtime::RunError;
 use crate::sched::{Finished, PlanCtx, Scheduler};
 use crate::schedule::{Schedule, TaskState};
 use crate::timeline::{Interval, Task};
@@ -53,7 +53,7 @@ pub(crate) struct Executor<'a> {
     kernels: Vec<Vec<Option<KernelFormat>>>,
     pub runnable: Vec<Vec<bool>>,
     pub validate: bool,
-    pub faults: Vec<(Seconds, crate::runtime::Fault)>,
+    pub faults: Vec<(Seconds, crate::exec::truth::Fault)>,
     running_dev: Vec<Option<u32>>,
     running_chan: Vec<Option<u32>>,
     not_before: HashMap<Task, Seconds>,

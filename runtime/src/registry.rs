@@ -2,7 +2,7 @@
 //! a name is refused with both origins named, so a plugin cannot silently replace a
 //! backend.
 
-use super::{Availability, Backend, MemoryProps, Role};
+use crate::backend::{Availability, Backend, MemoryProps, Role};
 use crate::kernel::KernelFormat;
 use crate::sched::{SchedOptions, Scheduler, SchedulerFactory};
 use std::collections::BTreeMap;
@@ -54,7 +54,9 @@ impl Registry {
     /// A registry with this crate's schedulers and no backends.
     pub fn new() -> Registry {
         let mut r = Registry::default();
-        crate::sched::register(&mut r).expect("the runtime's schedulers have distinct names");
+        for (name, description, factory) in crate::sched::builtins() {
+            r.add_scheduler("kairos-runtime", name, description, factory).expect("the runtime's schedulers have distinct names");
+        }
         r
     }
 
