@@ -94,3 +94,71 @@ fn new_work_for_a_block_runs_apart_while_a_thread_idles() {
     assert_eq!(r.report.app["samples_accumulated"], r.report.app["samples_requested"], "and no sample was lost");
     assert_eq!(r.report.app["rays_traced"], r.report.app["rays"]);
 }
+
+/// A client's frame stays in its home memory, so every compose runs on the first node, and
+/// the client's next frame starts there: a slow node behind 100 Mb, idle when a compose is
+/// ready, does not take the client's frames with it (the scaling property's case in the
+/// README, "Adding hardware").
+#[test]
+fn composes_stay_on_the_clients_home_node() {
+    const TWO: &str = r#"
+        name = "slow-neighbour"
+        [[timing.speed]]
+        class = "cpu0"
+        factor = 0.3
+        [[timing.speed]]
+        class = "gpu0"
+        factor = 5
+        [[timing.speed]]
+        class = "cpu1"
+        factor = 0.3
+        [[node]]
+        name = "n0"
+        nic = "11.5 MB/s"
+        holds = { disk = ["scene"] }
+        memory = [
+            { name = "disk", kind = "disk", capacity = "1 TB" },
+            { name = "ram", kind = "host", capacity = "8 GiB" },
+            { name = "gpu", kind = "gpu", capacity = "1 GiB" },
+        ]
+        compute = [
+            { name = "cpu", backend = "cpu", class = "cpu0", memory = "ram" },
+            { name = "gpu", backend = "wgpu", class = "gpu0", memory = "gpu" },
+        ]
+        channel = [
+            { from = "disk", to = "ram", kind = "disk", latency = "8 ms", bandwidth = "130 MB/s", duplex = true },
+            { from = "ram", to = "gpu", kind = "pcie", latency = "10 us", bandwidth = "11 GB/s", duplex = true },
+        ]
+        [[node]]
+        name = "n1"
+        nic = "11.5 MB/s"
+        memory = [
+            { name = "disk", kind = "disk", capacity = "1 TB" },
+            { name = "ram", kind = "host", capacity = "8 GiB" },
+        ]
+        compute = [ { name = "cpu", backend = "cpu", class = "cpu1", memory = "ram" } ]
+        channel = [ { from = "disk", to = "ram", kind = "disk", latency = "8 ms", bandwidth = "130 MB/s", duplex = true } ]
+        [[network]]
+        name = "lan"
+        attach = "ram"
+        kind = "tcp"
+        latency = "0.3 ms"
+    "#;
+    let spec = ClusterSpec::parse(TWO, "slow-neighbour.toml".as_ref(), &kairos_pathtracer::registry()).unwrap();
+    let scene = default_scene(16, 16).unwrap();
+    let parts = kairos_pathtracer::partition::partition(&scene.mesh, 4);
+    let blocks: Vec<_> = parts.iter().enumerate().map(|(i, p)| kairos_pathtracer::block::SceneBlock::build(&scene, i, p)).collect();
+    let view = SceneView { materials: scene.materials, lights: scene.lights, camera: scene.camera.clone() };
+    let requests: Vec<Request> = (0..2).map(|k| Request { camera: scene.camera.orbited(5.0 * k as f32).unwrap(), spp: 2, seed: k as u64 }).collect();
+    let settings =
+        RenderSettings { spp: 2, blocks: 4, ray_weight: 100, stream: Some(Stream { duration: 4.0, warmup: 1.0 }), ..RenderSettings::default() };
+    let opts =
+        RunOptions { clock: ClockKind::Virtual, sched_time_scale: 0.0, stand_in: vec!["wgpu".into()], validate: true, ..RunOptions::default() };
+    let r = render_requests(view, blocks, requests, settings, &spec, &kairos_pathtracer::registry(), &opts).unwrap();
+    let composes = |prefix: &str| -> u64 {
+        r.report.devices.iter().filter(|d| d.name.starts_with(prefix)).filter_map(|d| d.jobs_by_kind.get("compose (host)")).sum()
+    };
+    assert!(composes("n0.") > 10, "too few frames to tell: {:?}", r.report.devices);
+    assert_eq!(composes("n1."), 0, "n1 composed frames: {:?}", r.report.devices);
+    assert_eq!(r.report.app["samples_accumulated"], r.report.app["samples_requested"]);
+}

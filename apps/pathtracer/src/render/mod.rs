@@ -127,7 +127,8 @@ impl Film {
 }
 
 /// A client's frame as compose builds it: the films' sums added in as they come (with how
-/// many films are in), and the first frame composed (the client's image).
+/// many films are in), and the first frame composed (the client's image). Anchored in the
+/// client's home memory: compose runs there, and so starts the client's next frame.
 #[derive(Clone, Debug)]
 pub struct Frame {
     pub client: u16,
@@ -328,7 +329,7 @@ pub fn render_requests(
             film_homes.push(host);
         }
     }
-    let frame_class = rt.add_data_class(DataClass { name: "frame".into(), semantics: Semantics::Movable, merge: None });
+    let frame_class = rt.add_data_class(DataClass { name: "frame".into(), semantics: Semantics::Anchored, merge: None });
     let mut film_ids = Vec::new();
     let mut frame_ids = Vec::new();
     let mut tokens = Vec::new();
