@@ -1,7 +1,8 @@
 // The scaling property test of issue 12, kept here until it passes (it is not compiled:
 // copy it to apps/pathtracer/tests/scaling.rs and run
 // `cargo test --release -p kairos-pathtracer --test scaling`). It fails today on a cluster
-// where a slow node behind 100 Mb is added (0.87x; README "Adding hardware").
+// where a slow node behind 100 Mb is added (0.59x at 789e725 on one node of a 0.3 thread and
+// a 5x GPU with a node of one 0.3 thread added, two clients; README "Adding hardware").
 
 //! Adding hardware never makes the default scheduler slower: on random clusters (virtual
 //! clock, planning free), a stream's steady throughput with one more device or one more
