@@ -57,6 +57,9 @@ pub fn rays(mesh: &Mesh, n: usize, coherent: bool) -> Vec<(Vec3, Vec3)> {
         .collect()
 }
 
+/// Rays a bench thread hands the kernel at once, about a traversal job's queue.
+const STREAM: usize = 4096;
+
 pub fn run(mesh: &Mesh, n: usize, coherent: bool, threads: usize) -> TraceBench {
     let t = Instant::now();
     let part = partition(mesh, 1).remove(0);
@@ -65,16 +68,26 @@ pub fn run(mesh: &Mesh, n: usize, coherent: bool, threads: usize) -> TraceBench 
     let rays = rays(mesh, n, coherent);
     let threads = threads.max(1);
     let chunk = rays.len().div_ceil(threads);
-    let timed = |f: &(dyn Fn(&(Vec3, Vec3)) -> bool + Sync)| -> (f64, usize) {
+    type Trace<'a> = dyn Fn(&[(Vec3, Vec3)]) -> usize + Sync + 'a;
+    let timed = |f: &Trace| -> (f64, usize) {
         let t = Instant::now();
         let hits: usize = std::thread::scope(|s| {
-            let handles: Vec<_> = rays.chunks(chunk).map(|c| s.spawn(move || c.iter().filter(|r| f(r)).count())).collect();
+            let handles: Vec<_> = rays.chunks(chunk).map(|c| s.spawn(move || c.chunks(STREAM).map(f).sum::<usize>())).collect();
             handles.into_iter().map(|h| h.join().expect("bench thread")).sum()
         });
         (t.elapsed().as_secs_f64(), hits)
     };
-    let (tc, hits) = timed(&|&(o, d)| block.closest(o, d, 0.0, f32::INFINITY).is_some());
-    let (ta, _) = timed(&|&(o, d)| block.occluded(o, d, 0.0, f32::INFINITY));
+    // Each thread traces its rays as the render's jobs trace a queue: a stream at a time.
+    let (tc, hits) = timed(&|c| {
+        let mut out = vec![None; c.len()];
+        block.closest_many(c.len(), |i| (c[i].0, c[i].1, 0.0, f32::INFINITY), &mut out);
+        out.iter().filter(|h| h.is_some()).count()
+    });
+    let (ta, _) = timed(&|c| {
+        let mut out = vec![false; c.len()];
+        block.occluded_many(c.len(), |i| (c[i].0, c[i].1, 0.0, f32::INFINITY), &mut out);
+        out.iter().filter(|&&b| b).count()
+    });
     TraceBench {
         triangles: mesh.triangles.len(),
         rays: rays.len(),

@@ -12,6 +12,8 @@ use std::io::Read;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
+#[cfg(target_arch = "x86_64")]
+mod avx2;
 #[cfg(feature = "embree")]
 mod embree;
 
@@ -34,6 +36,13 @@ impl Tracer {
         }
     }
 }
+
+/// Block bytes above which rays are traced interleaved (`closest_many`): below it the block
+/// stays in the caches and one ray at a time is faster. Measured with `kairos bench trace`
+/// on the dragon's resolutions, one thread: one at a time was 1.2x faster at 11 K
+/// triangles (0.7 MB) and 1.1x at 48 K (3.1 MB); interleaved 1.2x faster at 202 K (13 MB)
+/// and 1.7x at 871 K (56 MB).
+const INTERLEAVE_ABOVE: u64 = 8 << 20;
 
 static EMBREE: AtomicBool = AtomicBool::new(false);
 
@@ -81,6 +90,8 @@ pub struct Block {
     tris: Vec<Triangle>,
     ids: Vec<u32>,
     bvh: CwBvh,
+    /// Traced by the AVX2 traversal (`avx2`): this CPU has it and the BVH fits its stack.
+    wide: bool,
     pub lo: Vec3,
     pub hi: Vec3,
     /// The same triangles in Embree, when it was selected as the block was made.
@@ -107,9 +118,14 @@ impl Block {
     fn new(tris: Vec<Triangle>, ids: Vec<u32>, bvh: CwBvh, lo: Vec3, hi: Vec3) -> Block {
         #[cfg(feature = "embree")]
         let fast = fast_kernel(&tris);
+        #[cfg(target_arch = "x86_64")]
+        let wide = avx2::available() && tris.len() == bvh.primitive_indices.len() && avx2::fits(&bvh);
+        #[cfg(not(target_arch = "x86_64"))]
+        let wide = false;
         Block {
             tris,
             ids,
+            wide,
             bvh,
             lo,
             hi,
@@ -196,6 +212,17 @@ impl Block {
         if let Some(s) = &self.fast {
             return s.closest(origin, dir, tmin, tmax).map(|(t, local)| Hit { t, local });
         }
+        #[cfg(target_arch = "x86_64")]
+        if self.wide {
+            #[allow(unsafe_code)]
+            // SAFETY: `wide` holds only where the CPU has AVX2 and FMA and the BVH passed `fits`.
+            return unsafe { avx2::closest(&self.bvh, &self.tris, (origin, dir, tmin, tmax)) }.map(|(t, local)| Hit { t, local });
+        }
+        self.closest_portable(origin, dir, tmin, tmax)
+    }
+
+    /// [`Block::closest`] by obvhs's own traversal, on any CPU.
+    fn closest_portable(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Option<Hit> {
         let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
         let mut hit = RayHit::none();
         let tris = &self.tris;
@@ -212,12 +239,67 @@ impl Block {
         if let Some(s) = &self.fast {
             return s.occluded(origin, dir, tmin, tmax);
         }
+        #[cfg(target_arch = "x86_64")]
+        if self.wide {
+            #[allow(unsafe_code)]
+            // SAFETY: as in `closest`.
+            return unsafe { avx2::occluded(&self.bvh, &self.tris, (origin, dir, tmin, tmax)) };
+        }
+        self.occluded_portable(origin, dir, tmin, tmax)
+    }
+
+    /// [`Block::occluded`] by obvhs's own traversal, on any CPU.
+    fn occluded_portable(&self, origin: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> bool {
         let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), tmin, tmax);
         let tris = &self.tris;
         !self.bvh.ray_traverse_miss(ray, |r, i| {
             let t = tris[i].intersect(r);
             if t > tmin { t } else { f32::INFINITY }
         })
+    }
+
+    /// Whether [`Block::closest_many`] and [`Block::occluded_many`] trace rays interleaved,
+    /// so that a caller holding many rays gains by handing them over together.
+    pub fn interleaves(&self) -> bool {
+        self.wide && self.fast_bytes() == 0 && self.heap_bytes() > INTERLEAVE_ABOVE
+    }
+
+    /// [`Block::closest`] of rays `0..n` (`query(i)` is ray `i`'s origin, direction, `tmin`
+    /// and `tmax`), into `out[i]`. Where the AVX2 traversal runs and the block is larger than
+    /// the caches hold, several rays are traced at once so that their memory waits overlap.
+    pub fn closest_many(&self, n: usize, query: impl Fn(usize) -> (Vec3, Vec3, f32, f32), out: &mut [Option<Hit>]) {
+        assert!(out.len() >= n, "room for {n} answers");
+        #[cfg(target_arch = "x86_64")]
+        if self.wide && self.fast_bytes() == 0 && self.heap_bytes() > INTERLEAVE_ABOVE {
+            #[allow(unsafe_code)]
+            // SAFETY: as in `closest`.
+            unsafe {
+                avx2::closest_stream(&self.bvh, &self.tris, n, query, |i, h| out[i] = h.map(|(t, local)| Hit { t, local }))
+            };
+            return;
+        }
+        for (i, o) in out.iter_mut().enumerate().take(n) {
+            let (origin, dir, tmin, tmax) = query(i);
+            *o = self.closest(origin, dir, tmin, tmax);
+        }
+    }
+
+    /// [`Block::occluded`] of rays `0..n`, as [`Block::closest_many`] traces them.
+    pub fn occluded_many(&self, n: usize, query: impl Fn(usize) -> (Vec3, Vec3, f32, f32), out: &mut [bool]) {
+        assert!(out.len() >= n, "room for {n} answers");
+        #[cfg(target_arch = "x86_64")]
+        if self.wide && self.fast_bytes() == 0 && self.heap_bytes() > INTERLEAVE_ABOVE {
+            #[allow(unsafe_code)]
+            // SAFETY: as in `closest`.
+            unsafe {
+                avx2::occluded_stream(&self.bvh, &self.tris, n, query, |i, b| out[i] = b)
+            };
+            return;
+        }
+        for (i, o) in out.iter_mut().enumerate().take(n) {
+            let (origin, dir, tmin, tmax) = query(i);
+            *o = self.occluded(origin, dir, tmin, tmax);
+        }
     }
 
     /// Appends the block in the block-store encoding (little-endian; `store` documents it).
@@ -390,6 +472,55 @@ mod tests {
             }
             assert!(hits > 50, "too few rays hit the bunny to test anything: {hits}");
         }
+    }
+
+    /// The AVX2 traversal, one ray at a time and interleaved, finds obvhs's hits: the same
+    /// triangle at the same `t`, and the same occlusion, with `tmax` short of the hit, at it
+    /// and beyond it.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx2_traversal_finds_obvhs_hits() {
+        if !avx2::available() {
+            assert!(std::env::var("CI").is_err(), "CI=true: this CPU has no AVX2 and FMA, so the traversal the renderer uses here is untested");
+            eprintln!("skipped: this CPU has no AVX2 and FMA; blocks are traced by obvhs's traversal");
+            return;
+        }
+        let mesh = bunny();
+        let block = Block::build(&mesh, &partition(&mesh, 1).remove(0));
+        assert!(block.wide, "the bunny's BVH fits the AVX2 traversal's stack");
+        let mut rays = crate::bench_trace::rays(&mesh, 20_000, false);
+        rays.extend(crate::bench_trace::rays(&mesh, 2_000, true));
+        let mut s = 3;
+        let queries: Vec<_> = rays
+            .iter()
+            .map(|&(o, d)| {
+                let far = match block.closest_portable(o, d, 0.0, f32::INFINITY) {
+                    Some(h) => h.t * [0.5, 1.0, 1.5, f32::INFINITY][(rng::splitmix64(&mut s) % 4) as usize],
+                    None => f32::INFINITY,
+                };
+                (o, d, 1e-4, far)
+            })
+            .collect();
+        let mut many = vec![None; queries.len()];
+        let mut blocked = vec![false; queries.len()];
+        // SAFETY: `wide` was asserted above.
+        #[allow(unsafe_code)]
+        unsafe {
+            avx2::closest_stream(&block.bvh, &block.tris, queries.len(), |i| queries[i], |i, h| many[i] = h.map(|(t, local)| Hit { t, local }));
+            avx2::occluded_stream(&block.bvh, &block.tris, queries.len(), |i| queries[i], |i, b| blocked[i] = b);
+        }
+        let (mut hits, mut occl) = (0, 0);
+        for (i, &(o, d, lo, hi)) in queries.iter().enumerate() {
+            let want = block.closest_portable(o, d, lo, hi);
+            assert_eq!(block.closest(o, d, lo, hi), want, "ray {i}, one at a time");
+            assert_eq!(many[i], want, "ray {i}, interleaved");
+            let want = block.occluded_portable(o, d, lo, hi);
+            assert_eq!(block.occluded(o, d, lo, hi), want, "ray {i}: occlusion, one at a time");
+            assert_eq!(blocked[i], want, "ray {i}: occlusion, interleaved");
+            hits += many[i].is_some() as usize;
+            occl += want as usize;
+        }
+        assert!(hits > 2_000 && occl > 2_000 && occl < queries.len() - 2_000, "too few hits to test: {hits} hits, {occl} blocked");
     }
 
     #[test]

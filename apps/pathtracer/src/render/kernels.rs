@@ -427,7 +427,9 @@ impl Shared {
     pub fn intersect(&self, ctx: &mut JobCtx) -> Result<(), String> {
         let block = ctx.input::<SceneBlock>(0);
         let q = ctx.input::<Rays>(1);
-        let hits = (0..q.len()).map(|i| block.kernel.closest(q.origin[i], q.dir[i], EPS, q.hit_t[i]).map(|h| (h.t, h.local))).collect();
+        let mut hits = vec![None; q.len()];
+        block.kernel.closest_many(q.len(), |i| (q.origin[i], q.dir[i], EPS, q.hit_t[i]), &mut hits);
+        let hits = hits.into_iter().map(|h| h.map(|h| (h.t, h.local))).collect();
         self.intersected(ctx, hits)
     }
 
@@ -659,7 +661,8 @@ impl Shared {
     pub fn shadow(&self, ctx: &mut JobCtx) -> Result<(), String> {
         let block = ctx.input::<SceneBlock>(0);
         let q = ctx.input::<Shadows>(1);
-        let blocked = (0..q.len()).map(|i| block.kernel.occluded(q.origin[i], q.dir[i], 0.0, q.tmax[i])).collect();
+        let mut blocked = vec![false; q.len()];
+        block.kernel.occluded_many(q.len(), |i| (q.origin[i], q.dir[i], 0.0, q.tmax[i]), &mut blocked);
         self.shadowed(ctx, blocked)
     }
 

@@ -1,0 +1,407 @@
+//! Closest-hit and any-hit traversal of a block's CWBVH (obvhs's nodes, unchanged) on
+//! x86-64 with AVX2 and FMA, one ray at a time:
+//! - a node's eight children are tested in one pass: their quantised planes are widened from
+//!   bytes in registers and the ray is carried into the node's grid, so the nodes stay 80
+//!   bytes and the block's memory does not grow;
+//! - closest hit visits hit children nearest first, their entry distances on the stack, so
+//!   an entry beyond the closest hit so far is dropped when it comes up;
+//! - any hit takes children in the order they come and stops at the first hit.
+//!
+//! Triangles are tested with the arithmetic of obvhs's `Triangle::intersect`, so a hit's `t`
+//! is the portable traversal's to the bit. Used only where [`available`] says the CPU has
+//! the instructions and the BVH is shallow enough for the fixed stack ([`fits`]).
+#![allow(unsafe_code)] // SIMD intrinsics, and unchecked indices that `fits` proves in bounds.
+
+use obvhs::cwbvh::CwBvh;
+use obvhs::cwbvh::node::CwBvhNode;
+use obvhs::triangle::Triangle;
+use std::arch::x86_64::*;
+
+/// Stack entries: a traversal pushes at most 7 net entries a level.
+const STACK: usize = 256;
+const LEAF: u32 = 1 << 31;
+
+/// Whether this CPU runs the traversal (checked once).
+pub fn available() -> bool {
+    static YES: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *YES.get_or_init(|| is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"))
+}
+
+/// Whether every path from the root fits the fixed stack: children must come after their
+/// parent (obvhs's layout, checked on read), leaves lie inside the primitives, the tree be
+/// at most `STACK / 8` deep and the block have fewer than 2^29 triangles.
+pub fn fits(bvh: &CwBvh) -> bool {
+    // A leaf's first triangle is kept in 29 bits of its stack reference.
+    if bvh.nodes.is_empty() || bvh.primitive_indices.len() >= 1 << 29 {
+        return false;
+    }
+    let mut depth = vec![0u16; bvh.nodes.len()];
+    depth[0] = 1;
+    for (i, n) in bvh.nodes.iter().enumerate() {
+        let inner = n.imask.count_ones();
+        for s in 0..8 {
+            let meta = n.child_meta[s] as usize;
+            if n.imask & (1 << s) == 0
+                && meta != 0
+                && n.primitive_base_idx as usize + (meta & 31) + (meta >> 5).count_ones() as usize > bvh.primitive_indices.len()
+            {
+                return false;
+            }
+        }
+        let base = n.child_base_idx as usize;
+        if inner == 0 {
+            continue;
+        }
+        if base <= i || base + inner as usize > bvh.nodes.len() {
+            return false;
+        }
+        for c in base..base + inner as usize {
+            depth[c] = depth[i] + 1;
+            if depth[c] as usize > STACK / 8 {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+/// A ray as every node test reads it.
+#[derive(Clone, Copy)]
+struct Pre {
+    o: [f32; 3],
+    /// 1 / direction, with components too small to divide by replaced by ±1e-18 (a direction
+    /// component that small is no direction at all at the scene's 1e18 bound).
+    rd: [f32; 3],
+    neg: [bool; 3],
+}
+
+impl Pre {
+    fn new(o: glam::Vec3, d: glam::Vec3) -> Pre {
+        let inv = |x: f32| 1.0 / if x.abs() < 1e-18 { 1e-18f32.copysign(x) } else { x };
+        let rd = [inv(d.x), inv(d.y), inv(d.z)];
+        Pre { o: o.to_array(), rd, neg: [rd[0] < 0.0, rd[1] < 0.0, rd[2] < 0.0] }
+    }
+}
+
+#[derive(Clone, Copy)]
+struct Entry {
+    r: u32,
+    t: f32,
+}
+
+/// A child plane per slot, widened from its quantised byte.
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn planes(q: &[u8; 8]) -> __m256 {
+    // SAFETY: an 8-byte load from an 8-byte array.
+    _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(unsafe { _mm_loadl_epi64(q.as_ptr() as *const __m128i) }))
+}
+
+/// Entry and exit distances of the ray through the slabs of axis `a` of every child.
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn slabs(n: &CwBvhNode, p: &Pre, a: usize, lo: &[u8; 8], hi: &[u8; 8]) -> (__m256, __m256) {
+    let scale = f32::from_bits((n.e[a] as u32) << 23) * p.rd[a];
+    let shift = (n.p[a] - p.o[a]) * p.rd[a];
+    let (near, far) = if p.neg[a] { (hi, lo) } else { (lo, hi) };
+    let (s, o) = (_mm256_set1_ps(scale), _mm256_set1_ps(shift));
+    (_mm256_fmadd_ps(planes(near), s, o), _mm256_fmadd_ps(planes(far), s, o))
+}
+
+/// The children of `n` the ray enters within (`tmin`, `tmax`): a mask of slots and each
+/// slot's entry distance.
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn children(n: &CwBvhNode, p: &Pre, tmin: f32, tmax: f32) -> (u32, __m256) {
+    let (nx, fx) = slabs(n, p, 0, &n.child_min_x, &n.child_max_x);
+    let (ny, fy) = slabs(n, p, 1, &n.child_min_y, &n.child_max_y);
+    let (nz, fz) = slabs(n, p, 2, &n.child_min_z, &n.child_max_z);
+    let near = _mm256_max_ps(_mm256_max_ps(nx, ny), _mm256_max_ps(nz, _mm256_set1_ps(tmin)));
+    let far = _mm256_min_ps(_mm256_min_ps(fx, fy), _mm256_min_ps(fz, _mm256_set1_ps(tmax)));
+    let hit = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(near, far)) as u32;
+    // SAFETY: an 8-byte load from an 8-byte array.
+    let meta = unsafe { _mm_loadl_epi64(n.child_meta.as_ptr() as *const __m128i) };
+    let empty = _mm_movemask_epi8(_mm_cmpeq_epi8(meta, _mm_setzero_si128())) as u32;
+    (hit & !empty & 0xff, near)
+}
+
+/// The stack reference of slot `s` of `n`: a node index, or a leaf's first triangle and count.
+#[inline(always)]
+fn child_ref(n: &CwBvhNode, s: usize) -> u32 {
+    let meta = n.child_meta[s] as u32;
+    if n.imask & (1 << s) != 0 {
+        let slot = (meta & 31) - 24;
+        n.child_base_idx + (n.imask as u32 & ((1u32 << slot) - 1)).count_ones()
+    } else {
+        LEAF | (n.primitive_base_idx + (meta & 31)) << 2 | (meta >> 5).count_ones()
+    }
+}
+
+/// Asks for what a stack reference reads (a node's two cache lines, or a leaf's first
+/// triangles) while the ray works on other entries: incoherent rays miss the caches at
+/// nearly every node of a large block, and children fetched together wait once.
+#[inline(always)]
+fn prefetch(bvh: &CwBvh, tris: &[Triangle], r: u32) {
+    let at: *const i8 = if r & LEAF == 0 {
+        bvh.nodes.as_ptr().wrapping_add(r as usize) as *const i8
+    } else {
+        tris.as_ptr().wrapping_add(((r & !LEAF) >> 2) as usize) as *const i8
+    };
+    // SAFETY: a prefetch is a hint; it reads nothing and faults on no address.
+    unsafe {
+        _mm_prefetch::<_MM_HINT_T0>(at);
+        _mm_prefetch::<_MM_HINT_T0>(at.wrapping_add(64));
+    }
+}
+
+/// obvhs's `Triangle::intersect`, operation for operation: `t`, or infinity for a miss.
+#[inline(always)]
+fn triangle(tr: &Triangle, o: glam::Vec3A, d: glam::Vec3A) -> f32 {
+    let e1 = tr.v0 - tr.v1;
+    let e2 = tr.v2 - tr.v0;
+    let n = e1.cross(e2);
+    let c = tr.v0 - o;
+    let r = d.cross(c);
+    let inv_det = 1.0 / n.dot(d);
+    let u = r.dot(e2) * inv_det;
+    let v = r.dot(e1) * inv_det;
+    let w = 1.0 - u - v;
+    if inv_det != 0.0 && (u.to_bits() | v.to_bits() | w.to_bits()) & 0x8000_0000 == 0 { n.dot(c) * inv_det } else { f32::INFINITY }
+}
+
+/// Rays a stream traces at once, a step of each in turn: while one waits for memory the
+/// others work, and what each reads next was asked for a round before.
+const LANES: usize = 8;
+
+/// A ray to trace: origin, direction, and the open interval of `t` it looks in.
+pub type Query = (glam::Vec3, glam::Vec3, f32, f32);
+
+/// One ray's closest-hit traversal between steps.
+#[derive(Clone, Copy)]
+struct Closest {
+    p: Pre,
+    o: glam::Vec3A,
+    d: glam::Vec3A,
+    tmin: f32,
+    best: f32,
+    found: u32,
+    cur: Entry,
+    top: usize,
+}
+
+impl Closest {
+    fn new((o, d, tmin, tmax): Query) -> Closest {
+        let p = Pre::new(o, d);
+        Closest { p, o: o.into(), d: d.into(), tmin, best: tmax, found: u32::MAX, cur: Entry { r: 0, t: tmin }, top: 0 }
+    }
+
+    fn hit(&self) -> Option<(f32, u32)> {
+        (self.found != u32::MAX).then_some((self.best, self.found))
+    }
+
+    /// Visits the current entry (a node's hit children go on the stack nearest on top; a
+    /// leaf's triangles shorten the ray), then takes the next entry that can still hold a
+    /// nearer hit and asks for its memory. True when nothing is left.
+    #[target_feature(enable = "avx2,fma")]
+    fn step(&mut self, stack: &mut [Entry; STACK], bvh: &CwBvh, tris: &[Triangle]) -> bool {
+        let cur = self.cur;
+        if cur.t <= self.best {
+            if cur.r & LEAF == 0 {
+                // SAFETY: node references come from `fits`-checked nodes.
+                let n = unsafe { bvh.nodes.get_unchecked(cur.r as usize) };
+                let (mut mask, near) = children(n, &self.p, self.tmin, self.best);
+                let mut t = [0f32; 8];
+                // SAFETY: eight floats into eight.
+                unsafe { _mm256_storeu_ps(t.as_mut_ptr(), near) };
+                if mask & (mask.wrapping_sub(1)) == 0 && mask != 0 {
+                    // One child: it is next, with no trip through the stack.
+                    let s = mask.trailing_zeros() as usize;
+                    self.cur = Entry { r: child_ref(n, s), t: t[s] };
+                    prefetch(bvh, tris, self.cur.r);
+                    return false;
+                }
+                let first = self.top;
+                while mask != 0 {
+                    let s = mask.trailing_zeros() as usize;
+                    mask &= mask - 1;
+                    // Insertion by distance, farthest lowest: the nearest ends on top.
+                    let e = Entry { r: child_ref(n, s), t: t[s] };
+                    let mut at = self.top;
+                    while at > first && stack[at - 1].t < e.t {
+                        stack[at] = stack[at - 1];
+                        at -= 1;
+                    }
+                    stack[at] = e;
+                    self.top += 1;
+                }
+            } else {
+                let (start, count) = (((cur.r & !LEAF) >> 2) as usize, (cur.r & 3) as usize);
+                for i in start..start + count {
+                    // SAFETY: leaf ranges lie inside the triangles (`fits`).
+                    let t = triangle(unsafe { tris.get_unchecked(i) }, self.o, self.d);
+                    if t > self.tmin && t < self.best {
+                        (self.best, self.found) = (t, i as u32);
+                    }
+                }
+            }
+        }
+        while self.top > 0 {
+            self.top -= 1;
+            let e = stack[self.top];
+            if e.t <= self.best {
+                self.cur = e;
+                prefetch(bvh, tris, e.r);
+                return false;
+            }
+        }
+        true
+    }
+}
+
+/// One ray's any-hit traversal between steps.
+#[derive(Clone, Copy)]
+struct Any {
+    p: Pre,
+    o: glam::Vec3A,
+    d: glam::Vec3A,
+    tmin: f32,
+    tmax: f32,
+    cur: u32,
+    top: usize,
+    blocked: bool,
+}
+
+impl Any {
+    fn new((o, d, tmin, tmax): Query) -> Any {
+        Any { p: Pre::new(o, d), o: o.into(), d: d.into(), tmin, tmax, cur: 0, top: 0, blocked: false }
+    }
+
+    /// Visits the current entry; true when the ray is blocked or nothing is left.
+    #[target_feature(enable = "avx2,fma")]
+    fn step(&mut self, stack: &mut [u32; STACK], bvh: &CwBvh, tris: &[Triangle]) -> bool {
+        let cur = self.cur;
+        if cur & LEAF == 0 {
+            // SAFETY: as in `Closest::step`.
+            let n = unsafe { bvh.nodes.get_unchecked(cur as usize) };
+            let (mut mask, _) = children(n, &self.p, self.tmin, self.tmax);
+            if mask & (mask.wrapping_sub(1)) == 0 && mask != 0 {
+                self.cur = child_ref(n, mask.trailing_zeros() as usize);
+                prefetch(bvh, tris, self.cur);
+                return false;
+            }
+            while mask != 0 {
+                let s = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                stack[self.top] = child_ref(n, s);
+                self.top += 1;
+            }
+        } else {
+            let (start, count) = (((cur & !LEAF) >> 2) as usize, (cur & 3) as usize);
+            for i in start..start + count {
+                // SAFETY: as in `Closest::step`.
+                let t = triangle(unsafe { tris.get_unchecked(i) }, self.o, self.d);
+                if t > self.tmin && t < self.tmax {
+                    self.blocked = true;
+                    return true;
+                }
+            }
+        }
+        if self.top == 0 {
+            return true;
+        }
+        self.top -= 1;
+        self.cur = stack[self.top];
+        prefetch(bvh, tris, self.cur);
+        false
+    }
+}
+
+/// The nearest triangle with `tmin < t < tmax`: its slot and `t`.
+///
+/// # Safety
+/// The CPU must have AVX2 and FMA ([`available`]) and `bvh` must pass [`fits`], its leaves
+/// indexing `tris`.
+#[target_feature(enable = "avx2,fma")]
+pub unsafe fn closest(bvh: &CwBvh, tris: &[Triangle], q: Query) -> Option<(f32, u32)> {
+    let mut stack = [Entry { r: 0, t: 0.0 }; STACK];
+    let mut ray = Closest::new(q);
+    while !ray.step(&mut stack, bvh, tris) {}
+    ray.hit()
+}
+
+/// Whether a triangle lies with `tmin < t < tmax`.
+///
+/// # Safety
+/// As for [`closest`].
+#[target_feature(enable = "avx2,fma")]
+pub unsafe fn occluded(bvh: &CwBvh, tris: &[Triangle], q: Query) -> bool {
+    let mut stack = [0u32; STACK];
+    let mut ray = Any::new(q);
+    while !ray.step(&mut stack, bvh, tris) {}
+    ray.blocked
+}
+
+/// [`closest`] for rays `0..n` (`query(i)`), [`LANES`] at a time; `answer(i, hit)` for each
+/// as it ends, in no particular order.
+///
+/// # Safety
+/// As for [`closest`].
+#[target_feature(enable = "avx2,fma")]
+pub unsafe fn closest_stream(
+    bvh: &CwBvh,
+    tris: &[Triangle],
+    n: usize,
+    query: impl Fn(usize) -> Query,
+    mut answer: impl FnMut(usize, Option<(f32, u32)>),
+) {
+    let mut stacks = [[Entry { r: 0, t: 0.0 }; STACK]; LANES];
+    let mut lanes: [Option<(usize, Closest)>; LANES] = [None; LANES];
+    let mut next = 0;
+    loop {
+        let mut live = false;
+        for (lane, stack) in lanes.iter_mut().zip(stacks.iter_mut()) {
+            if lane.is_none() && next < n {
+                *lane = Some((next, Closest::new(query(next))));
+                next += 1;
+            }
+            let Some((i, ray)) = lane else { continue };
+            live = true;
+            if ray.step(stack, bvh, tris) {
+                answer(*i, ray.hit());
+                *lane = None;
+            }
+        }
+        if !live {
+            return;
+        }
+    }
+}
+
+/// [`occluded`] for rays `0..n`, as [`closest_stream`] traces them.
+///
+/// # Safety
+/// As for [`closest`].
+#[target_feature(enable = "avx2,fma")]
+pub unsafe fn occluded_stream(bvh: &CwBvh, tris: &[Triangle], n: usize, query: impl Fn(usize) -> Query, mut answer: impl FnMut(usize, bool)) {
+    let mut stacks = [[0u32; STACK]; LANES];
+    let mut lanes: [Option<(usize, Any)>; LANES] = [None; LANES];
+    let mut next = 0;
+    loop {
+        let mut live = false;
+        for (lane, stack) in lanes.iter_mut().zip(stacks.iter_mut()) {
+            if lane.is_none() && next < n {
+                *lane = Some((next, Any::new(query(next))));
+                next += 1;
+            }
+            let Some((i, ray)) = lane else { continue };
+            live = true;
+            if ray.step(stack, bvh, tris) {
+                answer(*i, ray.blocked);
+                *lane = None;
+            }
+        }
+        if !live {
+            return;
+        }
+    }
+}
