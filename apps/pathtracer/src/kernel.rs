@@ -258,9 +258,11 @@ impl Block {
         })
     }
 
-    /// Whether [`Block::closest_many`] and [`Block::occluded_many`] trace rays interleaved,
-    /// so that a caller holding many rays gains by handing them over together.
-    pub fn interleaves(&self) -> bool {
+    /// Whether [`Block::closest_many`] and [`Block::occluded_many`] trace rays interleaved.
+    /// (Whole-path jobs still trace a ray at a time: handing the kernel a bounce of 1,024
+    /// paths at once cost 5% of CPU time on the dragon under a sky, whose camera and shadow
+    /// rays are coherent enough to hit the caches.)
+    fn interleaves(&self) -> bool {
         self.wide && self.fast_bytes() == 0 && self.heap_bytes() > INTERLEAVE_ABOVE
     }
 
@@ -270,7 +272,7 @@ impl Block {
     pub fn closest_many(&self, n: usize, query: impl Fn(usize) -> (Vec3, Vec3, f32, f32), out: &mut [Option<Hit>]) {
         assert!(out.len() >= n, "room for {n} answers");
         #[cfg(target_arch = "x86_64")]
-        if self.wide && self.fast_bytes() == 0 && self.heap_bytes() > INTERLEAVE_ABOVE {
+        if self.interleaves() {
             #[allow(unsafe_code)]
             // SAFETY: as in `closest`.
             unsafe {
@@ -288,7 +290,7 @@ impl Block {
     pub fn occluded_many(&self, n: usize, query: impl Fn(usize) -> (Vec3, Vec3, f32, f32), out: &mut [bool]) {
         assert!(out.len() >= n, "room for {n} answers");
         #[cfg(target_arch = "x86_64")]
-        if self.wide && self.fast_bytes() == 0 && self.heap_bytes() > INTERLEAVE_ABOVE {
+        if self.interleaves() {
             #[allow(unsafe_code)]
             // SAFETY: as in `closest`.
             unsafe {

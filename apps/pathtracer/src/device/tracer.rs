@@ -21,25 +21,6 @@ pub trait Tracer {
     fn occluded(&mut self, block: &SceneBlock, rays: &[BatchRay]) -> Result<Vec<bool>, String>;
 }
 
-/// The CPU kernel behind the batch interface (`Block::closest_many`), for blocks whose
-/// kernel traces a batch faster than one ray at a time (`Block::interleaves`).
-#[derive(Debug)]
-pub struct Host;
-
-impl Tracer for Host {
-    fn closest(&mut self, block: &SceneBlock, rays: &[BatchRay]) -> Result<Vec<Option<(f32, u32)>>, String> {
-        let mut out = vec![None; rays.len()];
-        block.kernel.closest_many(rays.len(), |i| rays[i], &mut out);
-        Ok(out.into_iter().map(|h| h.map(|h| (h.t, h.local))).collect())
-    }
-
-    fn occluded(&mut self, block: &SceneBlock, rays: &[BatchRay]) -> Result<Vec<bool>, String> {
-        let mut out = vec![false; rays.len()];
-        block.kernel.occluded_many(rays.len(), |i| rays[i], &mut out);
-        Ok(out)
-    }
-}
-
 /// Blocks already on a device, by (device, block index): a device keeps the blocks it has
 /// traced for the run. (Their memory is the device's, outside the runtime's accounting:
 /// right for scenes that fit it, which are the ones these devices trace today.)

@@ -16,10 +16,6 @@ impl Shared {
     /// TracePaths(block, tile): every sample of the tile, traced to its end in the block.
     pub fn paths(&self, ctx: &mut JobCtx) -> Result<(), String> {
         let block = ctx.input::<SceneBlock>(0);
-        if block.kernel.interleaves() {
-            // A block beyond the caches: the tile's rays go to the kernel a bounce at a time.
-            return self.paths_on(ctx, &mut crate::device::tracer::Host);
-        }
         let tile = ctx.input::<Tile>(1).clone();
         let req = &self.requests[tile.client as usize];
         let cam = self.camera(tile.client, tile.frame);
@@ -85,8 +81,7 @@ impl Shared {
         Ok(())
     }
 
-    /// TracePaths on a device that traces batches (a GPU, or the CPU kernel on a large
-    /// block): the tile's samples advance
+    /// TracePaths on a device that traces batches (a GPU): the tile's samples advance
     /// together, a bounce at a time, each bounce's rays and then its shadow rays traced as
     /// one batch, and shaded here with the numbers of (pixel, sample, depth). The same
     /// image as [`Shared::paths`] where the tracer finds the same hits, up to the order in
