@@ -201,9 +201,12 @@ impl Closest {
 
     /// Visits the current entry (a node's hit children go on the stack nearest on top; a
     /// leaf's triangles shorten the ray), then takes the next entry that can still hold a
-    /// nearer hit and asks for its memory. True when nothing is left.
+    /// nearer hit and asks for its memory. True when nothing is left. With `NEAR_LEAVES` a
+    /// node's leaf children are tested as the node is, before its inner children are
+    /// ordered: faster where the block is in the caches (one ray at a time), slower where
+    /// the leaves' triangles must be waited for instead of fetched a step ahead.
     #[target_feature(enable = "avx2,fma")]
-    fn step(&mut self, stack: &mut [Entry; STACK], bvh: &CwBvh, tris: &[Triangle]) -> bool {
+    fn step<const NEAR_LEAVES: bool>(&mut self, stack: &mut [Entry; STACK], bvh: &CwBvh, tris: &[Triangle]) -> bool {
         let cur = self.cur;
         if cur.t <= self.best {
             if cur.r & LEAF == 0 {
@@ -213,6 +216,31 @@ impl Closest {
                 let mut t = [0f32; 8];
                 // SAFETY: eight floats into eight.
                 unsafe { _mm256_storeu_ps(t.as_mut_ptr(), near) };
+                let mut leaves = if NEAR_LEAVES { mask & !(n.imask as u32) } else { 0 };
+                if leaves != 0 {
+                    while leaves != 0 {
+                        let s = leaves.trailing_zeros() as usize;
+                        leaves &= leaves - 1;
+                        let r = child_ref(n, s);
+                        let (start, count) = (((r & !LEAF) >> 2) as usize, (r & 3) as usize);
+                        for i in start..start + count {
+                            // SAFETY: leaf ranges lie inside the triangles (`fits`).
+                            let tt = triangle(unsafe { tris.get_unchecked(i) }, self.o, self.d);
+                            if tt > self.tmin && tt < self.best {
+                                (self.best, self.found) = (tt, i as u32);
+                            }
+                        }
+                    }
+                    mask &= n.imask as u32;
+                    let mut m = mask;
+                    while m != 0 {
+                        let s = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        if t[s] > self.best {
+                            mask &= !(1 << s);
+                        }
+                    }
+                }
                 if mask & (mask.wrapping_sub(1)) == 0 && mask != 0 {
                     // One child: it is next, with no trip through the stack.
                     let s = mask.trailing_zeros() as usize;
@@ -277,13 +305,32 @@ impl Any {
     }
 
     /// Visits the current entry; true when the ray is blocked or nothing is left.
+    /// `NEAR_LEAVES` as for [`Closest::step`].
     #[target_feature(enable = "avx2,fma")]
-    fn step(&mut self, stack: &mut [u32; STACK], bvh: &CwBvh, tris: &[Triangle]) -> bool {
+    fn step<const NEAR_LEAVES: bool>(&mut self, stack: &mut [u32; STACK], bvh: &CwBvh, tris: &[Triangle]) -> bool {
         let cur = self.cur;
         if cur & LEAF == 0 {
             // SAFETY: as in `Closest::step`.
             let n = unsafe { bvh.nodes.get_unchecked(cur as usize) };
             let (mut mask, _) = children(n, &self.p, self.tmin, self.tmax);
+            let mut leaves = if NEAR_LEAVES { mask & !(n.imask as u32) } else { 0 };
+            while leaves != 0 {
+                let s = leaves.trailing_zeros() as usize;
+                leaves &= leaves - 1;
+                let r = child_ref(n, s);
+                let (start, count) = (((r & !LEAF) >> 2) as usize, (r & 3) as usize);
+                for i in start..start + count {
+                    // SAFETY: as in `Closest::step`.
+                    let t = triangle(unsafe { tris.get_unchecked(i) }, self.o, self.d);
+                    if t > self.tmin && t < self.tmax {
+                        self.blocked = true;
+                        return true;
+                    }
+                }
+            }
+            if NEAR_LEAVES {
+                mask &= n.imask as u32;
+            }
             if mask & (mask.wrapping_sub(1)) == 0 && mask != 0 {
                 self.cur = child_ref(n, mask.trailing_zeros() as usize);
                 prefetch(bvh, tris, self.cur);
@@ -325,7 +372,7 @@ impl Any {
 pub unsafe fn closest(bvh: &CwBvh, tris: &[Triangle], q: Query) -> Option<(f32, u32)> {
     let mut stack = [Entry { r: 0, t: 0.0 }; STACK];
     let mut ray = Closest::new(q);
-    while !ray.step(&mut stack, bvh, tris) {}
+    while !ray.step::<true>(&mut stack, bvh, tris) {}
     ray.hit()
 }
 
@@ -337,7 +384,7 @@ pub unsafe fn closest(bvh: &CwBvh, tris: &[Triangle], q: Query) -> Option<(f32, 
 pub unsafe fn occluded(bvh: &CwBvh, tris: &[Triangle], q: Query) -> bool {
     let mut stack = [0u32; STACK];
     let mut ray = Any::new(q);
-    while !ray.step(&mut stack, bvh, tris) {}
+    while !ray.step::<true>(&mut stack, bvh, tris) {}
     ray.blocked
 }
 
@@ -366,7 +413,7 @@ pub unsafe fn closest_stream(
             }
             let Some((i, ray)) = lane else { continue };
             live = true;
-            if ray.step(stack, bvh, tris) {
+            if ray.step::<false>(stack, bvh, tris) {
                 answer(*i, ray.hit());
                 *lane = None;
             }
@@ -395,7 +442,7 @@ pub unsafe fn occluded_stream(bvh: &CwBvh, tris: &[Triangle], n: usize, query: i
             }
             let Some((i, ray)) = lane else { continue };
             live = true;
-            if ray.step(stack, bvh, tris) {
+            if ray.step::<false>(stack, bvh, tris) {
                 answer(*i, ray.blocked);
                 *lane = None;
             }
