@@ -72,14 +72,31 @@ struct Pre {
     /// 1 / direction, with components too small to divide by replaced by ±1e-18 (a direction
     /// component that small is no direction at all at the scene's 1e18 bound).
     rd: [f32; 3],
-    neg: [bool; 3],
+    /// Per axis, where in a node its children's near and far planes along the ray lie (byte
+    /// offsets of `child_min_*` or `child_max_*`): chosen once a ray, so node tests do not
+    /// branch on the ray's direction (interleaved rays would make such branches random).
+    near: [usize; 3],
+    far: [usize; 3],
 }
+
+/// Where a node's quantised planes start: `child_min_x`, `child_max_x`, … `child_max_z`,
+/// eight bytes each, in that order.
+const PLANES: usize = std::mem::offset_of!(CwBvhNode, child_min_x);
+const _: () = assert!(
+    std::mem::offset_of!(CwBvhNode, child_max_x) == PLANES + 8
+        && std::mem::offset_of!(CwBvhNode, child_min_y) == PLANES + 16
+        && std::mem::offset_of!(CwBvhNode, child_max_z) == PLANES + 40
+        && PLANES + 48 <= std::mem::size_of::<CwBvhNode>()
+);
 
 impl Pre {
     fn new(o: glam::Vec3, d: glam::Vec3) -> Pre {
         let inv = |x: f32| 1.0 / if x.abs() < 1e-18 { 1e-18f32.copysign(x) } else { x };
         let rd = [inv(d.x), inv(d.y), inv(d.z)];
-        Pre { o: o.to_array(), rd, neg: [rd[0] < 0.0, rd[1] < 0.0, rd[2] < 0.0] }
+        let neg = rd.map(|r| (r < 0.0) as usize);
+        let near = [0, 1, 2].map(|a| PLANES + 8 * (2 * a + neg[a]));
+        let far = [0, 1, 2].map(|a| PLANES + 8 * (2 * a + 1 - neg[a]));
+        Pre { o: o.to_array(), rd, near, far }
     }
 }
 
@@ -89,23 +106,25 @@ struct Entry {
     t: f32,
 }
 
-/// A child plane per slot, widened from its quantised byte.
+/// A child plane per slot, widened from the eight bytes at `at` in the node.
 #[target_feature(enable = "avx2,fma")]
 #[inline]
-fn planes(q: &[u8; 8]) -> __m256 {
-    // SAFETY: an 8-byte load from an 8-byte array.
-    _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(unsafe { _mm_loadl_epi64(q.as_ptr() as *const __m128i) }))
+fn planes(n: &CwBvhNode, at: usize) -> __m256 {
+    debug_assert!(at + 8 <= std::mem::size_of::<CwBvhNode>());
+    // SAFETY: `at` is one of `Pre`'s plane offsets, eight bytes inside the node (asserted
+    // with `PLANES` at compile time).
+    let q = unsafe { _mm_loadl_epi64((n as *const CwBvhNode as *const u8).add(at) as *const __m128i) };
+    _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(q))
 }
 
 /// Entry and exit distances of the ray through the slabs of axis `a` of every child.
 #[target_feature(enable = "avx2,fma")]
 #[inline]
-fn slabs(n: &CwBvhNode, p: &Pre, a: usize, lo: &[u8; 8], hi: &[u8; 8]) -> (__m256, __m256) {
+fn slabs(n: &CwBvhNode, p: &Pre, a: usize) -> (__m256, __m256) {
     let scale = f32::from_bits((n.e[a] as u32) << 23) * p.rd[a];
     let shift = (n.p[a] - p.o[a]) * p.rd[a];
-    let (near, far) = if p.neg[a] { (hi, lo) } else { (lo, hi) };
     let (s, o) = (_mm256_set1_ps(scale), _mm256_set1_ps(shift));
-    (_mm256_fmadd_ps(planes(near), s, o), _mm256_fmadd_ps(planes(far), s, o))
+    (_mm256_fmadd_ps(planes(n, p.near[a]), s, o), _mm256_fmadd_ps(planes(n, p.far[a]), s, o))
 }
 
 /// The children of `n` the ray enters within (`tmin`, `tmax`): a mask of slots and each
@@ -113,9 +132,9 @@ fn slabs(n: &CwBvhNode, p: &Pre, a: usize, lo: &[u8; 8], hi: &[u8; 8]) -> (__m25
 #[target_feature(enable = "avx2,fma")]
 #[inline]
 fn children(n: &CwBvhNode, p: &Pre, tmin: f32, tmax: f32) -> (u32, __m256) {
-    let (nx, fx) = slabs(n, p, 0, &n.child_min_x, &n.child_max_x);
-    let (ny, fy) = slabs(n, p, 1, &n.child_min_y, &n.child_max_y);
-    let (nz, fz) = slabs(n, p, 2, &n.child_min_z, &n.child_max_z);
+    let (nx, fx) = slabs(n, p, 0);
+    let (ny, fy) = slabs(n, p, 1);
+    let (nz, fz) = slabs(n, p, 2);
     let near = _mm256_max_ps(_mm256_max_ps(nx, ny), _mm256_max_ps(nz, _mm256_set1_ps(tmin)));
     let far = _mm256_min_ps(_mm256_min_ps(fx, fy), _mm256_min_ps(fz, _mm256_set1_ps(tmax)));
     let hit = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(near, far)) as u32;
