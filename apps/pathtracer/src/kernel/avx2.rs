@@ -267,18 +267,26 @@ impl Closest {
                     prefetch(bvh, tris, self.cur.r);
                     return false;
                 }
-                let first = self.top;
+                // Sorted by distance, farthest lowest so the nearest ends on top: as keys of
+                // the distance's bits over the reference (a non-negative float's bits order as
+                // it does), by compare-exchanges that select rather than branch.
+                let mut keys = [0u64; 8];
+                let mut k = 0;
                 while mask != 0 {
                     let s = mask.trailing_zeros() as usize;
                     mask &= mask - 1;
-                    // Insertion by distance, farthest lowest: the nearest ends on top.
-                    let e = Entry { r: child_ref(n, s), t: t[s] };
-                    let mut at = self.top;
-                    while at > first && stack[at - 1].t < e.t {
-                        stack[at] = stack[at - 1];
-                        at -= 1;
+                    keys[k] = (t[s].to_bits() as u64) << 32 | child_ref(n, s) as u64;
+                    k += 1;
+                }
+                for i in 0..k {
+                    for j in i + 1..k {
+                        let (a, b) = (keys[i], keys[j]);
+                        keys[i] = a.max(b);
+                        keys[j] = a.min(b);
                     }
-                    stack[at] = e;
+                }
+                for &key in &keys[..k] {
+                    stack[self.top] = Entry { r: key as u32, t: f32::from_bits((key >> 32) as u32) };
                     self.top += 1;
                 }
             } else {
