@@ -16,6 +16,11 @@ use obvhs::cwbvh::CwBvh;
 use obvhs::cwbvh::node::CwBvhNode;
 use obvhs::triangle::Triangle;
 use std::arch::x86_64::*;
+use std::mem::MaybeUninit;
+
+/// A ray's traversal stack: entries below its top were written, the rest never read (so
+/// it is not cleared a ray, which cost a 2 KiB memset per closest hit).
+type Stack<T> = [MaybeUninit<T>; STACK];
 
 /// Stack entries: a traversal pushes at most 7 net entries a level.
 const STACK: usize = 256;
@@ -225,7 +230,7 @@ impl Closest {
     /// ordered: faster where the block is in the caches (one ray at a time), slower where
     /// the leaves' triangles must be waited for instead of fetched a step ahead.
     #[target_feature(enable = "avx2,fma")]
-    fn step<const NEAR_LEAVES: bool>(&mut self, stack: &mut [Entry; STACK], bvh: &CwBvh, tris: &[Triangle]) -> bool {
+    fn step<const NEAR_LEAVES: bool>(&mut self, stack: &mut Stack<Entry>, bvh: &CwBvh, tris: &[Triangle]) -> bool {
         let cur = self.cur;
         if cur.t <= self.best {
             if cur.r & LEAF == 0 {
@@ -286,7 +291,7 @@ impl Closest {
                     }
                 }
                 for &key in &keys[..k] {
-                    stack[self.top] = Entry { r: key as u32, t: f32::from_bits((key >> 32) as u32) };
+                    stack[self.top] = MaybeUninit::new(Entry { r: key as u32, t: f32::from_bits((key >> 32) as u32) });
                     self.top += 1;
                 }
             } else {
@@ -302,7 +307,8 @@ impl Closest {
         }
         while self.top > 0 {
             self.top -= 1;
-            let e = stack[self.top];
+            // SAFETY: entries below the top were written.
+            let e = unsafe { stack[self.top].assume_init() };
             if e.t <= self.best {
                 self.cur = e;
                 prefetch(bvh, tris, e.r);
@@ -334,7 +340,7 @@ impl Any {
     /// Visits the current entry; true when the ray is blocked or nothing is left.
     /// `NEAR_LEAVES` as for [`Closest::step`].
     #[target_feature(enable = "avx2,fma")]
-    fn step<const NEAR_LEAVES: bool>(&mut self, stack: &mut [u32; STACK], bvh: &CwBvh, tris: &[Triangle]) -> bool {
+    fn step<const NEAR_LEAVES: bool>(&mut self, stack: &mut Stack<u32>, bvh: &CwBvh, tris: &[Triangle]) -> bool {
         let cur = self.cur;
         if cur & LEAF == 0 {
             // SAFETY: as in `Closest::step`.
@@ -366,7 +372,7 @@ impl Any {
             while mask != 0 {
                 let s = mask.trailing_zeros() as usize;
                 mask &= mask - 1;
-                stack[self.top] = child_ref(n, s);
+                stack[self.top] = MaybeUninit::new(child_ref(n, s));
                 self.top += 1;
             }
         } else {
@@ -384,7 +390,8 @@ impl Any {
             return true;
         }
         self.top -= 1;
-        self.cur = stack[self.top];
+        // SAFETY: entries below the top were written.
+        self.cur = unsafe { stack[self.top].assume_init() };
         prefetch(bvh, tris, self.cur);
         false
     }
@@ -397,7 +404,7 @@ impl Any {
 /// indexing `tris`.
 #[target_feature(enable = "avx2,fma")]
 pub unsafe fn closest(bvh: &CwBvh, tris: &[Triangle], q: Query) -> Option<(f32, u32)> {
-    let mut stack = [Entry { r: 0, t: 0.0 }; STACK];
+    let mut stack = [MaybeUninit::uninit(); STACK];
     let mut ray = Closest::new(q);
     while !ray.step::<true>(&mut stack, bvh, tris) {}
     ray.hit()
@@ -409,7 +416,7 @@ pub unsafe fn closest(bvh: &CwBvh, tris: &[Triangle], q: Query) -> Option<(f32, 
 /// As for [`closest`].
 #[target_feature(enable = "avx2,fma")]
 pub unsafe fn occluded(bvh: &CwBvh, tris: &[Triangle], q: Query) -> bool {
-    let mut stack = [0u32; STACK];
+    let mut stack = [MaybeUninit::uninit(); STACK];
     let mut ray = Any::new(q);
     while !ray.step::<true>(&mut stack, bvh, tris) {}
     ray.blocked
@@ -428,7 +435,7 @@ pub unsafe fn closest_stream(
     query: impl Fn(usize) -> Query,
     mut answer: impl FnMut(usize, Option<(f32, u32)>),
 ) {
-    let mut stacks = [[Entry { r: 0, t: 0.0 }; STACK]; LANES];
+    let mut stacks = [[MaybeUninit::uninit(); STACK]; LANES];
     let mut lanes: [Option<(usize, Closest)>; LANES] = [None; LANES];
     let mut next = 0;
     loop {
@@ -457,7 +464,7 @@ pub unsafe fn closest_stream(
 /// As for [`closest`].
 #[target_feature(enable = "avx2,fma")]
 pub unsafe fn occluded_stream(bvh: &CwBvh, tris: &[Triangle], n: usize, query: impl Fn(usize) -> Query, mut answer: impl FnMut(usize, bool)) {
-    let mut stacks = [[0u32; STACK]; LANES];
+    let mut stacks = [[MaybeUninit::uninit(); STACK]; LANES];
     let mut lanes: [Option<(usize, Any)>; LANES] = [None; LANES];
     let mut next = 0;
     loop {
