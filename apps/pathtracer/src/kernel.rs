@@ -92,6 +92,9 @@ pub struct Block {
     bvh: CwBvh,
     /// Traced by the AVX2 traversal (`avx2`): this CPU has it and the BVH fits its stack.
     wide: bool,
+    /// A block of a few dozen triangles, on a CPU with AVX2: all of them, tested whole.
+    #[cfg(target_arch = "x86_64")]
+    flat: Option<avx2::Flat>,
     pub lo: Vec3,
     pub hi: Vec3,
     /// The same triangles in Embree, when it was selected as the block was made.
@@ -122,10 +125,14 @@ impl Block {
         let wide = avx2::available() && tris.len() == bvh.primitive_indices.len() && avx2::fits(&bvh);
         #[cfg(not(target_arch = "x86_64"))]
         let wide = false;
+        #[cfg(target_arch = "x86_64")]
+        let flat = (avx2::available() && tris.len() <= avx2::FLAT_MAX).then(|| avx2::Flat::new(&tris));
         Block {
             tris,
             ids,
             wide,
+            #[cfg(target_arch = "x86_64")]
+            flat,
             bvh,
             lo,
             hi,
@@ -193,13 +200,19 @@ impl Block {
             + self.fast_bytes()
     }
 
-    /// What Embree keeps for the block, if it traces it.
+    /// What Embree keeps for the block, if it traces it, or the AVX2 kernel's copy of a small
+    /// block's triangles.
     fn fast_bytes(&self) -> u64 {
+        let mut bytes = 0;
+        #[cfg(target_arch = "x86_64")]
+        if let Some(f) = &self.flat {
+            bytes += f.heap_bytes();
+        }
         #[cfg(feature = "embree")]
         if let Some(s) = &self.fast {
-            return s.heap_bytes();
+            bytes += s.heap_bytes();
         }
-        0
+        bytes
     }
 
     pub fn is_empty(&self) -> bool {
@@ -211,6 +224,12 @@ impl Block {
         #[cfg(feature = "embree")]
         if let Some(s) = &self.fast {
             return s.closest(origin, dir, tmin, tmax).map(|(t, local)| Hit { t, local });
+        }
+        #[cfg(target_arch = "x86_64")]
+        if let Some(f) = &self.flat {
+            #[allow(unsafe_code)]
+            // SAFETY: `flat` is made only where the CPU has AVX2 and FMA.
+            return unsafe { f.closest((origin, dir, tmin, tmax)) }.map(|(t, local)| Hit { t, local });
         }
         #[cfg(target_arch = "x86_64")]
         if self.wide {
@@ -240,6 +259,12 @@ impl Block {
             return s.occluded(origin, dir, tmin, tmax);
         }
         #[cfg(target_arch = "x86_64")]
+        if let Some(f) = &self.flat {
+            #[allow(unsafe_code)]
+            // SAFETY: as in `closest`.
+            return unsafe { f.occluded((origin, dir, tmin, tmax)) };
+        }
+        #[cfg(target_arch = "x86_64")]
         if self.wide {
             #[allow(unsafe_code)]
             // SAFETY: as in `closest`.
@@ -263,7 +288,7 @@ impl Block {
     /// paths at once cost 5% of CPU time on the dragon under a sky, whose camera and shadow
     /// rays are coherent enough to hit the caches.)
     fn interleaves(&self) -> bool {
-        self.wide && self.fast_bytes() == 0 && self.heap_bytes() > INTERLEAVE_ABOVE
+        self.wide && self.tracer() == Tracer::Obvhs && self.heap_bytes() > INTERLEAVE_ABOVE
     }
 
     /// [`Block::closest`] of rays `0..n` (`query(i)` is ray `i`'s origin, direction, `tmin`
@@ -523,6 +548,42 @@ mod tests {
             occl += want as usize;
         }
         assert!(hits > 2_000 && occl > 2_000 && occl < queries.len() - 2_000, "too few hits to test: {hits} hits, {occl} blocked");
+    }
+
+    /// A block small enough to be tested whole finds the traversal's hits: the same triangle
+    /// at `t` within float error (fused multiply-adds), and the same occlusion, short of the
+    /// hit and past it.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn small_blocks_tested_whole_find_the_traversals_hits() {
+        if !avx2::available() {
+            assert!(std::env::var("CI").is_err(), "CI=true: this CPU has no AVX2 and FMA, so small blocks' kernel is untested");
+            eprintln!("skipped: this CPU has no AVX2 and FMA; small blocks are traversed");
+            return;
+        }
+        let mesh = bunny();
+        let parts = partition(&mesh, 96);
+        let (mut rays, mut hits, mut agree) = (0, 0, 0);
+        for part in parts.iter().filter(|p| p.triangles.len() <= avx2::FLAT_MAX).take(8) {
+            let block = Block::build(&mesh, part);
+            assert!(block.flat.is_some(), "a block of {} triangles is tested whole", block.len());
+            let sub = Mesh { triangles: part.triangles.iter().map(|&t| mesh.triangles[t as usize]).collect(), ..mesh.clone() };
+            for (o, d) in crate::bench_trace::rays(&sub, 2_000, false) {
+                rays += 1;
+                let (want, got) = (block.closest_portable(o, d, 1e-4, f32::INFINITY), block.closest(o, d, 1e-4, f32::INFINITY));
+                let same = match (want, got) {
+                    (None, None) => true,
+                    (Some(w), Some(g)) => w.local == g.local && (w.t - g.t).abs() <= 1e-5 * w.t.max(1.0),
+                    _ => false,
+                };
+                let far = block.occluded(o, d, 1e-4, f32::INFINITY) == block.occluded_portable(o, d, 1e-4, f32::INFINITY);
+                let short = want.is_none_or(|w| !block.occluded(o, d, 1e-4, w.t * 0.999));
+                hits += want.is_some() as usize;
+                agree += (same && far && short) as usize;
+            }
+        }
+        assert!(rays >= 8_000 && hits > 1_000, "too few rays or hits to test: {rays} rays, {hits} hits");
+        assert!(agree as f64 >= 0.999 * rays as f64, "{agree} of {rays} rays agree");
     }
 
     #[test]

@@ -486,3 +486,130 @@ pub unsafe fn occluded_stream(bvh: &CwBvh, tris: &[Triangle], n: usize, query: i
         }
     }
 }
+
+/// Blocks of at most this many triangles are tested whole ([`Flat`]) rather than traversed.
+/// `kairos bench trace` on clusters of random triangles, one thread, against the traversal:
+/// 1.2x closest hit at 16 triangles, 1.4x at 32, 1.18x at 64 (any hit 1.5-3x); on the
+/// Cornell box (32) 20% less CPU time for the whole render.
+pub const FLAT_MAX: usize = 64;
+
+/// Eight triangles, a lane each, as Möller–Trumbore reads them: a corner, the two edges from
+/// it and their cross product, one row per coordinate.
+#[derive(Clone, Copy)]
+#[repr(C, align(32))]
+struct Eight {
+    v0: [[f32; 8]; 3],
+    e1: [[f32; 8]; 3],
+    e2: [[f32; 8]; 3],
+    n: [[f32; 8]; 3],
+}
+
+/// A small block's triangles, eight to a group, every one tested for every ray: on a few
+/// dozen triangles that is fewer instructions than a traversal and takes no branch that a
+/// predictor could miss. Lanes past the last triangle hold a degenerate one, which no ray
+/// hits. The arithmetic is obvhs's up to fused multiply-adds, so `t` may differ from the
+/// traversal's in the last bits.
+#[derive(Clone)]
+pub struct Flat(Vec<Eight>);
+
+impl Flat {
+    pub fn new(tris: &[Triangle]) -> Flat {
+        let zero = Eight { v0: [[0.0; 8]; 3], e1: [[0.0; 8]; 3], e2: [[0.0; 8]; 3], n: [[0.0; 8]; 3] };
+        let mut groups = vec![zero; tris.len().div_ceil(8)];
+        for (i, t) in tris.iter().enumerate() {
+            let (g, l) = (&mut groups[i / 8], i % 8);
+            let (e1, e2) = (t.v0 - t.v1, t.v2 - t.v0);
+            let n = e1.cross(e2);
+            for a in 0..3 {
+                g.v0[a][l] = t.v0[a];
+                g.e1[a][l] = e1[a];
+                g.e2[a][l] = e2[a];
+                g.n[a][l] = n[a];
+            }
+        }
+        Flat(groups)
+    }
+
+    pub fn heap_bytes(&self) -> u64 {
+        (self.0.len() * std::mem::size_of::<Eight>()) as u64
+    }
+
+    /// The nearest triangle with `tmin < t < tmax`: its slot and `t`.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 and FMA ([`available`]).
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn closest(&self, (o, d, tmin, tmax): Query) -> Option<(f32, u32)> {
+        let (mut best, mut found) = (tmax, u32::MAX);
+        for (g, e) in self.0.iter().enumerate() {
+            let t = eight(e, o, d);
+            let mut m = _mm256_movemask_ps(_mm256_and_ps(
+                _mm256_cmp_ps::<_CMP_GT_OQ>(t, _mm256_set1_ps(tmin)),
+                _mm256_cmp_ps::<_CMP_LT_OQ>(t, _mm256_set1_ps(best)),
+            )) as u32;
+            if m != 0 {
+                let mut ts = [0f32; 8];
+                // SAFETY: eight floats into eight.
+                unsafe { _mm256_storeu_ps(ts.as_mut_ptr(), t) };
+                while m != 0 {
+                    let l = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    if ts[l] < best {
+                        (best, found) = (ts[l], (g * 8 + l) as u32);
+                    }
+                }
+            }
+        }
+        (found != u32::MAX).then_some((best, found))
+    }
+
+    /// Whether a triangle lies with `tmin < t < tmax`.
+    ///
+    /// # Safety
+    /// As for [`Flat::closest`].
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn occluded(&self, (o, d, tmin, tmax): Query) -> bool {
+        self.0.iter().any(|e| {
+            let t = eight(e, o, d);
+            _mm256_movemask_ps(_mm256_and_ps(
+                _mm256_cmp_ps::<_CMP_GT_OQ>(t, _mm256_set1_ps(tmin)),
+                _mm256_cmp_ps::<_CMP_LT_OQ>(t, _mm256_set1_ps(tmax)),
+            )) != 0
+        })
+    }
+}
+
+/// Möller–Trumbore, as [`triangle`] writes it, on eight triangles: each lane's `t`, or
+/// infinity (or NaN, which no comparison accepts) where the ray misses.
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn eight(e: &Eight, o: glam::Vec3, d: glam::Vec3) -> __m256 {
+    // SAFETY: rows of eight floats, 32-byte aligned with their group.
+    let row = |r: &[f32; 8]| unsafe { _mm256_load_ps(r.as_ptr()) };
+    let (dx, dy, dz) = (_mm256_set1_ps(d.x), _mm256_set1_ps(d.y), _mm256_set1_ps(d.z));
+    let c = [
+        _mm256_sub_ps(row(&e.v0[0]), _mm256_set1_ps(o.x)),
+        _mm256_sub_ps(row(&e.v0[1]), _mm256_set1_ps(o.y)),
+        _mm256_sub_ps(row(&e.v0[2]), _mm256_set1_ps(o.z)),
+    ];
+    // r = d × c
+    let r = [
+        _mm256_fmsub_ps(dy, c[2], _mm256_mul_ps(dz, c[1])),
+        _mm256_fmsub_ps(dz, c[0], _mm256_mul_ps(dx, c[2])),
+        _mm256_fmsub_ps(dx, c[1], _mm256_mul_ps(dy, c[0])),
+    ];
+    let dot =
+        |a: &[__m256; 3], b: &[[f32; 8]; 3]| _mm256_fmadd_ps(a[0], row(&b[0]), _mm256_fmadd_ps(a[1], row(&b[1]), _mm256_mul_ps(a[2], row(&b[2]))));
+    let det = _mm256_fmadd_ps(row(&e.n[0]), dx, _mm256_fmadd_ps(row(&e.n[1]), dy, _mm256_mul_ps(row(&e.n[2]), dz)));
+    let inv = _mm256_div_ps(_mm256_set1_ps(1.0), det);
+    let u = _mm256_mul_ps(dot(&r, &e.e2), inv);
+    let v = _mm256_mul_ps(dot(&r, &e.e1), inv);
+    let w = _mm256_sub_ps(_mm256_sub_ps(_mm256_set1_ps(1.0), u), v);
+    let t = _mm256_mul_ps(dot(&c, &e.n), inv);
+    // A hit where no barycentric has its sign bit set (-0 included) and the determinant is not
+    // 0 (its reciprocal not infinite).
+    let signs = _mm256_or_ps(_mm256_or_ps(u, v), w);
+    let finite = _mm256_cmp_ps::<_CMP_NEQ_UQ>(_mm256_andnot_ps(_mm256_set1_ps(-0.0), inv), _mm256_set1_ps(f32::INFINITY));
+    let inside = _mm256_andnot_ps(_mm256_castsi256_ps(_mm256_srai_epi32::<31>(_mm256_castps_si256(signs))), finite);
+    _mm256_blendv_ps(_mm256_set1_ps(f32::INFINITY), t, inside)
+}
