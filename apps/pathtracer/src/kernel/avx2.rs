@@ -422,6 +422,40 @@ pub unsafe fn occluded(bvh: &CwBvh, tris: &[Triangle], q: Query) -> bool {
     ray.blocked
 }
 
+/// Rays `0..n` (`query(i)`) through `begin` and `step`, [`LANES`] at a time, a step of each
+/// in turn; `end(i, ray)` for each as it ends, in no particular order.
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn interleaved<R: Copy, S: Copy>(
+    n: usize,
+    query: impl Fn(usize) -> Query,
+    begin: impl Fn(Query) -> R,
+    mut step: impl FnMut(&mut R, &mut Stack<S>) -> bool,
+    mut end: impl FnMut(usize, &R),
+) {
+    let mut stacks = [[MaybeUninit::uninit(); STACK]; LANES];
+    let mut lanes: [Option<(usize, R)>; LANES] = [None; LANES];
+    let mut next = 0;
+    loop {
+        let mut live = false;
+        for (lane, stack) in lanes.iter_mut().zip(stacks.iter_mut()) {
+            if lane.is_none() && next < n {
+                *lane = Some((next, begin(query(next))));
+                next += 1;
+            }
+            let Some((i, ray)) = lane else { continue };
+            live = true;
+            if step(ray, stack) {
+                end(*i, ray);
+                *lane = None;
+            }
+        }
+        if !live {
+            return;
+        }
+    }
+}
+
 /// [`closest`] for rays `0..n` (`query(i)`), [`LANES`] at a time; `answer(i, hit)` for each
 /// as it ends, in no particular order.
 ///
@@ -435,27 +469,7 @@ pub unsafe fn closest_stream(
     query: impl Fn(usize) -> Query,
     mut answer: impl FnMut(usize, Option<(f32, u32)>),
 ) {
-    let mut stacks = [[MaybeUninit::uninit(); STACK]; LANES];
-    let mut lanes: [Option<(usize, Closest)>; LANES] = [None; LANES];
-    let mut next = 0;
-    loop {
-        let mut live = false;
-        for (lane, stack) in lanes.iter_mut().zip(stacks.iter_mut()) {
-            if lane.is_none() && next < n {
-                *lane = Some((next, Closest::new(query(next))));
-                next += 1;
-            }
-            let Some((i, ray)) = lane else { continue };
-            live = true;
-            if ray.step::<false>(stack, bvh, tris) {
-                answer(*i, ray.hit());
-                *lane = None;
-            }
-        }
-        if !live {
-            return;
-        }
-    }
+    interleaved(n, query, Closest::new, |r: &mut Closest, s| r.step::<false>(s, bvh, tris), |i, r| answer(i, r.hit()));
 }
 
 /// [`occluded`] for rays `0..n`, as [`closest_stream`] traces them.
@@ -464,27 +478,7 @@ pub unsafe fn closest_stream(
 /// As for [`closest`].
 #[target_feature(enable = "avx2,fma")]
 pub unsafe fn occluded_stream(bvh: &CwBvh, tris: &[Triangle], n: usize, query: impl Fn(usize) -> Query, mut answer: impl FnMut(usize, bool)) {
-    let mut stacks = [[MaybeUninit::uninit(); STACK]; LANES];
-    let mut lanes: [Option<(usize, Any)>; LANES] = [None; LANES];
-    let mut next = 0;
-    loop {
-        let mut live = false;
-        for (lane, stack) in lanes.iter_mut().zip(stacks.iter_mut()) {
-            if lane.is_none() && next < n {
-                *lane = Some((next, Any::new(query(next))));
-                next += 1;
-            }
-            let Some((i, ray)) = lane else { continue };
-            live = true;
-            if ray.step::<false>(stack, bvh, tris) {
-                answer(*i, ray.blocked);
-                *lane = None;
-            }
-        }
-        if !live {
-            return;
-        }
-    }
+    interleaved(n, query, Any::new, |r: &mut Any, s| r.step::<false>(s, bvh, tris), |i, r| answer(i, r.blocked));
 }
 
 /// Blocks of at most this many triangles are tested whole ([`Flat`]) rather than traversed.
