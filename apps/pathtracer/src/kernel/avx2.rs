@@ -193,6 +193,35 @@ fn triangle(tr: &Triangle, o: glam::Vec3A, d: glam::Vec3A) -> f32 {
     if inv_det != 0.0 && (u.to_bits() | v.to_bits() | w.to_bits()) & 0x8000_0000 == 0 { n.dot(c) * inv_det } else { f32::INFINITY }
 }
 
+/// The triangles (slots) a leaf reference names.
+#[inline(always)]
+fn leaf_slots(r: u32) -> std::ops::Range<usize> {
+    let start = ((r & !LEAF) >> 2) as usize;
+    start..start + (r & 3) as usize
+}
+
+/// Lowers `best` to the nearest of a leaf's triangles beyond `tmin`, and `found` to its slot.
+#[inline(always)]
+fn nearest_in(tris: &[Triangle], r: u32, o: glam::Vec3A, d: glam::Vec3A, tmin: f32, best: &mut f32, found: &mut u32) {
+    for i in leaf_slots(r) {
+        // SAFETY: leaf ranges lie inside the triangles (`fits`).
+        let t = triangle(unsafe { tris.get_unchecked(i) }, o, d);
+        if t > tmin && t < *best {
+            (*best, *found) = (t, i as u32);
+        }
+    }
+}
+
+/// Whether one of a leaf's triangles lies with `tmin < t < tmax`.
+#[inline(always)]
+fn blocks(tris: &[Triangle], r: u32, o: glam::Vec3A, d: glam::Vec3A, tmin: f32, tmax: f32) -> bool {
+    leaf_slots(r).any(|i| {
+        // SAFETY: as in `nearest_in`.
+        let t = triangle(unsafe { tris.get_unchecked(i) }, o, d);
+        t > tmin && t < tmax
+    })
+}
+
 /// Rays a stream traces at once, a step of each in turn: while one waits for memory the
 /// others work, and what each reads next was asked for a round before.
 const LANES: usize = 8;
@@ -245,15 +274,7 @@ impl Closest {
                     while leaves != 0 {
                         let s = leaves.trailing_zeros() as usize;
                         leaves &= leaves - 1;
-                        let r = child_ref(n, s);
-                        let (start, count) = (((r & !LEAF) >> 2) as usize, (r & 3) as usize);
-                        for i in start..start + count {
-                            // SAFETY: leaf ranges lie inside the triangles (`fits`).
-                            let tt = triangle(unsafe { tris.get_unchecked(i) }, self.o, self.d);
-                            if tt > self.tmin && tt < self.best {
-                                (self.best, self.found) = (tt, i as u32);
-                            }
-                        }
+                        nearest_in(tris, child_ref(n, s), self.o, self.d, self.tmin, &mut self.best, &mut self.found);
                     }
                     mask &= n.imask as u32;
                     let mut m = mask;
@@ -295,14 +316,7 @@ impl Closest {
                     self.top += 1;
                 }
             } else {
-                let (start, count) = (((cur.r & !LEAF) >> 2) as usize, (cur.r & 3) as usize);
-                for i in start..start + count {
-                    // SAFETY: leaf ranges lie inside the triangles (`fits`).
-                    let t = triangle(unsafe { tris.get_unchecked(i) }, self.o, self.d);
-                    if t > self.tmin && t < self.best {
-                        (self.best, self.found) = (t, i as u32);
-                    }
-                }
+                nearest_in(tris, cur.r, self.o, self.d, self.tmin, &mut self.best, &mut self.found);
             }
         }
         while self.top > 0 {
@@ -350,15 +364,9 @@ impl Any {
             while leaves != 0 {
                 let s = leaves.trailing_zeros() as usize;
                 leaves &= leaves - 1;
-                let r = child_ref(n, s);
-                let (start, count) = (((r & !LEAF) >> 2) as usize, (r & 3) as usize);
-                for i in start..start + count {
-                    // SAFETY: as in `Closest::step`.
-                    let t = triangle(unsafe { tris.get_unchecked(i) }, self.o, self.d);
-                    if t > self.tmin && t < self.tmax {
-                        self.blocked = true;
-                        return true;
-                    }
+                if blocks(tris, child_ref(n, s), self.o, self.d, self.tmin, self.tmax) {
+                    self.blocked = true;
+                    return true;
                 }
             }
             if NEAR_LEAVES {
@@ -376,14 +384,9 @@ impl Any {
                 self.top += 1;
             }
         } else {
-            let (start, count) = (((cur & !LEAF) >> 2) as usize, (cur & 3) as usize);
-            for i in start..start + count {
-                // SAFETY: as in `Closest::step`.
-                let t = triangle(unsafe { tris.get_unchecked(i) }, self.o, self.d);
-                if t > self.tmin && t < self.tmax {
-                    self.blocked = true;
-                    return true;
-                }
+            if blocks(tris, cur, self.o, self.d, self.tmin, self.tmax) {
+                self.blocked = true;
+                return true;
             }
         }
         if self.top == 0 {
