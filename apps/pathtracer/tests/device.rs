@@ -5,12 +5,19 @@
 use kairos_pathtracer::bench_trace::run_device;
 use std::path::PathBuf;
 
+/// One GPU driver at a time in this test process: lavapipe and PoCL both run on the one
+/// libLLVM-15 here, and the two drivers used at once from two test threads corrupted the heap
+/// (glibc's `malloc_consolidate(): unaligned fastbin chunk detected`, three times in some 290 runs of
+/// `gpu_render` with other work on the machine, never in 50 runs of either backend alone).
+static ONE_DRIVER_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn dragon() -> kairos_pathtracer::mesh::Mesh {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data/meshes/dragon_vrip.ply.gz");
     kairos_pathtracer::mesh::load(&path).unwrap_or_else(|e| panic!("{e} (scripts/fetch-meshes.sh fetches it)")).0
 }
 
 fn agrees(backend: &str) {
+    let _one = ONE_DRIVER_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mesh = dragon();
     for coherent in [false, true] {
         let r = match run_device(&mesh, 100_000, coherent, backend) {

@@ -8,6 +8,12 @@ use kairos_pathtracer::scene::default_scene;
 use kairos_runtime::{ClockKind, ClusterSpec, Report, RunOptions};
 use std::path::PathBuf;
 
+/// One GPU driver at a time in this test process: lavapipe and PoCL both run on the one
+/// libLLVM-15 here, and the two drivers used at once from two test threads corrupted the heap
+/// (glibc's `malloc_consolidate(): unaligned fastbin chunk detected`, three times in some 290 runs of
+/// `gpu_render` with other work on the machine, never in 50 runs of either backend alone).
+static ONE_DRIVER_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn render_on(cluster: &str, blocks: usize) -> Result<(Image, Report), String> {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../specs/clusters").join(cluster);
     let spec = ClusterSpec::load(&p, &kairos_pathtracer::registry()).map_err(|e| e.to_string())?;
@@ -20,6 +26,7 @@ fn render_on(cluster: &str, blocks: usize) -> Result<(Image, Report), String> {
 
 /// With one block the device runs whole-path jobs; with four, intersect and shadow jobs.
 fn same_image_with(cluster: &str, device: &str, blocks: usize, format: &str) {
+    let _one = ONE_DRIVER_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let (reference, _) = render_on("single-core.toml", 1).unwrap();
     let (img, report) = match render_on(cluster, blocks) {
         Ok(x) => x,

@@ -46,6 +46,12 @@ mod tests {
     use super::*;
     use crate::bench_trace;
 
+    /// One GPU driver at a time in this test process: lavapipe and PoCL both run on the one
+    /// libLLVM-15 here, and the two drivers used at once from two test threads corrupted the heap
+    /// (glibc's `malloc_consolidate(): unaligned fastbin chunk detected`, three times in some 290 runs of
+    /// `gpu_render` with other work on the machine, never in 50 runs of either backend alone).
+    static ONE_DRIVER_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
     fn on_a_sphere() -> (Block, Vec<u32>, Vec<(Vec3, Vec3)>) {
         let mesh = layout::tests::sphere(60);
         let block = Block::build(&mesh, &crate::partition::partition(&mesh, 1).remove(0));
@@ -68,6 +74,7 @@ mod tests {
     #[cfg(feature = "wgpu")]
     #[test]
     fn the_wgsl_kernels_find_the_cpu_kernels_hits() {
+        let _one = ONE_DRIVER_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
         use kairos_backend_wgpu::{Gpu, WgpuCtx};
         let Some(gpu) = required(Gpu::open(wgpu_backends(), None)) else { return };
         let cx = WgpuCtx { gpu: std::sync::Arc::new(gpu) };
@@ -89,6 +96,7 @@ mod tests {
     #[cfg(feature = "opencl")]
     #[test]
     fn the_opencl_kernels_find_the_cpu_kernels_hits() {
+        let _one = ONE_DRIVER_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
         use kairos_backend_opencl::{Cl, ClCtx};
         let Some(cl) = required(Cl::open(None, None)) else { return };
         let mut cx = ClCtx::new(std::sync::Arc::new(cl));
