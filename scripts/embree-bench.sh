@@ -2,8 +2,9 @@
 # Embree against kairos's CPU kernel, one thread, the same mesh and the same rays, in one run:
 #   [REPEAT=3] scripts/embree-bench.sh MESH [--coherent] [--rays N]
 # Needs Debian's libembree-dev (installed here if missing). Builds kairos with its optional
-# Embree kernel (`--features embree`) and reports both of kairos's kernels beside Embree's C API. kairos traces
-# each thread's rays as its jobs trace a queue, 4096 at a time (`Block::closest_many`).
+# Embree kernel (`--features embree`) and reports both of kairos's kernels beside Embree's C API.
+# kairos traces each thread's rays as its jobs trace a queue, 4096 at a time
+# (`Block::closest_many`).
 # The three run in turn REPEAT times (the machine is noisy): each round's ratios against the
 # faster of Embree's two APIs (a ray a call, streams of 4096) are printed, and their medians.
 set -euo pipefail

@@ -32,35 +32,23 @@ pub fn available() -> bool {
     *YES.get_or_init(|| is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"))
 }
 
-/// Whether every path from the root fits the fixed stack: children must come after their
-/// parent (obvhs's layout, checked on read), leaves lie inside the primitives, the tree be
-/// at most `STACK / 8` deep and the block have fewer than 2^29 triangles.
+/// Whether the traversal may run on `bvh` with unchecked indices: every node passes the
+/// block reader's check (`check_node`: children after their parent and inside the nodes,
+/// leaves inside the primitives), the tree is at most `STACK / 8` deep, and the block has
+/// fewer than 2^29 triangles (a leaf's first triangle is kept in 29 bits of its reference).
 pub fn fits(bvh: &CwBvh) -> bool {
-    // A leaf's first triangle is kept in 29 bits of its stack reference.
-    if bvh.nodes.is_empty() || bvh.primitive_indices.len() >= 1 << 29 {
+    let (nodes, prims) = (bvh.nodes.len(), bvh.primitive_indices.len());
+    if nodes == 0 || prims >= 1 << 29 {
         return false;
     }
-    let mut depth = vec![0u16; bvh.nodes.len()];
+    let mut depth = vec![0u16; nodes];
     depth[0] = 1;
     for (i, n) in bvh.nodes.iter().enumerate() {
-        let inner = n.imask.count_ones();
-        for s in 0..8 {
-            let meta = n.child_meta[s] as usize;
-            if n.imask & (1 << s) == 0
-                && meta != 0
-                && n.primitive_base_idx as usize + (meta & 31) + (meta >> 5).count_ones() as usize > bvh.primitive_indices.len()
-            {
-                return false;
-            }
-        }
-        let base = n.child_base_idx as usize;
-        if inner == 0 {
-            continue;
-        }
-        if base <= i || base + inner as usize > bvh.nodes.len() {
+        if super::check_node(n, i, nodes, prims).is_err() {
             return false;
         }
-        for c in base..base + inner as usize {
+        let base = n.child_base_idx as usize;
+        for c in base..base + n.imask.count_ones() as usize {
             depth[c] = depth[i] + 1;
             if depth[c] as usize > STACK / 8 {
                 return false;
@@ -152,12 +140,11 @@ fn children(n: &CwBvhNode, p: &Pre, tmin: f32, tmax: f32) -> (u32, __m256) {
 /// The stack reference of slot `s` of `n`: a node index, or a leaf's first triangle and count.
 #[inline(always)]
 fn child_ref(n: &CwBvhNode, s: usize) -> u32 {
-    let meta = n.child_meta[s] as u32;
-    if n.imask & (1 << s) != 0 {
-        let slot = (meta & 31) - 24;
-        n.child_base_idx + (n.imask as u32 & ((1u32 << slot) - 1)).count_ones()
+    if n.is_leaf(s) {
+        let (start, count) = n.child_primitives(s);
+        LEAF | start << 2 | count
     } else {
-        LEAF | (n.primitive_base_idx + (meta & 31)) << 2 | (meta >> 5).count_ones()
+        n.child_node_index(s)
     }
 }
 
@@ -214,7 +201,7 @@ fn nearest_in(tris: &[Triangle], r: u32, o: glam::Vec3A, d: glam::Vec3A, tmin: f
 
 /// Whether one of a leaf's triangles lies with `tmin < t < tmax`.
 #[inline(always)]
-fn blocks(tris: &[Triangle], r: u32, o: glam::Vec3A, d: glam::Vec3A, tmin: f32, tmax: f32) -> bool {
+fn any_in(tris: &[Triangle], r: u32, o: glam::Vec3A, d: glam::Vec3A, tmin: f32, tmax: f32) -> bool {
     leaf_slots(r).any(|i| {
         // SAFETY: as in `nearest_in`.
         let t = triangle(unsafe { tris.get_unchecked(i) }, o, d);
@@ -276,15 +263,8 @@ impl Closest {
                         leaves &= leaves - 1;
                         nearest_in(tris, child_ref(n, s), self.o, self.d, self.tmin, &mut self.best, &mut self.found);
                     }
-                    mask &= n.imask as u32;
-                    let mut m = mask;
-                    while m != 0 {
-                        let s = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        if t[s] > self.best {
-                            mask &= !(1 << s);
-                        }
-                    }
+                    // Inner children only, and only those a nearer hit may still lie in.
+                    mask &= n.imask as u32 & _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(near, _mm256_set1_ps(self.best))) as u32;
                 }
                 if mask & (mask.wrapping_sub(1)) == 0 && mask != 0 {
                     // One child: it is next, with no trip through the stack.
@@ -360,16 +340,16 @@ impl Any {
             // SAFETY: as in `Closest::step`.
             let n = unsafe { bvh.nodes.get_unchecked(cur as usize) };
             let (mut mask, _) = children(n, &self.p, self.tmin, self.tmax);
-            let mut leaves = if NEAR_LEAVES { mask & !(n.imask as u32) } else { 0 };
-            while leaves != 0 {
-                let s = leaves.trailing_zeros() as usize;
-                leaves &= leaves - 1;
-                if blocks(tris, child_ref(n, s), self.o, self.d, self.tmin, self.tmax) {
-                    self.blocked = true;
-                    return true;
-                }
-            }
             if NEAR_LEAVES {
+                let mut leaves = mask & !(n.imask as u32);
+                while leaves != 0 {
+                    let s = leaves.trailing_zeros() as usize;
+                    leaves &= leaves - 1;
+                    if any_in(tris, child_ref(n, s), self.o, self.d, self.tmin, self.tmax) {
+                        self.blocked = true;
+                        return true;
+                    }
+                }
                 mask &= n.imask as u32;
             }
             if mask & (mask.wrapping_sub(1)) == 0 && mask != 0 {
@@ -384,7 +364,7 @@ impl Any {
                 self.top += 1;
             }
         } else {
-            if blocks(tris, cur, self.o, self.d, self.tmin, self.tmax) {
+            if any_in(tris, cur, self.o, self.d, self.tmin, self.tmax) {
                 self.blocked = true;
                 return true;
             }
@@ -540,10 +520,7 @@ impl Flat {
         let (mut best, mut found) = (tmax, u32::MAX);
         for (g, e) in self.0.iter().enumerate() {
             let t = eight(e, o, d);
-            let mut m = _mm256_movemask_ps(_mm256_and_ps(
-                _mm256_cmp_ps::<_CMP_GT_OQ>(t, _mm256_set1_ps(tmin)),
-                _mm256_cmp_ps::<_CMP_LT_OQ>(t, _mm256_set1_ps(best)),
-            )) as u32;
+            let mut m = within(t, tmin, best);
             if m != 0 {
                 let mut ts = [0f32; 8];
                 // SAFETY: eight floats into eight.
@@ -566,14 +543,15 @@ impl Flat {
     /// As for [`Flat::closest`].
     #[target_feature(enable = "avx2,fma")]
     pub unsafe fn occluded(&self, (o, d, tmin, tmax): Query) -> bool {
-        self.0.iter().any(|e| {
-            let t = eight(e, o, d);
-            _mm256_movemask_ps(_mm256_and_ps(
-                _mm256_cmp_ps::<_CMP_GT_OQ>(t, _mm256_set1_ps(tmin)),
-                _mm256_cmp_ps::<_CMP_LT_OQ>(t, _mm256_set1_ps(tmax)),
-            )) != 0
-        })
+        self.0.iter().any(|e| within(eight(e, o, d), tmin, tmax) != 0)
     }
+}
+
+/// The lanes of `t` with `lo < t < hi`, as a mask.
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn within(t: __m256, lo: f32, hi: f32) -> u32 {
+    _mm256_movemask_ps(_mm256_and_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(t, _mm256_set1_ps(lo)), _mm256_cmp_ps::<_CMP_LT_OQ>(t, _mm256_set1_ps(hi)))) as u32
 }
 
 /// Möller–Trumbore, as [`triangle`] writes it, on eight triangles: each lane's `t`, or
