@@ -357,11 +357,15 @@ impl Any {
                 prefetch(bvh, tris, self.cur);
                 return false;
             }
-            while mask != 0 {
-                let s = mask.trailing_zeros() as usize;
-                mask &= mask - 1;
-                stack[self.top] = MaybeUninit::new(child_ref(n, s));
-                self.top += 1;
+            // Leaves on top: the first hit ends the ray, and a leaf may hold it now where a
+            // node only leads to more nodes.
+            for mut part in [mask & n.imask as u32, mask & !(n.imask as u32)] {
+                while part != 0 {
+                    let s = part.trailing_zeros() as usize;
+                    part &= part - 1;
+                    stack[self.top] = MaybeUninit::new(child_ref(n, s));
+                    self.top += 1;
+                }
             }
         } else {
             if any_in(tris, cur, self.o, self.d, self.tmin, self.tmax) {
