@@ -44,11 +44,21 @@ pub struct Residency {
     doomed: HashMap<DataId, Copy>,
     used: Bytes,
     doomed_bytes: Bytes,
+    /// Bytes of evictable copies (kept by `insert` and `remove`; `get_mut` callers change
+    /// only `ready` and `release`).
+    cached: Bytes,
 }
 
 impl Residency {
     pub fn new(capacity: Bytes) -> Residency {
-        Residency { capacity, copies: HashMap::default(), doomed: HashMap::default(), used: Bytes::ZERO, doomed_bytes: Bytes::ZERO }
+        Residency {
+            capacity,
+            copies: HashMap::default(),
+            doomed: HashMap::default(),
+            used: Bytes::ZERO,
+            doomed_bytes: Bytes::ZERO,
+            cached: Bytes::ZERO,
+        }
     }
 
     pub fn get(&self, d: DataId) -> Option<&Copy> {
@@ -70,17 +80,26 @@ impl Residency {
 
     /// Adds a copy; the caller made room first. Through `Schedule`, which indexes copies.
     pub(crate) fn insert(&mut self, d: DataId, copy: Copy) {
-        let size = copy.size;
+        let (size, evictable) = (copy.size, copy.evictable);
         if let Some(old) = self.copies.insert(d, copy) {
             self.used -= old.size;
+            if old.evictable {
+                self.cached -= old.size;
+            }
         }
         self.used += size;
+        if evictable {
+            self.cached += size;
+        }
     }
 
     /// Removes a copy now (moved away, merged, retired). Returns it. Through `Schedule`.
     pub(crate) fn remove(&mut self, d: DataId) -> Option<Copy> {
         let c = self.copies.remove(&d)?;
         self.used -= c.size;
+        if c.evictable {
+            self.cached -= c.size;
+        }
         if c.pins > 0 {
             assert!(!self.doomed.contains_key(&d), "block {d:?} doomed twice in one memory");
             self.doomed_bytes += c.size;
@@ -127,8 +146,8 @@ impl Residency {
     /// Bytes that cannot be made room from by eviction: sole copies, reservations and
     /// copies on their way out.
     pub fn live(&self) -> Bytes {
-        let cached: Bytes = self.copies.values().filter(|c| c.evictable).map(|c| c.size).sum();
-        self.used() - cached
+        debug_assert_eq!(self.cached, self.copies.values().filter(|c| c.evictable).map(|c| c.size).sum::<Bytes>());
+        self.used() - self.cached
     }
 
     pub fn reserve(&mut self, b: Bytes) {

@@ -451,6 +451,43 @@ fn node_backlog(ctx: &PlanCtx<'_>, groups: &mut Groups, gi: usize) -> Vec<Second
     wait.iter().zip(weight).map(|(t, w)| ctx.now + Seconds(if w > 0.0 { t / w } else { 0.0 })).collect()
 }
 
+/// The nodes source group `gi` may start its work on (join the shortest queue): those with
+/// the least live data per unit of speed once its output is added, among the nodes with a
+/// place that admits it now. A node's live data in the memories its devices use (rays,
+/// hits, splats, what its planned work reserves) is the work it has started and not yet
+/// drained; its planned backlog, bounded by the horizon, does not show it. `None` where no
+/// node admits the job now, or where there is one node.
+fn source_nodes(ctx: &PlanCtx<'_>, groups: &mut Groups, gi: usize, places: &Places) -> Option<Vec<bool>> {
+    let nodes = ctx.dcg.nodes().len();
+    if nodes < 2 {
+        return None;
+    }
+    let (kind, rep, need) = (groups.list[gi].kind, groups.list[gi].members[0], groups.list[gi].need);
+    let mut speed = vec![0.0; nodes];
+    for o in ctx.dcg.dev_ids().filter(|&o| ctx.can_run(kind, o)) {
+        let c = ctx.dcg.compute(o);
+        let exec = groups.list[gi].exec.get_or(c.class.0 as usize, || ctx.exec_time(rep, c.class)).0;
+        speed[c.node] += 1.0 / exec.0.max(1e-12);
+    }
+    let mut live = vec![0.0; nodes];
+    let mut open = vec![false; nodes];
+    let mut counted = vec![false; ctx.dcg.memories().len()];
+    for (m, _, devs) in &places.list {
+        let node = ctx.dcg.memory(*m).node;
+        if !std::mem::replace(&mut counted[m.index()], true) {
+            live[node] += ctx.sched.residency[m.index()].live().as_f64();
+        }
+        open[node] |= ctx.can_run(kind, devs[0])
+            && need <= ctx.dcg.memory(*m).capacity
+            && anchors_allow(ctx, groups, gi, *m)
+            && ctx.admits_need(kind, need, *m);
+    }
+    let out = ctx.jobs.get(rep).output_estimate.as_f64();
+    let score = |n: usize| (live[n] + out) / speed[n];
+    let best = (0..nodes).filter(|&n| open[n] && speed[n] > 0.0).map(score).min_by(f64::total_cmp)?;
+    Some((0..nodes).map(|n| open[n] && speed[n] > 0.0 && score(n) <= best * (1.0 + 1e-9)).collect())
+}
+
 /// Whether every replicable input of job `j` missing from memory `m` fits beside what `m`
 /// holds or is getting: fetched, it stays for all the work to come.
 fn stays_once_fetched(ctx: &PlanCtx<'_>, j: JobId, m: MemId) -> bool {
@@ -519,7 +556,13 @@ impl Gmb {
         let source = ctx.kinds[kind.index()].source;
         let node_wait = if source { node_backlog(ctx, groups, gi) } else { Vec::new() };
         let waits = |p: usize| if source { node_wait[ctx.dcg.memory(places.list[p].0).node] } else { Seconds::ZERO };
-        let d_finish = if source {
+        // And it starts only on a node with the least started work for its speed.
+        let nodes = if source { source_nodes(ctx, groups, gi, places) } else { None };
+        let allowed = |node: usize| nodes.as_ref().is_none_or(|a| a[node]);
+        let d_allowed = allowed(ctx.dcg.compute(d).node);
+        let d_finish = if !d_allowed {
+            Seconds(f64::INFINITY)
+        } else if source {
             let class = ctx.dcg.compute(d).class;
             let exec = groups.list[gi].exec.get_or(class.0 as usize, || ctx.exec_time(rep, class)).0;
             d_finish.max(waits(places.of[d.index()]) + exec)
@@ -541,7 +584,12 @@ impl Gmb {
             let Some((free, o)) = devs.iter().filter(|&&o| o != d && open(o)).map(|&o| (ctx.device_free(o) + owed[o.index()], o)).min() else {
                 continue;
             };
-            if free.max(after) >= d_finish || !ctx.can_run(kind, o) || need > ctx.dcg.memory(*m).capacity || !anchors_allow(ctx, groups, gi, *m) {
+            if !allowed(ctx.dcg.memory(*m).node)
+                || free.max(after) >= d_finish
+                || !ctx.can_run(kind, o)
+                || need > ctx.dcg.memory(*m).capacity
+                || !anchors_allow(ctx, groups, gi, *m)
+            {
                 continue;
             }
             let held = !ctx.admits_need(kind, need, *m);
@@ -585,6 +633,9 @@ impl Gmb {
         // now: the job waits for a later round rather than taking a worse finish now
         // (the issue's "a device that cannot finish a job sooner than an already-busy one
         // stays idle"), and is owed that device's time.
+        if best.1 == d && !d_allowed {
+            return None;
+        }
         if best.1 == d || (ctx.device_free(best.1) < limit && !failed[best.1.index()] && !best.3) {
             return Some(best.1);
         }
