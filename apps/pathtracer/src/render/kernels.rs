@@ -138,8 +138,8 @@ pub struct Shared {
     pub frame_ids: Vec<DataId>,
     /// The film slot of each DCG node (`None`: a node without compute devices).
     pub node_slot: Vec<Option<usize>>,
-    /// Completion tokens received per client over all its films, and the number due.
-    pub closed: Vec<parking_lot::Mutex<u128>>,
+    /// Each client's frame in flight over all its films, and the completion tokens due.
+    pub tally: Vec<parking_lot::Mutex<Tally>>,
     pub tokens: Vec<u128>,
     pub request_class: DataClassId,
     pub stats: parking_lot::Mutex<StreamStats>,
@@ -147,6 +147,16 @@ pub struct Shared {
     pub devices: usize,
     /// Blocks on GPU devices, for their kernels.
     pub device_blocks: crate::device::tracer::DeviceBlocks,
+}
+
+/// A client's frame in flight, over all its films: the completion tokens received, the
+/// films (by slot) that received splats of it, and how many partials its compose waits for
+/// (films that took none of the frame's work are not flushed: their node sends nothing).
+#[derive(Debug)]
+pub struct Tally {
+    pub closed: u128,
+    pub touched: Vec<bool>,
+    pub due: u32,
 }
 
 impl std::fmt::Debug for Shared {
@@ -724,23 +734,36 @@ impl Shared {
             p.fetch_add(splats.finished, std::sync::atomic::Ordering::Relaxed);
         }
         let c = film.client as usize;
-        let received = {
-            let mut closed = self.closed[c].lock();
-            *closed += splats.closed;
-            *closed
+        let slot = self.node_slot.get(ctx.node).copied().flatten().expect("a film is on a node with compute devices");
+        let (received, flush) = {
+            let mut t = self.tally[c].lock();
+            t.closed += splats.closed;
+            t.touched[slot] = true;
+            // Every splat set carries completion tokens, so once all are in, every film that
+            // received some splat of the frame is marked: only those are flushed.
+            let flush: Vec<usize> = if t.closed == self.tokens[c] && splats.closed > 0 {
+                let films: Vec<usize> = (0..t.touched.len()).filter(|&f| t.touched[f]).collect();
+                t.due = films.len() as u32;
+                t.touched.fill(false);
+                films
+            } else {
+                Vec::new()
+            };
+            (t.closed, flush)
         };
         if received > self.tokens[c] {
             return Err(format!("client {c} received {received} completion tokens of {}", self.tokens[c]));
         }
-        let last = received == self.tokens[c] && splats.closed > 0;
         ctx.consume(1);
         let bytes = Bytes(film.sum.len() as u64 * 24);
         ctx.replace(0, Arc::new(film));
-        if last {
-            // Every splat of the frame is in some film: each film's sums go to compose.
-            for &f in &self.film_ids[c] {
-                ctx.spawn(SpawnReq { kind: self.kinds().flush, inputs: vec![DataRef::Existing(f)], after: vec![], output_estimate: bytes });
-            }
+        for f in flush {
+            ctx.spawn(SpawnReq {
+                kind: self.kinds().flush,
+                inputs: vec![DataRef::Existing(self.film_ids[c][f])],
+                after: vec![],
+                output_estimate: bytes,
+            });
         }
         Ok(())
     }
@@ -774,7 +797,7 @@ impl Shared {
         let mut frame = ctx.input::<Frame>(0).clone();
         frame.acc.append(ctx.input::<Partial>(1));
         ctx.consume(1);
-        if frame.acc.films < self.film_ids[frame.client as usize].len() as u32 {
+        if frame.acc.films < self.tally[frame.client as usize].lock().due {
             ctx.replace(0, Arc::new(frame));
             return Ok(());
         }
@@ -812,7 +835,7 @@ impl Shared {
         if !streaming {
             return Ok(());
         }
-        *self.closed[c as usize].lock() = 0;
+        self.tally[c as usize].lock().closed = 0;
         let info = DataInfo { name: format!("request{c}.{}", index + 1), class: self.request_class, size: REQUEST_BYTES, merge_key: 0, tag: None };
         let r = ctx.create(info, Arc::new(FrameRequest { client: c, frame: index + 1 }));
         ctx.spawn(SpawnReq { kind: self.kinds().image_request, inputs: vec![r], after: vec![], output_estimate: Bytes(64) });

@@ -381,7 +381,9 @@ pub fn render_requests(
         film_ids: film_ids.clone(),
         frame_ids: frame_ids.clone(),
         node_slot,
-        closed: (0..requests.len()).map(|_| parking_lot::Mutex::new(0)).collect(),
+        tally: (0..requests.len())
+            .map(|_| parking_lot::Mutex::new(kernels::Tally { closed: 0, touched: vec![false; film_homes.len()], due: 0 }))
+            .collect(),
         tokens,
         request_class,
         stats: Default::default(),
@@ -491,7 +493,7 @@ pub fn render_requests(
         let frame = film.first.clone().ok_or_else(|| {
             RunError::Internal(format!(
                 "client {c}'s frame was never composed: {} of {} completion tokens arrived",
-                *shared.closed[c].lock(),
+                shared.tally[c].lock().closed,
                 shared.tokens[c]
             ))
         })?;
