@@ -153,15 +153,21 @@ fn child_ref(n: &CwBvhNode, s: usize) -> u32 {
 /// nearly every node of a large block, and children fetched together wait once.
 #[inline(always)]
 fn prefetch(bvh: &CwBvh, tris: &[Triangle], r: u32) {
-    let at: *const i8 = if r & LEAF == 0 {
-        bvh.nodes.as_ptr().wrapping_add(r as usize) as *const i8
+    // The last byte it reads: a node's 80 bytes lie in the two lines from its start, a leaf's
+    // up to three triangles (144 bytes) may reach a third.
+    let (at, last): (*const i8, usize) = if r & LEAF == 0 {
+        (bvh.nodes.as_ptr().wrapping_add(r as usize) as *const i8, 64)
     } else {
-        tris.as_ptr().wrapping_add(((r & !LEAF) >> 2) as usize) as *const i8
+        let bytes = std::mem::size_of::<Triangle>() * (r & 3) as usize;
+        (tris.as_ptr().wrapping_add(((r & !LEAF) >> 2) as usize) as *const i8, bytes.max(65) - 1)
     };
     // SAFETY: a prefetch is a hint; it reads nothing and faults on no address.
     unsafe {
         _mm_prefetch::<_MM_HINT_T0>(at);
         _mm_prefetch::<_MM_HINT_T0>(at.wrapping_add(64));
+        if last > 127 {
+            _mm_prefetch::<_MM_HINT_T0>(at.wrapping_add(last));
+        }
     }
 }
 
