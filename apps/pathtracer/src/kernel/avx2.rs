@@ -216,8 +216,10 @@ fn any_in(tris: &[Triangle], r: u32, o: glam::Vec3A, d: glam::Vec3A, tmin: f32, 
 }
 
 /// Rays a stream traces at once, a step of each in turn: while one waits for memory the
-/// others work, and what each reads next was asked for a round before.
-const LANES: usize = 8;
+/// others work, and what each reads next was asked for a round before. On the full dragon
+/// (one thread, incoherent, builds in turn, medians of 12-16 rounds) 16 read 1.07x closest
+/// hit and 1.08x any hit against 8; 32 gave nothing more.
+const LANES: usize = 16;
 
 /// A ray to trace: origin, direction, and the open interval of `t` it looks in.
 pub type Query = (glam::Vec3, glam::Vec3, f32, f32);
