@@ -857,3 +857,58 @@ fn gmb_waits_for_a_busy_gpu_that_has_no_room_for_the_job_yet() {
     assert_eq!(on, None, "the job waits for the GPU");
     sched.validate(&dcg, &|_, _| true).unwrap();
 }
+
+/// Rent or buy (`GmbConfig::replicate`): node `b` holds the rays, node `a` the block and the
+/// fast device, so each round's job moves its 4 kB of rays to `a` (1.4 ms on the model's
+/// link). Once those moves have taken as long as moving the 30 kB block would (4 ms), a copy
+/// of the block is planned into `b`'s memory, and not before; without the rule, never.
+/// Returns the round (1-based) after which `b` has the block planned.
+fn rounds_until_replicated(replicate: bool) -> Option<usize> {
+    let mut b = DcgBuilder::default();
+    let (na, nb) = (b.node("a"), b.node("b"));
+    let ram_a = b.memory_at(na, "a.ram", "host", Bytes(1 << 30));
+    let ram_b = b.memory_at(nb, "b.ram", "host", Bytes(1 << 30));
+    b.channel(ram_a, ram_b, Seconds(1e-3), BytesPerSec(10e6));
+    b.channel(ram_b, ram_a, Seconds(1e-3), BytesPerSec(10e6));
+    b.compute("a.gpu", "cpu", "fast", ram_a);
+    b.compute("b.cpu", "cpu", "slow", ram_b);
+    let dcg = b.build();
+    let mut data = DataTable::default();
+    let blocks = data.add_class(DataClass { name: "block".into(), semantics: Semantics::Replicable, merge: None });
+    let rays = data.add_class(DataClass { name: "rays".into(), semantics: Semantics::Movable, merge: None });
+    let block = data.add(DataInfo { name: "block".into(), class: blocks, size: Bytes(30_000), merge_key: 0, tag: None });
+    let kinds = vec![JobKind {
+        source: false,
+        name: "trace".into(),
+        gathers: false,
+        kernels: Kernels::host(Arc::new(|_| Ok(()))),
+        cost: ExecParams::linear(Seconds(1e-3), vec![0.0, 0.0]),
+    }];
+    let mut model = TimingModel::new(&dcg, kinds.iter().map(|k| k.cost.clone()).collect());
+    model.set_exec(dcg.class_id("fast").unwrap(), KindId(0), ExecParams::linear(Seconds(1e-3), vec![0.0, 0.0]));
+    model.set_exec(dcg.class_id("slow").unwrap(), KindId(0), ExecParams::linear(Seconds(10.0), vec![0.0, 0.0]));
+    let mut sched = Schedule::new(&dcg);
+    sched.place_initial(ram_a, block, data.size(block), true, Seconds::ZERO).unwrap();
+    let mut jobs = kairos_runtime::job::JobTable::default();
+    let runnable = vec![vec![true; 2]];
+    let mut gmb = Gmb::new(GmbConfig { horizon: Seconds(100.0), batch: 0.0, replicate, ..GmbConfig::default() });
+    for round in 1..=5 {
+        let q = data.add(DataInfo { name: format!("rays{round}"), class: rays, size: Bytes(4_000), merge_key: 0, tag: None });
+        sched.place_initial(ram_b, q, data.size(q), false, Seconds::ZERO).unwrap();
+        let j = jobs.submit(JobSpec { kind: KindId(0), inputs: vec![block, q], ..Default::default() }, None, false, Seconds::ZERO);
+        let mut ctx = PlanCtx::new(Seconds::ZERO, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
+        gmb.plan(&mut ctx).unwrap();
+        let e = sched.execs.iter().find(|e| e.jobs[0] == j).expect("the job was planned");
+        assert_eq!(dcg.compute(e.device).name, "a.gpu", "round {round}: the rays go to the block");
+        if sched.ready_in(block, ram_b).is_some() {
+            return Some(round);
+        }
+    }
+    None
+}
+
+#[test]
+fn a_block_whose_work_has_moved_its_size_is_copied_to_that_work() {
+    assert_eq!(rounds_until_replicated(true), Some(3), "three moves of 1.4 ms pay for the block's 4 ms");
+    assert_eq!(rounds_until_replicated(false), None, "without the rule the block stays where it is");
+}

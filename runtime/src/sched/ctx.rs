@@ -422,6 +422,37 @@ impl<'a> PlanCtx<'a> {
         (t, if t.0 > 0.0 { p.setup.0 / t.0 } else { 1.0 })
     }
 
+    /// Plans a copy of replicable block `x` into memory `m` that no job waits for yet (a
+    /// replica bought ahead of its work), routed by `policy`. Only where every memory the
+    /// route enters has room for it beside what it holds, so that nothing is evicted for it.
+    /// Returns its arrival; `None` where it is there or on its way already, or no such route
+    /// exists.
+    pub fn replicate(&mut self, x: DataId, m: MemId, policy: RoutePolicy) -> Option<Seconds> {
+        debug_assert_eq!(self.data.semantics(x), crate::data::Semantics::Replicable);
+        let size = self.data.size(x);
+        let roomy = |s: &Schedule, at: MemId| {
+            let r = &s.residency[at.index()];
+            r.contains(x) || r.used() + size <= r.capacity
+        };
+        if self.sched.ready_in(x, m).is_some() || !roomy(self.sched, m) {
+            return None;
+        }
+        let route = self.route_cached(x, m, policy)?;
+        if route.hops.iter().any(|h| !roomy(self.sched, self.dcg.channel(h.chan).to)) {
+            return None;
+        }
+        let (_, arrival) = self.sched.commit_route(self.dcg, self.data, x, &route, self.now);
+        let chans: Vec<ChanId> = route.hops.iter().map(|h| h.chan).collect();
+        let links: Vec<LinkId> = chans.iter().flat_map(|c| self.dcg.channel(*c).links.iter().copied()).collect();
+        let mut mems: Vec<MemId> = chans.iter().map(|c| self.dcg.channel(*c).to).collect();
+        mems.push(route.source);
+        self.invalidate(&chans, &links, &mems, &[x]);
+        self.changed.chans.extend(chans);
+        self.changed.links.extend(links);
+        self.changed.blocks.push(x);
+        Some(arrival)
+    }
+
     /// Places job `j` on device `d`: T-jobs for every missing input (routed by `policy`),
     /// then the E-job. Returns the E-job's index in the schedule.
     pub fn place(&mut self, j: JobId, d: DevId, policy: RoutePolicy) -> Result<u32, PlaceError> {

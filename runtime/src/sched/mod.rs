@@ -118,6 +118,7 @@ pub fn builtins() -> Vec<(&'static str, &'static str, SchedulerFactory)> {
                 finish_guard: false,
                 plan_ahead: false,
                 merge_planned: false,
+                replicate: false,
                 ..GmbConfig::default()
             }))
         }),

@@ -40,6 +40,11 @@ pub struct GmbConfig {
     /// ([`Scheduler::runs_new_work_apart`]). Off (`gmb-paper`): only while the job's block
     /// is fetched, and always into a queued job.
     pub merge_planned: bool,
+    /// Rent or buy: once the work for a replicable block has moved, away from the memory
+    /// its other inputs were in, as many bytes as the block has, a copy of the block is
+    /// planned into that memory, where it fits beside what the memory holds (on by default,
+    /// README.md "Variants"). Off (`gmb-paper`): a block moves only for a job planned there.
+    pub replicate: bool,
 }
 
 impl Default for GmbConfig {
@@ -52,6 +57,7 @@ impl Default for GmbConfig {
             finish_guard: true,
             plan_ahead: false,
             merge_planned: true,
+            replicate: true,
         }
     }
 }
@@ -106,11 +112,53 @@ pub struct Gmb {
     places: Option<Places>,
     /// The last round's groups, kept for their allocations only.
     groups: Groups,
+    /// Per (replicable block, memory without it): the time, by the model's transfer bounds,
+    /// that moving work for the block away from that memory to where the block is has taken
+    /// ([`GmbConfig::replicate`]).
+    rent: HashMap<(DataId, MemId), Seconds>,
 }
 
 impl Gmb {
     pub fn new(cfg: GmbConfig) -> Gmb {
-        Gmb { cfg, bounds: None, places: None, groups: Groups::new() }
+        Gmb { cfg, bounds: None, places: None, groups: Groups::new(), rent: HashMap::default() }
+    }
+
+    /// What placing job `j` in memory `m` would rent: where its other inputs are all in one
+    /// memory, its home, and `m` is on another node, the time moving them there takes at
+    /// least, and the home.
+    fn rent_of(ctx: &PlanCtx<'_>, bounds: &Bounds, j: JobId, m: MemId) -> Option<(MemId, Seconds)> {
+        let mut home = None;
+        let mut moved = crate::units::Bytes::ZERO;
+        for &x in &ctx.jobs.get(j).inputs {
+            if ctx.data.semantics(x) == Semantics::Replicable {
+                continue;
+            }
+            let &(at, _) = ctx.sched.sources(x).first()?;
+            if home.is_some_and(|h| h != at) {
+                return None;
+            }
+            home = Some(at);
+            moved += ctx.data.size(x);
+        }
+        home.filter(|&h| ctx.dcg.memory(h).node != ctx.dcg.memory(m).node).map(|h| (h, bounds.time(h, m, moved)))
+    }
+
+    /// Charges the move of job `j`'s work away from its home `h` to each replicable input
+    /// of `j` that `h` lacks; those whose rent reaches the time their own move into `h`
+    /// would take go to `due`.
+    fn pay_rent(&mut self, ctx: &PlanCtx<'_>, bounds: &Bounds, j: JobId, (h, paid): (MemId, Seconds), due: &mut Vec<(DataId, MemId)>) {
+        for &x in &ctx.jobs.get(j).inputs {
+            if ctx.data.semantics(x) != Semantics::Replicable || ctx.sched.ready_in(x, h).is_some() {
+                continue;
+            }
+            let price = bounds.arrival(ctx, x, h) - ctx.now;
+            let rent = self.rent.entry((x, h)).or_default();
+            let before = *rent;
+            *rent += paid;
+            if before < price && *rent >= price {
+                due.push((x, h));
+            }
+        }
     }
 }
 
@@ -407,6 +455,12 @@ impl Bounds {
             }
         }
         Bounds { n, latency: lat, inv_bw: inv }
+    }
+
+    /// No route moves `size` bytes from `a` to `b` in less.
+    fn time(&self, a: MemId, b: MemId, size: crate::units::Bytes) -> Seconds {
+        let k = a.index() * self.n + b.index();
+        Seconds(self.latency[k] + size.as_f64() * self.inv_bw[k])
     }
 
     /// No route brings block `x` into `m` before this.
@@ -965,6 +1019,8 @@ impl Gmb {
         let mut deferred: Vec<(DevId, usize, JobId, Seconds)> = Vec::new();
         let mut small: Vec<Small> = Vec::new();
         let mut queues: Vec<PlaceQueue> = (0..places.list.len()).map(|_| PlaceQueue::default()).collect();
+        // Blocks whose rent reached their size this round (see `GmbConfig::replicate`).
+        let mut due: Vec<(DataId, MemId)> = Vec::new();
         while let Some(d) = (0..ndev)
             .map(|i| DevId(i as u32))
             .filter(|&d| !exhausted[d.index()])
@@ -1026,8 +1082,13 @@ impl Gmb {
                 d
             };
             let j = groups.list[gi].members[0];
+            let rent = if self.cfg.replicate { Self::rent_of(ctx, bounds, j, ctx.dcg.compute(target).memory) } else { None };
             match ctx.place(j, target, self.cfg.route) {
-                Ok(_) => {}
+                Ok(_) => {
+                    if let Some(r) = rent {
+                        self.pay_rent(ctx, bounds, j, r, &mut due);
+                    }
+                }
                 Err(PlaceError::Unreachable { .. }) => {
                     // Room or path vanished since the estimate: try this device again later.
                     exhausted[target.index()] = true;
@@ -1096,6 +1157,12 @@ impl Gmb {
                     Err(e) => return Err(e),
                 }
             }
+        }
+        // Blocks bought where their work has paid their size in moves: each copy is planned
+        // once (a failed one, for room, is not tried again until its rent is paid again).
+        for (x, h) in due {
+            ctx.replicate(x, h, self.cfg.route);
+            self.rent.remove(&(x, h));
         }
         self.groups = groups;
         Ok(())
