@@ -908,7 +908,7 @@ fn rounds_until_replicated(replicate: bool) -> Option<usize> {
 }
 
 #[test]
-fn a_block_whose_work_has_moved_its_size_is_copied_to_that_work() {
+fn a_block_whose_work_has_paid_its_move_is_copied_to_that_work() {
     assert_eq!(rounds_until_replicated(true), Some(3), "three moves of 1.4 ms pay for the block's 4 ms");
     assert_eq!(rounds_until_replicated(false), None, "without the rule the block stays where it is");
 }

@@ -39,6 +39,9 @@ impl Chart {
         if self.x_ticks.is_some() {
             return self.bars();
         }
+        if let Some(scaled) = self.in_thousands() {
+            return scaled.svg();
+        }
         let pts = || self.series.iter().flat_map(|s| s.points.iter().copied());
         let fx = |x: f64| if self.log_x { x.max(1e-12).log10() } else { x };
         let fy = |y: f64| if self.log_y { y.max(1e-12).log10() } else { y };
@@ -65,7 +68,7 @@ impl Chart {
             let e = |e: &dyn std::fmt::Display| e.to_string();
             root.fill(&WHITE).map_err(|x| e(&x))?;
             let mut c = ChartBuilder::on(&root)
-                .caption(&self.title, ("sans-serif", if self.title.len() > 70 { 14 } else { 20 }))
+                .caption(&self.title, ("sans-serif", caption_size(&self.title, 720)))
                 .margin(14)
                 .x_label_area_size(40)
                 .y_label_area_size(70)
@@ -109,6 +112,24 @@ impl Chart {
 }
 
 impl Chart {
+    /// A linear axis whose values reach 10⁶ or more is read in a power of 10³ named in its
+    /// label (`rays/s (×10⁶)`, ticks `20`, `40`), so that ticks stay plain numbers.
+    fn in_thousands(&self) -> Option<Chart> {
+        let top = self.series.iter().flat_map(|s| s.points.iter()).fold(0.0f64, |a, p| a.max(p.1.abs()));
+        if self.log_y || !(top >= 1e6 && top.is_finite()) {
+            return None;
+        }
+        let k = (top.log10() / 3.0).floor() as i32 * 3;
+        let scale = 10f64.powi(k);
+        let sup: String = k.to_string().chars().map(|c| "⁰¹²³⁴⁵⁶⁷⁸⁹".chars().nth(c.to_digit(10).unwrap_or(0) as usize).unwrap_or(c)).collect();
+        let mut c = self.clone();
+        c.y_label = format!("{} (×10{sup})", self.y_label);
+        for s in &mut c.series {
+            s.points.iter_mut().for_each(|p| p.1 /= scale);
+        }
+        Some(c)
+    }
+
     /// Grouped bars: one group per named condition, one bar per series. On a log axis a
     /// value of zero or less has no bar (it has no place there); the axis spans the rest.
     fn bars(&self) -> Result<String, String> {
@@ -133,7 +154,7 @@ impl Chart {
             root.fill(&WHITE).map_err(|x| e(&x))?;
             let (plot, legend) = root.split_horizontally(width - 200);
             let mut c = ChartBuilder::on(&plot)
-                .caption(&self.title, ("sans-serif", if self.title.len() > 70 { 14 } else { 20 }))
+                .caption(&self.title, ("sans-serif", caption_size(&self.title, width - 200)))
                 .margin(14)
                 .x_label_area_size(50)
                 .y_label_area_size(70)
@@ -175,6 +196,13 @@ impl Chart {
         }
         Ok(out)
     }
+}
+
+/// A title's font size that fits it on a chart `width` pixels wide (a sans-serif letter is
+/// about 0.55 of its size wide), 20 at most.
+fn caption_size(title: &str, width: u32) -> u32 {
+    let room = (width as f64 - 20.0) / 0.55;
+    ((room / title.chars().count().max(1) as f64) as u32).clamp(9, 20)
 }
 
 /// A tick label: three significant digits as a plain number (`2.51`, `0.0063`, `12400`),
@@ -256,6 +284,22 @@ mod tests {
         let whole = line([0.0, 1.0, 2.0]).svg().unwrap();
         assert!(whole.contains("\n1\n") && !whole.contains("\n0.5\n"), "{whole}");
         assert!(line([0.0, 0.5, 2.0]).svg().unwrap().contains("\n0.5\n"), "a fractional sweep keeps its ticks");
+    }
+
+    #[test]
+    fn large_values_are_read_in_a_power_of_a_thousand() {
+        let chart = Chart {
+            x_ticks: None,
+            log_y: false,
+            y_label: "rays/s".into(),
+            series: vec![Series { name: "m".into(), points: vec![(1.0, 2.0e7), (2.0, 9.0e7)] }],
+            ..conditions(0.1)
+        };
+        let svg = chart.svg().unwrap();
+        assert!(svg.contains("rays/s (×10⁶)"), "{svg}");
+        assert!(svg.contains("\n80\n") || svg.contains(">80<"), "ticks in millions: {svg}");
+        let exponent = |l: &str| l.trim().split_once('e').is_some_and(|(m, x)| m.parse::<f64>().is_ok() && x.parse::<i32>().is_ok());
+        assert!(!svg.lines().any(exponent), "no tick label has an exponent");
     }
 
     #[test]
