@@ -859,11 +859,12 @@ fn gmb_waits_for_a_busy_gpu_that_has_no_room_for_the_job_yet() {
 }
 
 /// Rent or buy (`GmbConfig::replicate`): node `b` holds the rays, node `a` the block and the
-/// fast device, so each round's job moves its 4 kB of rays to `a` (1.4 ms on the model's
-/// link). Once those moves have taken as long as moving the 30 kB block would (4 ms), a copy
-/// of the block is planned into `b`'s memory, and not before; without the rule, never.
-/// Returns the round (1-based) after which `b` has the block planned.
-fn rounds_until_replicated(replicate: bool) -> Option<usize> {
+/// fast device, so each round's job moves its 4 kB of rays to `a` (1.4 ms on an idle link).
+/// Once those moves have taken as long as moving the 30 kB block would (4 ms), a copy of the
+/// block is planned into `b`'s memory, and not before; without the rule, never. Rounds come
+/// `gap` seconds apart: with no gap each round's rays queue behind the last ones on the link
+/// and pay for that wait too. Returns the round (1-based) after which `b` has the block.
+fn rounds_until_replicated(replicate: bool, gap: f64) -> Option<usize> {
     let mut b = DcgBuilder::default();
     let (na, nb) = (b.node("a"), b.node("b"));
     let ram_a = b.memory_at(na, "a.ram", "host", Bytes(1 << 30));
@@ -896,7 +897,8 @@ fn rounds_until_replicated(replicate: bool) -> Option<usize> {
         let q = data.add(DataInfo { name: format!("rays{round}"), class: rays, size: Bytes(4_000), merge_key: 0, tag: None });
         sched.place_initial(ram_b, q, data.size(q), false, Seconds::ZERO).unwrap();
         let j = jobs.submit(JobSpec { kind: KindId(0), inputs: vec![block, q], ..Default::default() }, None, false, Seconds::ZERO);
-        let mut ctx = PlanCtx::new(Seconds::ZERO, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
+        let now = Seconds(gap * round as f64);
+        let mut ctx = PlanCtx::new(now, &dcg, &model, &kinds, &data, &mut jobs, &mut sched, &runnable);
         gmb.plan(&mut ctx).unwrap();
         let e = sched.execs.iter().find(|e| e.jobs[0] == j).expect("the job was planned");
         assert_eq!(dcg.compute(e.device).name, "a.gpu", "round {round}: the rays go to the block");
@@ -909,6 +911,7 @@ fn rounds_until_replicated(replicate: bool) -> Option<usize> {
 
 #[test]
 fn a_block_whose_work_has_paid_its_move_is_copied_to_that_work() {
-    assert_eq!(rounds_until_replicated(true), Some(3), "three moves of 1.4 ms pay for the block's 4 ms");
-    assert_eq!(rounds_until_replicated(false), None, "without the rule the block stays where it is");
+    assert_eq!(rounds_until_replicated(true, 1.0), Some(3), "three moves of 1.4 ms pay for the block's 4 ms");
+    assert_eq!(rounds_until_replicated(true, 0.0), Some(2), "queued behind the first, the second move takes 2.8 ms");
+    assert_eq!(rounds_until_replicated(false, 0.0), None, "without the rule the block stays where it is");
 }

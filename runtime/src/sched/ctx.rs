@@ -422,6 +422,15 @@ impl<'a> PlanCtx<'a> {
         (t, if t.0 > 0.0 { p.setup.0 / t.0 } else { 1.0 })
     }
 
+    /// When block `x` could be in memory `m`, routed by `policy` with the channels' planned
+    /// load: now where it is there already. `None` where no route can bring it.
+    pub fn arrival(&mut self, x: DataId, m: MemId, policy: RoutePolicy) -> Option<Seconds> {
+        match self.sched.ready_in(x, m) {
+            Some(t) => Some(t),
+            None => self.cached_arrival(x, m, policy).map(|(t, _, _)| t),
+        }
+    }
+
     /// Plans a copy of replicable block `x` into memory `m` that no job waits for yet (a
     /// replica bought ahead of its work), routed by `policy`. Only where every memory the
     /// route enters has room for it beside what it holds, so that nothing is evicted for it.

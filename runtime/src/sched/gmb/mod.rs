@@ -40,8 +40,9 @@ pub struct GmbConfig {
     /// ([`Scheduler::runs_new_work_apart`]). Off (`gmb-paper`): only while the job's block
     /// is fetched, and always into a queued job.
     pub merge_planned: bool,
-    /// Rent or buy: once the work for a replicable block has moved, away from the memory
-    /// its other inputs were in, as many bytes as the block has, a copy of the block is
+    /// Rent or buy: once moving the work for a replicable block away from the memory its
+    /// other inputs were in (to another node) has taken as long as moving the block there
+    /// would take now, both routed with the channels' planned load, a copy of the block is
     /// planned into that memory, where it fits beside what the memory holds (on by default,
     /// README.md "Variants"). Off (`gmb-paper`): a block moves only for a job planned there.
     pub replicate: bool,
@@ -112,8 +113,8 @@ pub struct Gmb {
     places: Option<Places>,
     /// The last round's groups, kept for their allocations only.
     groups: Groups,
-    /// Per (replicable block, memory without it): the time, by the model's transfer bounds,
-    /// that moving work for the block away from that memory to where the block is has taken
+    /// Per (replicable block, memory without it): the time that moving work for the block
+    /// away from that memory to where the block is has taken, as planned
     /// ([`GmbConfig::replicate`]).
     rent: HashMap<(DataId, MemId), Seconds>,
 }
@@ -124,9 +125,10 @@ impl Gmb {
     }
 
     /// What placing job `j` in memory `m` would rent: where its other inputs are all in one
-    /// memory, its home, and `m` is on another node, the time moving them there takes at
-    /// least, and the home.
-    fn rent_of(ctx: &PlanCtx<'_>, bounds: &Bounds, j: JobId, m: MemId) -> Option<(MemId, Seconds)> {
+    /// memory, its home, and `m` is on another node, the time until its inputs can all be
+    /// in `m` (routed with the channels' planned load, so a congested link charges its
+    /// queue), and the home.
+    fn rent_of(&self, ctx: &mut PlanCtx<'_>, bounds: &Bounds, j: JobId, m: MemId) -> Option<(MemId, Seconds)> {
         let mut home = None;
         let mut moved = crate::units::Bytes::ZERO;
         for &x in &ctx.jobs.get(j).inputs {
@@ -140,22 +142,26 @@ impl Gmb {
             home = Some(at);
             moved += ctx.data.size(x);
         }
-        home.filter(|&h| ctx.dcg.memory(h).node != ctx.dcg.memory(m).node).map(|h| (h, bounds.time(h, m, moved)))
+        let h = home.filter(|&h| ctx.dcg.memory(h).node != ctx.dcg.memory(m).node)?;
+        let lower = bounds.time(h, m, moved);
+        let exact = ctx.inputs_arrival(j, m, self.cfg.route).map_or(lower, |(t, _, _)| t - ctx.now);
+        Some((h, exact.max(lower)))
     }
 
     /// Charges the move of job `j`'s work away from its home `h` to each replicable input
     /// of `j` that `h` lacks; those whose rent reaches the time their own move into `h`
-    /// would take go to `due`.
-    fn pay_rent(&mut self, ctx: &PlanCtx<'_>, bounds: &Bounds, j: JobId, (h, paid): (MemId, Seconds), due: &mut Vec<(DataId, MemId)>) {
-        for &x in &ctx.jobs.get(j).inputs {
-            if ctx.data.semantics(x) != Semantics::Replicable || ctx.sched.ready_in(x, h).is_some() {
+    /// would take now (routed with the channels' load) go to `due`.
+    fn pay_rent(&mut self, ctx: &mut PlanCtx<'_>, bounds: &Bounds, j: JobId, (h, paid): (MemId, Seconds), due: &mut Vec<(DataId, MemId)>) {
+        for i in 0..ctx.jobs.get(j).inputs.len() {
+            let x = ctx.jobs.get(j).inputs[i];
+            if ctx.data.semantics(x) != Semantics::Replicable || ctx.sched.ready_in(x, h).is_some() || due.contains(&(x, h)) {
                 continue;
             }
-            let price = bounds.arrival(ctx, x, h) - ctx.now;
             let rent = self.rent.entry((x, h)).or_default();
-            let before = *rent;
             *rent += paid;
-            if before < price && *rent >= price {
+            let rent = *rent;
+            // The load-blind bound first: routing is the costly part.
+            if rent >= bounds.arrival(ctx, x, h) - ctx.now && ctx.arrival(x, h, self.cfg.route).is_some_and(|t| rent >= t - ctx.now) {
                 due.push((x, h));
             }
         }
@@ -1082,7 +1088,7 @@ impl Gmb {
                 d
             };
             let j = groups.list[gi].members[0];
-            let rent = if self.cfg.replicate { Self::rent_of(ctx, bounds, j, ctx.dcg.compute(target).memory) } else { None };
+            let rent = if self.cfg.replicate { self.rent_of(ctx, bounds, j, ctx.dcg.compute(target).memory) } else { None };
             match ctx.place(j, target, self.cfg.route) {
                 Ok(_) => {
                     if let Some(r) = rent {
